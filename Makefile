@@ -1,0 +1,44 @@
+# envdream: `make augment` builds a dataset, `make test` checks the project.
+PROFILE ?= default
+OUT ?= data/runs/$(PROFILE)
+ARGS ?=
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.stamp-$(shell cat requirements.txt pyproject.toml | sha256sum | cut -c1-16)
+
+.PHONY: setup augment qa validate test bench smoke clean
+
+setup: $(STAMP)
+
+# The stamp is keyed on the requirements: a rerun with nothing changed does nothing.
+$(STAMP): requirements.txt pyproject.toml scripts/system-deps.sh
+	@bash scripts/system-deps.sh
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@rm -f $(VENV)/.stamp-*
+	@touch $@
+
+augment: setup
+	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) $(ARGS)
+
+qa: setup
+	$(PY) -m pipeline.cli qa --out $(OUT)
+
+validate: setup
+	@echo "make validate: the validation stage (training the included agents with and without the generated data) is not built yet" >&2
+	@exit 2
+
+test: setup
+	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) -m bench.run
+
+smoke: setup
+	$(MAKE) augment PROFILE=tiny OUT=$(OUT:data/runs/default=data/runs/tiny)
+	$(MAKE) qa PROFILE=tiny OUT=$(OUT:data/runs/default=data/runs/tiny)
+
+clean:
+	rm -rf data/runs .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,1 @@
+"""Orchestration: config and profiles, the stage runner, executors, CLI, progress."""

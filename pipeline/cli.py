@@ -1,0 +1,157 @@
+"""The ``envdream`` command line. Errors are one clear line and a non-zero exit."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from pipeline.config import ConfigError, RunOptions, config_from_dict, load_config
+from pipeline.registry import ENTRIES, StageNotBuilt, entry
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def default_out(profile: str) -> Path:
+    return REPO / "data" / "runs" / profile
+
+
+def _stage_names(arg: str | None) -> list[str]:
+    if not arg:
+        return [e.name for e in ENTRIES]
+    names = [s.strip() for s in arg.split(",") if s.strip()]
+    for n in names:
+        entry(n)  # unknown names fail here with the list of stages
+    order = [e.name for e in ENTRIES]
+    return sorted(names, key=order.index)
+
+
+def cmd_run(args) -> int:
+    from pipeline.runner import run_pipeline
+
+    config = load_config(args.profile, args.config, args.set or [])
+    out = Path(args.out) if args.out else default_out(config.profile)
+    options = RunOptions(executor=args.executor, workers=args.workers,
+                         ray_address=args.ray_address, progress=not args.no_progress)
+    run_pipeline(config, out, _stage_names(args.stages), options)
+    print(f"dataset at {out}")
+    return 0
+
+
+def _config_for(out: Path, args):
+    manifest = out / "manifest.json"
+    if manifest.exists():
+        return config_from_dict(json.loads(manifest.read_text())["config"])
+    return load_config(args.profile)
+
+
+def cmd_status(args) -> int:
+    from pipeline.runner import stage_status
+
+    out = Path(args.out)
+    config = _config_for(out, args)
+    rows = stage_status(config, out)
+    print(f"{'stage':<15} {'tasks':>11}  state")
+    for name, done, total, state in rows:
+        print(f"{name:<15} {f'{done}/{total}':>11}  {state}")
+    return 0
+
+
+def cmd_stages(args) -> int:
+    for e in ENTRIES:
+        try:
+            cls = e.stage_class()
+            print(f"{e.name:<15} reads: {cls.reads}\n{'':<15} writes: {cls.writes}")
+        except StageNotBuilt:
+            print(f"{e.name:<15} (not built yet)")
+    return 0
+
+
+def cmd_partition(args) -> int:
+    from stages.partition import partition_folder
+
+    rows = partition_folder(Path(args.connectivity_dir), Path(args.out))
+    print(f"partitioned {len(rows)} houses into {args.out}/rooms")
+    return 0
+
+
+def cmd_world_preview(args) -> int:
+    from stages.world.preview import write_previews
+
+    paths = write_previews(Path(args.root), Path(args.out))
+    print(f"wrote {len(paths)} contact sheets to {args.out}")
+    return 0
+
+
+def cmd_qa(args) -> int:
+    from pipeline.runner import run_pipeline
+
+    out = Path(args.out)
+    config = _config_for(out, args)
+    run_pipeline(config, out, ["qa"], RunOptions(progress=not args.no_progress))
+    print(f"report at {out / 'qa' / 'report.html'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="envdream", description="Dream up new houses and instructions for VLN agents.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run the pipeline (or some stages) into a dataset directory")
+    r.add_argument("--profile", default="default", help="profile under data/profiles (tiny, default)")
+    r.add_argument("--config", help="a YAML file merged over the profile")
+    r.add_argument("--out", help="dataset directory (default data/runs/<profile>)")
+    r.add_argument("--stages", help="comma-separated stage names (default: all)")
+    r.add_argument("--executor", default="local", choices=["local", "ray"])
+    r.add_argument("--workers", type=int, default=0, help="worker processes (default: cores)")
+    r.add_argument("--ray-address", help="join this Ray cluster instead of starting a local one")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
+    r.add_argument("--no-progress", action="store_true")
+    r.set_defaults(fn=cmd_run)
+
+    s = sub.add_parser("status", help="stage-by-stage progress of a dataset directory")
+    s.add_argument("--out", required=True)
+    s.add_argument("--profile", default="default")
+    s.set_defaults(fn=cmd_status)
+
+    sub.add_parser("stages", help="the stages in order, with what each reads and writes").set_defaults(fn=cmd_stages)
+
+    pa = sub.add_parser("partition", help="partition Matterport3D connectivity graphs into rooms")
+    pa.add_argument("connectivity_dir")
+    pa.add_argument("--out", required=True)
+    pa.set_defaults(fn=cmd_partition)
+
+    w = sub.add_parser("world-preview", help="contact sheets (floor plan + panoramas) of a dataset's houses")
+    w.add_argument("--root", required=True, help="dataset directory")
+    w.add_argument("--out", required=True, help="folder for the PNGs")
+    w.set_defaults(fn=cmd_world_preview)
+
+    q = sub.add_parser("qa", help="write qa/report.html and qa/metrics.json for a dataset")
+    q.add_argument("--out", required=True)
+    q.add_argument("--profile", default="default")
+    q.add_argument("--no-progress", action="store_true")
+    q.set_defaults(fn=cmd_qa)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from schemas.errors import DataError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except (DataError, ConfigError, StageNotBuilt, KeyError, FileNotFoundError) as exc:
+        if args.debug:
+            raise
+        cause = getattr(exc, "cause", None)  # Ray wraps task errors
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(cause or exc).strip()
+        print(f"envdream: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("envdream: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""The local executor: a process pool over tasks (the Ray one is in ray_executor.py)."""
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import replace
+from typing import Callable, Iterable, Iterator
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+class LocalExecutor:
+    """Runs tasks in worker processes; one worker means in this process (easy to debug)."""
+
+    def __init__(self, workers: int = 0):
+        self.workers = workers or default_workers()
+        self._pool: ProcessPoolExecutor | None = None
+
+    def map(self, fn: Callable, specs: Iterable) -> Iterator:
+        specs = list(specs)
+        if self.workers <= 1:
+            yield from map(fn, specs)
+            return
+        if self._pool is None:
+            # spawn: torch and open3d keep threads that do not survive fork.
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        # Each worker gets its share of cores so torch does not oversubscribe them.
+        threads = max(1, default_workers() // self.workers)
+        futures = [self._pool.submit(fn, replace(s, threads=threads)) for s in specs]
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for fut in done:
+                    yield fut.result()  # re-raises a task's error here
+        finally:
+            for fut in pending:
+                fut.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None

@@ -1,0 +1,297 @@
+"""The stage runner: shards by task, commits outputs atomically, skips what is done.
+
+State lives under ``<root>/.state``:
+  staging/<stage>/<task>/   outputs of a running task, moved into place when it succeeds
+  done/<stage>/<task>.json  completion marker: input key, output hashes, stats
+  logs/<stage>/<task>.log   per-task log
+A task is redone when its marker is missing, its key (stage fingerprint + input hashes)
+changed, or one of its outputs is gone.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydantic import BaseModel
+
+from pipeline import progress
+from pipeline.config import RunOptions, config_from_dict, resolve_device
+from pipeline.files import atomic_write_json, sha256_file, sweep_temporaries
+from pipeline.registry import ENTRIES, StageEntry
+from pipeline.stage import Stage, TaskContext
+
+FINISH = "_finish"
+
+
+def state_dir(root: Path) -> Path:
+    return root / ".state"
+
+
+def marker_path(root: Path, stage: str, task: str) -> Path:
+    return state_dir(root) / "done" / stage / f"{task}.json"
+
+
+def task_seed(seed: int, stage: str, task: str) -> int:
+    digest = hashlib.sha256(f"{seed}/{stage}/{task}".encode()).hexdigest()
+    return int(digest[:8], 16)
+
+
+def task_key(stage: Stage, root: Path, task: str) -> str:
+    h = hashlib.sha256(stage.fingerprint().encode())
+    for path in sorted(stage.inputs(root, task)):
+        rel = os.path.relpath(path, root)
+        digest = sha256_file(path) if Path(path).is_file() else "missing"
+        h.update(f"{rel}={digest};".encode())
+    return h.hexdigest()
+
+
+def read_marker(root: Path, stage: str, task: str) -> dict | None:
+    path = marker_path(root, stage, task)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def is_done(root: Path, stage: str, task: str, key: str) -> bool:
+    marker = read_marker(root, stage, task)
+    if marker is None or marker.get("key") != key:
+        return False
+    return all((root / rel).is_file() for rel in marker["outputs"])
+
+
+@dataclass
+class TaskSpec:
+    """Everything a worker needs to run one task; plain data so it pickles anywhere."""
+
+    stage: str
+    task: str
+    key: str
+    root: str
+    config: dict
+    device: str
+    entries: tuple = ()
+    """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
+    threads: int = 0
+
+
+@dataclass
+class TaskResult:
+    task: str
+    seconds: float
+    stats: dict = field(default_factory=dict)
+    outputs: int = 0
+
+
+def execute_task(spec: TaskSpec) -> TaskResult:
+    """Run one task and commit its outputs; the same function under every executor."""
+    if spec.threads:
+        import torch
+
+        torch.set_num_threads(spec.threads)
+    root = Path(spec.root)
+    entries = tuple(StageEntry(*e) for e in spec.entries)
+    config = config_from_dict(spec.config, entries)
+    stage: Stage = _by_name(entries, spec.stage).stage_class()(config)
+    staging = state_dir(root) / "staging" / spec.stage / spec.task
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    log_path = state_dir(root) / "logs" / spec.stage / f"{spec.task}.log"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    logger = logging.getLogger(f"envdream.{spec.stage}.{spec.task}")
+    logger.setLevel(logging.INFO)
+    handler = logging.FileHandler(log_path, mode="w")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    logger.addHandler(handler)
+    ctx = TaskContext(
+        stage=spec.stage, task=spec.task, root=root, staging=staging,
+        seed=task_seed(config.seed, spec.stage, spec.task), device=spec.device, log=logger,
+    )
+    start = time.perf_counter()
+    try:
+        stats = stage.finish(ctx) if spec.task == FINISH else stage.run(ctx)
+        outputs = _commit(root, staging)
+    except BaseException:
+        logger.error("task failed:\n%s", traceback.format_exc())
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    finally:
+        logger.removeHandler(handler)
+        handler.close()
+    seconds = time.perf_counter() - start
+    atomic_write_json(
+        marker_path(root, spec.stage, spec.task),
+        {"key": spec.key, "outputs": outputs, "stats": stats or {}, "seconds": round(seconds, 3)},
+    )
+    return TaskResult(spec.task, seconds, dict(stats or {}), len(outputs))
+
+
+def _commit(root: Path, staging: Path) -> dict[str, str]:
+    """Move staged files into the dataset; returns {relative path: sha256}."""
+    outputs: dict[str, str] = {}
+    for path in sorted(p for p in staging.rglob("*") if p.is_file()):
+        rel = path.relative_to(staging).as_posix()
+        outputs[rel] = sha256_file(path)
+        dest = root / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(path, dest)
+    shutil.rmtree(staging, ignore_errors=True)
+    return outputs
+
+
+@dataclass
+class StageSummary:
+    stage: str
+    tasks: int
+    ran: int
+    seconds: float
+    stats: dict
+
+    def line(self) -> str:
+        rate = self.ran / self.seconds if self.seconds > 0 else 0.0
+        extra = ", ".join(f"{k} {v:g}" for k, v in sorted(self.stats.items()) if isinstance(v, (int, float)))
+        return (f"{self.stage}: {self.tasks} tasks, {self.ran} run, {self.tasks - self.ran} up to date, "
+                f"{self.seconds:.1f} s, {rate:.2f} tasks/s" + (f"; {extra}" if extra else ""))
+
+
+def make_executor(options: RunOptions):
+    if options.executor == "local":
+        from pipeline.executors import LocalExecutor
+
+        return LocalExecutor(options.workers)
+    if options.executor == "ray":
+        from pipeline.ray_executor import RayExecutor
+
+        return RayExecutor(options.workers, options.ray_address)
+    raise ValueError(f"unknown executor {options.executor!r} (local or ray)")
+
+
+def _by_name(entries: tuple[StageEntry, ...], name: str) -> StageEntry:
+    for e in entries:
+        if e.name == name:
+            return e
+    raise KeyError(f"unknown stage {name!r}; stages are: {', '.join(e.name for e in entries)}")
+
+
+def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options: RunOptions,
+                 entries: tuple[StageEntry, ...] = tuple(ENTRIES), echo=print) -> list[StageSummary]:
+    """Run the named stages in order over the dataset at ``root``."""
+    root.mkdir(parents=True, exist_ok=True)
+    sweep_temporaries(root)
+    shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
+    device = resolve_device(config.device)
+    # Fail before any work if a stage is not built.
+    stages = [_by_name(entries, name).stage_class()(config) for name in stage_names]
+    summaries: list[StageSummary] = []
+    executor = None
+    try:
+        for stage in stages:
+            if stage.parallel and executor is None:
+                executor = make_executor(options)
+            summary = _run_stage(stage, config, root, device, executor if stage.parallel else None,
+                                 options, entries)
+            summaries.append(summary)
+            echo(summary.line())
+            _update_manifest(root, config, stage, summary)
+    finally:
+        if executor is not None:
+            executor.close()
+        shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
+    return summaries
+
+
+def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executor,
+               options: RunOptions, entries: tuple[StageEntry, ...]) -> StageSummary:
+    start = time.perf_counter()
+    tasks = stage.tasks(root)
+    conf = config.model_dump(mode="json")
+    plain = tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in entries)
+    keys = {t: task_key(stage, root, t) for t in tasks}
+    todo = [TaskSpec(stage.name, t, keys[t], str(root), conf, device, plain) for t in tasks
+            if not is_done(root, stage.name, t, keys[t])]
+    stats: dict[str, float] = {}
+    bar = progress.bar(len(todo), stage.name, enabled=options.progress)
+    results = executor.map(execute_task, todo) if executor is not None and len(todo) > 1 else map(execute_task, todo)
+    for result in results:
+        for k, v in result.stats.items():
+            if isinstance(v, (int, float)):
+                stats[k] = stats.get(k, 0) + v
+        bar.update(1)
+    bar.close()
+    # The gather step reruns whenever any task changed: its key is the set of task keys.
+    finish_key = hashlib.sha256(
+        (stage.fingerprint() + "".join(keys[t] for t in tasks)).encode()
+    ).hexdigest()
+    ran = len(todo)
+    if type(stage).finish is not Stage.finish and not is_done(root, stage.name, FINISH, finish_key):
+        result = execute_task(TaskSpec(stage.name, FINISH, finish_key, str(root), conf, device, plain))
+        for k, v in result.stats.items():
+            if isinstance(v, (int, float)):
+                stats[k] = stats.get(k, 0) + v
+    return StageSummary(stage.name, len(tasks), ran, time.perf_counter() - start, stats)
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    names = ["envdream", "torch", "numpy", "open3d", "trimesh", "usd-core", "mcap", "ray"]
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def _update_manifest(root: Path, config: BaseModel, stage: Stage, summary: StageSummary) -> None:
+    path = root / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        manifest = {}
+    manifest["config"] = config.model_dump(mode="json")
+    manifest["versions"] = _versions()
+    manifest["seed"] = config.seed
+    hashes = {}
+    for task in stage.tasks(root) + [FINISH]:
+        marker = read_marker(root, summary.stage, task)
+        if marker is not None:
+            hashes[task] = {"key": marker["key"], "outputs": marker["outputs"]}
+    manifest.setdefault("stages", {})[summary.stage] = {
+        "state": "done", "tasks": summary.tasks, "ran": summary.ran,
+        "seconds": round(summary.seconds, 3), "stats": summary.stats,
+        "fingerprint": stage.fingerprint(), "tasks_hashes": hashes,
+    }
+    atomic_write_json(path, manifest)
+
+
+def stage_status(config: BaseModel, root: Path,
+                 entries: tuple[StageEntry, ...] = tuple(ENTRIES)) -> list[tuple[str, int, int, str]]:
+    """(stage, done, total, state) for ``envdream status``."""
+    from pipeline.registry import StageNotBuilt
+
+    rows = []
+    for e in entries:
+        name = e.name
+        try:
+            stage = e.stage_class()(config)
+        except StageNotBuilt:
+            rows.append((name, 0, 0, "not built"))
+            continue
+        try:
+            tasks = stage.tasks(root)
+        except Exception:  # inputs of earlier stages are missing
+            rows.append((name, 0, 0, "waiting for inputs"))
+            continue
+        done = sum(is_done(root, name, t, task_key(stage, root, t)) for t in tasks)
+        state = "done" if tasks and done == len(tasks) else ("partial" if done else "not run")
+        rows.append((name, done, len(tasks), state))
+    return rows

@@ -1,0 +1,1 @@
+"""Data contracts: typed models for every file the pipeline reads or writes."""

@@ -1,0 +1,111 @@
+"""Matterport3D connectivity files: ``connectivity/<scan>_connectivity.json``.
+
+A JSON list, one entry per viewpoint. ``visible`` and ``unobstructed`` are indexed by position
+in the same list; ``pose`` is a row-major 4x4 camera-to-world matrix (z up, metres).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+from schemas.errors import DataError, from_validation_error, read_json
+from schemas.ids import check_plain_id
+
+SUFFIX = "_connectivity.json"
+
+
+class ConnectivityEntry(BaseModel):
+    model_config = ConfigDict(extra="allow")  # real files may carry extra keys; we keep them
+
+    image_id: str
+    pose: list[float]
+    included: bool
+    visible: list[bool]
+    unobstructed: list[bool]
+    height: float
+
+    @field_validator("image_id")
+    @classmethod
+    def _plain_id(cls, v: str) -> str:
+        return check_plain_id(v, "image_id")
+
+    @field_validator("pose")
+    @classmethod
+    def _pose(cls, v: list[float]) -> list[float]:
+        if len(v) != 16:
+            raise ValueError(f"pose has {len(v)} numbers, expected 16")
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("pose has a NaN or infinite value")
+        rot = np.asarray(v, dtype=np.float64).reshape(4, 4)[:3, :3]
+        # Real files carry rotations estimated to ~1e-3; zeros or scaling are errors.
+        if not np.allclose(rot @ rot.T, np.eye(3), atol=2e-2):
+            raise ValueError("pose rotation block is not a rotation")
+        return v
+
+    @field_validator("height")
+    @classmethod
+    def _height(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError("height is NaN or infinite")
+        return v
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.pose[3], self.pose[7], self.pose[11])
+
+
+def scan_from_path(path: Path) -> str:
+    name = Path(path).name
+    if not name.endswith(SUFFIX):
+        raise DataError(path, "-", None, f"file name must end with {SUFFIX}")
+    scan = name[: -len(SUFFIX)]
+    try:
+        return check_plain_id(scan, "scan id")
+    except ValueError as exc:
+        raise DataError(path, "-", "scan", str(exc)) from None
+
+
+def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
+    if not isinstance(raw, list) or not raw:
+        raise DataError(path, "-", None, "expected a non-empty JSON list of viewpoints")
+    entries = []
+    for i, rec in enumerate(raw):
+        if not isinstance(rec, dict):
+            raise DataError(path, i, None, "entry is not an object")
+        try:
+            entries.append(ConnectivityEntry.model_validate(rec))
+        except ValidationError as exc:
+            raise from_validation_error(path, i, exc) from None
+    n = len(entries)
+    seen: dict[str, int] = {}
+    for i, e in enumerate(entries):
+        if e.image_id in seen:
+            raise DataError(path, i, "image_id", f"duplicate image_id {e.image_id!r} (also record {seen[e.image_id]})")
+        seen[e.image_id] = i
+        for field in ("visible", "unobstructed"):
+            if len(getattr(e, field)) != n:
+                raise DataError(path, i, field, f"has {len(getattr(e, field))} values, expected {n}")
+    unob = np.array([e.unobstructed for e in entries], dtype=bool)
+    if unob.diagonal().any():
+        i = int(np.flatnonzero(unob.diagonal())[0])
+        raise DataError(path, i, "unobstructed", "a viewpoint is marked unobstructed from itself")
+    asym = np.argwhere(unob != unob.T)
+    if len(asym):
+        i, j = (int(x) for x in asym[0])
+        raise DataError(path, i, f"unobstructed[{j}]", f"not symmetric: record {j} disagrees")
+    return entries
+
+
+def load_connectivity(path: str | Path) -> tuple[str, list[ConnectivityEntry]]:
+    """(scan id, validated entries) of one connectivity file."""
+    path = Path(path)
+    scan = scan_from_path(path)
+    return scan, validate_entries(read_json(path), path)
+
+
+def dump_connectivity(entries: list[ConnectivityEntry]) -> str:
+    return json.dumps([e.model_dump(mode="json") for e in entries])

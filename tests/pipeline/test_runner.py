@@ -1,0 +1,108 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import toy_stages
+from pipeline.files import TMP_SUFFIX
+from pipeline.runner import read_marker
+from schemas.errors import DataError
+
+
+def dataset_files(root: Path) -> dict[str, bytes]:
+    """Every output file, excluding run bookkeeping (timings differ between runs)."""
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and ".state" not in p.parts and p.name != "manifest.json"
+    }
+
+
+def test_outputs_markers_and_manifest(tmp_path):
+    summaries = toy_stages.run(tmp_path, workers=1)
+    assert [s.stage for s in summaries] == ["make", "sum"]
+    assert summaries[0].ran == 6 and summaries[1].ran == 6
+    files = dataset_files(tmp_path)
+    assert len([f for f in files if f.startswith("toy/") and f.endswith(".npy")]) == 6
+    assert files["toy/houses.txt"].decode().split() == [f"house{i:02d}" for i in range(6)]
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["make"]["houses"] == 6
+    assert manifest["stages"]["sum"]["tasks"] == 6
+    assert "torch" in manifest["versions"]
+    marker = read_marker(tmp_path, "make", "house03")
+    assert set(marker["outputs"]) == {"toy/house03.json", "toy/house03.npy"}
+    assert (tmp_path / ".state" / "logs" / "make" / "house03.log").exists()
+
+
+def test_rerun_skips_done_and_redoes_changed(tmp_path):
+    toy_stages.run(tmp_path, workers=1)
+    again = toy_stages.run(tmp_path, workers=1)
+    assert [s.ran for s in again] == [0, 0]
+    # A deleted output is redone, and only that task.
+    (tmp_path / "toy" / "house02.npy").unlink()
+    again = toy_stages.run(tmp_path, workers=1)
+    assert again[0].ran == 1 and again[1].ran == 0  # same json content: sum is still valid
+    # A changed config section redoes that stage only.
+    again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0)
+    assert [s.ran for s in again] == [0, 6]
+    # A changed input redoes the downstream task that reads it.
+    (tmp_path / "toy" / "house04.json").write_text(json.dumps({"house": "house04", "values": [1.0]}))
+    again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0)
+    assert again[1].ran == 1
+    assert json.loads((tmp_path / "sums" / "house04.json").read_text()) == {"sum": 2.0}
+
+
+def test_same_seed_same_bytes_and_pool_matches_inline(tmp_path):
+    toy_stages.run(tmp_path / "a", workers=1)
+    toy_stages.run(tmp_path / "b", workers=2)
+    assert dataset_files(tmp_path / "a") == dataset_files(tmp_path / "b")
+
+
+def test_local_and_ray_give_identical_outputs(tmp_path):
+    pytest.importorskip("ray")
+    toy_stages.run(tmp_path / "local", executor="local", workers=2)
+    toy_stages.run(tmp_path / "ray", executor="ray", workers=2)
+    local, ray_files = dataset_files(tmp_path / "local"), dataset_files(tmp_path / "ray")
+    assert len(local) == 6 * 2 + 1 + 6
+    assert local == ray_files
+
+
+def test_kill_mid_stage_then_resume_matches_uninterrupted(tmp_path):
+    here = Path(toy_stages.__file__).parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(here), str(here.parent.parent)]))
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, str(here / "toy_stages.py"), str(killed), "0.4"], env=env)
+    deadline = time.time() + 60
+    done_dir = killed / ".state" / "done" / "make"
+    while time.time() < deadline and len(list(done_dir.glob("*.json"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(list(done_dir.glob("*.json"))) < 6, "the run finished before it could be killed"
+    # The rerun is the same command; the reference run is never interrupted.
+    subprocess.run([sys.executable, str(here / "toy_stages.py"), str(killed), "0.0"], env=env, check=True)
+    toy_stages.run(tmp_path / "clean", workers=1)
+    assert dataset_files(killed) == dataset_files(tmp_path / "clean")
+    assert not list(killed.rglob(f"*{TMP_SUFFIX}"))
+    assert not any((killed / ".state" / "staging").rglob("*"))
+
+
+def test_bad_input_names_file_record_field_and_keeps_earlier_outputs(tmp_path):
+    toy_stages.run(tmp_path, workers=1)
+    before = dataset_files(tmp_path)
+    bad = tmp_path / "toy" / "house01.json"
+    bad.write_text(json.dumps({"house": "house01", "values": "oops"}))
+    with pytest.raises(DataError) as err:
+        toy_stages.run(tmp_path, workers=1, sum__scale=3.0)
+    msg = str(err.value)
+    assert str(bad) in msg and "house01" in msg and "'values'" in msg
+    after = dataset_files(tmp_path)
+    # The failing task wrote nothing, and the make stage's files are intact.
+    assert after["sums/house01.json"] == before["sums/house01.json"]
+    assert {k: v for k, v in after.items() if k.startswith("toy/") and k != "toy/house01.json"} == \
+        {k: v for k, v in before.items() if k.startswith("toy/") and k != "toy/house01.json"}

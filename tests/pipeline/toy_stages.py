@@ -1,0 +1,100 @@
+"""Two small stages for the runner's tests: defined here, not in the registry."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.registry import StageEntry
+from pipeline.stage import Stage, TaskContext
+from schemas.errors import DataError, read_json
+
+
+class MakeConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    houses: int = Field(6, description="Number of toy houses.")
+    values: int = Field(1000, description="Random values per house.")
+    sleep: float = Field(0.0, description="Seconds each task sleeps (to be killed mid-stage).")
+
+
+class SumConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    scale: float = Field(1.0, description="Multiplier of the sums.")
+
+
+class MakeStage(Stage):
+    name = "make"
+    config_key = "make"
+    reads = "nothing"
+    writes = "toy/<house>.json, toy/<house>.npy"
+
+    def tasks(self, root: Path) -> list[str]:
+        return [f"house{i:02d}" for i in range(self.params.houses)]
+
+    def run(self, ctx: TaskContext) -> dict:
+        rng = np.random.default_rng(ctx.seed)
+        values = rng.normal(size=self.params.values)
+        ctx.write_json(f"toy/{ctx.task}.json", {"house": ctx.task, "values": values[:10].tolist()})
+        time.sleep(self.params.sleep)
+        np.save(ctx.output(f"toy/{ctx.task}.npy"), values)
+        return {"values": len(values)}
+
+    def finish(self, ctx: TaskContext) -> dict:
+        ctx.write_text("toy/houses.txt", "\n".join(self.tasks(ctx.root)) + "\n")
+        return {}
+
+
+class SumStage(Stage):
+    name = "sum"
+    config_key = "sum"
+    reads = "toy/<house>.json"
+    writes = "sums/<house>.json"
+
+    def tasks(self, root: Path) -> list[str]:
+        return sorted(p.stem for p in (root / "toy").glob("*.json"))
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        return [root / "toy" / f"{task}.json"]
+
+    def run(self, ctx: TaskContext) -> dict:
+        path = ctx.root / "toy" / f"{ctx.task}.json"
+        rec = read_json(path)
+        if not isinstance(rec.get("values"), list) or not all(isinstance(v, float) for v in rec["values"]):
+            raise DataError(path, ctx.task, "values", "expected a list of numbers")
+        ctx.write_json(f"sums/{ctx.task}.json", {"sum": sum(rec["values"]) * self.params.scale})
+        return {"sums": 1}
+
+
+ENTRIES = (
+    StageEntry("make", "make", "toy_stages:MakeStage", "toy_stages:MakeConfig"),
+    StageEntry("sum", "sum", "toy_stages:SumStage", "toy_stages:SumConfig"),
+)
+
+
+def config(**overrides):
+    from pipeline.config import config_from_dict
+
+    data = {"profile": "toy", "seed": 7}
+    for key, value in overrides.items():
+        section, field = key.split("__")
+        data.setdefault(section, {})[field] = value
+    return config_from_dict(data, ENTRIES)
+
+
+def run(root: Path, executor: str = "local", workers: int = 2, **overrides):
+    from pipeline.config import RunOptions
+    from pipeline.runner import run_pipeline
+
+    return run_pipeline(config(**overrides), root, ["make", "sum"],
+                        RunOptions(executor=executor, workers=workers, progress=False),
+                        entries=ENTRIES, echo=lambda line: None)
+
+
+if __name__ == "__main__":  # the kill test's subprocess
+    import sys
+
+    run(Path(sys.argv[1]), workers=1, make__sleep=float(sys.argv[2]))
+    print(json.dumps({"ok": True}))
