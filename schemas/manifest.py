@@ -1,0 +1,46 @@
+"""``manifest.json``: the resolved config, package versions, the seed and per-stage status."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from schemas.errors import DataError, from_validation_error, read_json
+
+
+class TaskHashes(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    key: str = Field(description="Hash of the stage fingerprint and the task's input files.")
+    outputs: dict[str, str] = Field(description="sha256 of every file the task wrote.")
+
+
+class StageStatus(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    state: str
+    tasks: int
+    ran: int
+    seconds: float
+    stats: dict[str, float]
+    fingerprint: str
+    tasks_hashes: dict[str, TaskHashes]
+
+
+class Manifest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    config: dict
+    versions: dict[str, str]
+    seed: int
+    stages: dict[str, StageStatus] = Field(default_factory=dict)
+
+
+def load_manifest(path: str | Path) -> Manifest:
+    path = Path(path)
+    try:
+        return Manifest.model_validate(read_json(path))
+    except ValidationError as exc:
+        raise from_validation_error(path, "manifest", exc) from None
+
+
+def dump_manifest(manifest: Manifest) -> str:
+    return json.dumps(manifest.model_dump(mode="json"), indent=1, sort_keys=True)
