@@ -1,0 +1,140 @@
+"""Speed of the CLIP-like encoder and the speaker with their default configs.
+
+Captioning throughput is measured on random weights with a fixed instruction length, since a
+random speaker never stops by itself: 32 tokens, R2R's mean (26-29 words plus punctuation).
+A trained speaker stops at its own lengths, so its throughput follows its mean length.
+"""
+from __future__ import annotations
+
+import time
+
+import torch
+
+from stages.caption import CaptionConfig
+from stages.clip.model import ClipLike
+from stages.clip.train import ClipConfig, model_config
+from stages.speaker.model import Speaker, SpeakerModelConfig
+from stages.speaker.train import SpeakerConfig
+from stages.text import Tokenizer
+
+VOCAB = 1000
+TOKENS = 32
+STEPS = 7  # R2R paths have 5-7 viewpoints
+
+
+def _tokenizer(n: int = VOCAB) -> Tokenizer:
+    return Tokenizer.build([f"w{i}" for i in range(n - 4)])
+
+
+def _timed(fn, repeat: int) -> float:
+    fn()  # warm-up: first calls allocate and pick kernels
+    start = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - start) / repeat
+
+
+def _speaker(device) -> Speaker:
+    p = SpeakerConfig()
+    cfg = SpeakerModelConfig(feat_dim=ClipConfig().embed_dim, vocab_size=VOCAB, word_dim=p.word_dim,
+                             hidden=p.hidden, dropout=p.dropout, max_len=p.max_len)
+    torch.manual_seed(0)
+    return Speaker(cfg, _tokenizer()).to(device)
+
+
+def bench_caption(device) -> dict:
+    model = _speaker(device).eval()
+    batch = CaptionConfig().batch_size
+    feats = torch.randn(batch, STEPS, model.cfg.feat_dim, device=device)
+    angles = torch.randn(batch, STEPS, 4, device=device)
+
+    def decode():
+        with torch.inference_mode():
+            model.generate(feats, angles, method="greedy", max_len=TOKENS + 1)
+
+    sec = _timed(decode, 3)
+    return {"name": "caption greedy decoding", "value": batch / sec, "unit": "instructions/s", "target": 1000,
+            "note": f"default speaker, batch {batch}, {TOKENS} tokens, {STEPS} steps, vocab {VOCAB}"}
+
+
+def bench_caption_sampled(device) -> dict:
+    model = _speaker(device).eval()
+    batch = CaptionConfig().batch_size
+    feats = torch.randn(batch, STEPS, model.cfg.feat_dim, device=device)
+    angles = torch.randn(batch, STEPS, 4, device=device)
+    gen = torch.Generator(device=device).manual_seed(0)
+
+    def decode():
+        with torch.inference_mode():
+            model.generate(feats, angles, method="sample", max_len=TOKENS + 1, generator=gen)
+
+    sec = _timed(decode, 2)
+    return {"name": "caption sampled decoding", "value": batch / sec, "unit": "instructions/s", "target": None,
+            "note": f"as above, temperature 1"}
+
+
+def bench_speaker_training(device) -> dict:
+    model = _speaker(device).train()
+    p = SpeakerConfig()
+    opt = torch.optim.AdamW(model.parameters(), lr=p.lr)
+    feats = torch.randn(p.batch_size, STEPS, model.cfg.feat_dim, device=device)
+    angles = torch.randn(p.batch_size, STEPS, 4, device=device)
+    tokens = torch.randint(4, VOCAB, (p.batch_size, TOKENS + 2), device=device)
+
+    def step():
+        loss = model.nll(feats, angles, tokens, [TOKENS + 2] * p.batch_size).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    sec = _timed(step, 5)
+    return {"name": "speaker training", "value": 1 / sec, "unit": "steps/s", "target": None,
+            "note": f"batch {p.batch_size}, {TOKENS + 2} tokens"}
+
+
+def _clip(device) -> ClipLike:
+    torch.manual_seed(0)
+    return ClipLike(model_config(ClipConfig(), VOCAB), _tokenizer()).to(device)
+
+
+def bench_clip_training(device) -> dict:
+    p = ClipConfig()
+    model = _clip(device).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=p.lr)
+    images = torch.rand(p.batch_size, 3, p.image_h, p.image_w, device=device)
+    tokens = torch.randint(4, VOCAB, (p.batch_size, 12), device=device)
+
+    def step():
+        loss = model.loss(images, tokens)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    sec = _timed(step, 5)
+    return {"name": "clip training", "value": 1 / sec, "unit": "steps/s", "target": None,
+            "note": f"batch {p.batch_size}, {p.image_w}x{p.image_h} views"}
+
+
+def bench_clip_encoding(device) -> dict:
+    p = ClipConfig()
+    model = _clip(device).eval()
+    images = torch.rand(256, 3, p.image_h, p.image_w, device=device)
+
+    def encode():
+        with torch.inference_mode():
+            model.encode_image(images)
+
+    sec = _timed(encode, 5)
+    return {"name": "clip image encoding", "value": 256 / sec, "unit": "views/s", "target": None,
+            "note": "frozen, batch 256 (captioning encodes about one view per path step)"}
+
+
+def run() -> list[dict]:
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    return [bench_caption(device), bench_caption_sampled(device), bench_speaker_training(device),
+            bench_clip_training(device), bench_clip_encoding(device)]
+
+
+if __name__ == "__main__":
+    for row in run():
+        print(row)

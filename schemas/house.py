@@ -1,0 +1,188 @@
+"""House ground truth: ``houses/<scan>.json``, written by the world stage for QA and later stages.
+
+Rooms, doors, objects (instance ids as in ``panos/<scan>/<vp>.inst.png``), and per viewpoint its
+room and the object instances seen in each of the 36 views (DESIGN.md view order).
+
+Panorama convention (``pano.convention`` repeats it in every file): equirectangular W x H;
+column u has heading ``((u + 0.5) / W - 0.5) * 2 pi`` -- the centre column looks along world +y
+(heading 0) and heading grows to the right (clockwise seen from above, heading = atan2(dx, dy));
+row v has elevation ``(0.5 - (v + 0.5) / H) * pi`` (the top row looks up). Panoramas are
+world-aligned: the rotation in a viewpoint's connectivity pose is the camera looking at heading 0.
+Depth PNGs hold the distance along each ray in millimetres (0 = no hit); sem PNGs the mpcat40
+index; inst PNGs the object instance id (0 = walls, floors, ceilings).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from schemas.errors import DataError, from_validation_error, read_json
+from schemas.ids import check_plain_id
+
+EQUIRECT_CONVENTION = (
+    "equirectangular; column u: heading ((u+0.5)/W-0.5)*2pi, centre column = heading 0 = world +y, "
+    "heading clockwise from above (atan2(dx,dy)), increasing to the right; row v: elevation "
+    "(0.5-(v+0.5)/H)*pi, top row looks up; world-aligned (pose rotation = heading-0 camera); "
+    "depth = ray distance in mm, 0 = no hit"
+)
+N_VIEWS = 36
+N_MPCAT40 = 42
+
+
+def _finite(values: list[float], what: str) -> list[float]:
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{what} has a NaN or infinite value")
+    return values
+
+
+class RoomRecord(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    id: int = Field(ge=0)
+    type: str
+    bbox: list[float] = Field(min_length=4, max_length=4, description="xmin, ymin, xmax, ymax (m)")
+    polygon: list[list[float]] = Field(min_length=3, description="floor outline, counter-clockwise (m)")
+
+    @field_validator("bbox")
+    @classmethod
+    def _bbox(cls, v):
+        _finite(v, "bbox")
+        if v[0] >= v[2] or v[1] >= v[3]:
+            raise ValueError("bbox is empty")
+        return v
+
+
+class DoorRecord(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    id: int = Field(ge=0)
+    rooms: list[int] = Field(min_length=2, max_length=2, description="-1 = outside")
+    center: list[float] = Field(min_length=2, max_length=2)
+    width: float = Field(gt=0)
+    kind: Literal["door", "opening", "front"]
+
+
+class ObjectRecord(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    id: int = Field(ge=1, le=65535, description="instance id in the inst maps")
+    category: str
+    mpcat40: str
+    mpcat40_index: int = Field(ge=0, lt=N_MPCAT40)
+    room: int
+    center: list[float] = Field(min_length=3, max_length=3)
+    size: list[float] = Field(min_length=3, max_length=3)
+    yaw: float
+
+    @field_validator("center", "size")
+    @classmethod
+    def _vec(cls, v):
+        return _finite(v, "vector")
+
+
+class ViewpointRecord(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    id: str
+    room: int
+    doorway: int = Field(ge=-1, description="door id when the viewpoint stands in a doorway")
+    position: list[float] = Field(min_length=3, max_length=3)
+    views: list[list[int]] = Field(description="instance ids seen in each of the 36 views")
+
+    @field_validator("id")
+    @classmethod
+    def _id(cls, v):
+        return check_plain_id(v, "viewpoint id")
+
+    @field_validator("position")
+    @classmethod
+    def _pos(cls, v):
+        return _finite(v, "position")
+
+    @field_validator("views")
+    @classmethod
+    def _views(cls, v):
+        if len(v) != N_VIEWS:
+            raise ValueError(f"{len(v)} views, expected {N_VIEWS}")
+        return v
+
+
+class PanoInfo(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    width: int = Field(gt=0)
+    height: int = Field(gt=0)
+    convention: str = EQUIRECT_CONVENTION
+
+
+class HouseFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    scan: str
+    split: Literal["train", "heldout"]
+    source: str
+    seed: int
+    ceiling_height: float = Field(gt=0)
+    camera_height: float = Field(gt=0)
+    rooms: list[RoomRecord]
+    doors: list[DoorRecord]
+    objects: list[ObjectRecord]
+    viewpoints: list[ViewpointRecord]
+    pano: PanoInfo
+
+    @field_validator("scan")
+    @classmethod
+    def _scan(cls, v):
+        return check_plain_id(v, "scan")
+
+    def check(self, path: str | Path) -> "HouseFile":
+        """Cross-record rules; raises DataError naming the record and field."""
+        room_ids = {r.id for r in self.rooms}
+        if len(room_ids) != len(self.rooms):
+            raise DataError(path, "rooms", "id", "duplicate room id")
+        obj_ids: set[int] = set()
+        for i, o in enumerate(self.objects):
+            if o.id in obj_ids:
+                raise DataError(path, f"objects[{i}]", "id", f"duplicate object id {o.id}")
+            obj_ids.add(o.id)
+            if o.room not in room_ids:
+                raise DataError(path, f"objects[{i}]", "room", f"unknown room {o.room}")
+        for i, d in enumerate(self.doors):
+            for r in d.rooms:
+                if r != -1 and r not in room_ids:
+                    raise DataError(path, f"doors[{i}]", "rooms", f"unknown room {r}")
+        vp_ids: set[str] = set()
+        for i, vp in enumerate(self.viewpoints):
+            if vp.id in vp_ids:
+                raise DataError(path, f"viewpoints[{i}]", "id", f"duplicate viewpoint {vp.id!r}")
+            vp_ids.add(vp.id)
+            if vp.room not in room_ids:
+                raise DataError(path, f"viewpoints[{i}]", "room", f"unknown room {vp.room}")
+            for k, ids in enumerate(vp.views):
+                bad = [x for x in ids if x not in obj_ids]
+                if bad:
+                    raise DataError(path, f"viewpoints[{i}]", f"views[{k}]", f"unknown object ids {bad[:3]}")
+        return self
+
+    @classmethod
+    def load(cls, path: str | Path) -> "HouseFile":
+        path = Path(path)
+        raw = read_json(path)
+        if not isinstance(raw, dict):
+            raise DataError(path, "-", None, "expected a JSON object")
+        try:
+            house = cls.model_validate(raw)
+        except ValidationError as exc:
+            raise from_validation_error(path, raw.get("scan", "-"), exc) from None
+        return house.check(path)
+
+    def dumps(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), separators=(",", ":"))
+
+    def save(self, path: str | Path) -> Path:
+        """Atomic write: a temporary file in the same folder, then a rename."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.dumps(), encoding="utf-8")
+        os.replace(tmp, path)
+        return path

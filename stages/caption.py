@@ -1,0 +1,99 @@
+"""Stage ``caption``: the speaker describes every sampled trajectory.
+
+Per house: the CLIP-like features of the views the trajectories look along (computed once
+per house, only for those views), then batched decoding with the frozen speaker. The first
+instruction of a path uses ``method``; further ones are sampled, since greedy and beam
+decoding have one answer per path. ``finish`` gathers the houses into one R2R file.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.stage import Stage, TaskContext
+from schemas.errors import DataError
+from schemas.r2r import load_r2r
+from stages.clip.data import houses_in_splits
+from stages.clip.model import load_clip
+from stages.sample import trajectories_path
+from stages.speaker.data import house_trajectory_features
+from stages.speaker.model import load_speaker
+
+MERGED = "annotations/R2R_generated.json"
+CLIP_CHECKPOINT = "checkpoints/clip.pt"
+SPEAKER_CHECKPOINT = "checkpoints/speaker.pt"
+
+
+class CaptionConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    instructions_per_path: int = Field(1, description="Instructions written for each sampled path.")
+    method: str = Field("greedy", description="Decoding of the first instruction: greedy, sample or beam.")
+    temperature: float = Field(1.0, description="Softmax temperature of sampled instructions.")
+    beam: int = Field(4, description="Beam width when method is beam.")
+    batch_size: int = Field(1024, description="Trajectories decoded together.")
+
+
+def house_annotations(scan: str) -> str:
+    return f"annotations/generated/{scan}.json"
+
+
+@torch.inference_mode()
+def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p: CaptionConfig,
+                    seed: int, device="cpu") -> list[dict]:
+    """``records`` (R2R, no instructions) of one house with ``instructions_per_path`` each."""
+    if not records:
+        return []
+    feats, angles, steps = house_trajectory_features(clip, root, scan, [(r["path"], r["heading"]) for r in records], device)
+    feats, angles, steps = (torch.from_numpy(x).to(device) for x in (feats, angles, steps))
+    gen = torch.Generator(device=device).manual_seed(seed)
+    texts: list[list[str]] = [[] for _ in records]
+    for k in range(p.instructions_per_path):
+        method = p.method if k == 0 else "sample"
+        for i in range(0, len(records), p.batch_size):
+            sl = slice(i, i + p.batch_size)
+            ids = speaker.generate(feats[sl], angles[sl], steps[sl], method=method, temperature=p.temperature,
+                                   beam=p.beam, generator=gen)
+            for j, text in enumerate(speaker.decode_texts(ids)):
+                texts[i + j].append(text)
+    return [{**r, "instructions": t} for r, t in zip(records, texts)]
+
+
+class CaptionStage(Stage):
+    name = "caption"
+    config_key = "caption"
+    reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, {CLIP_CHECKPOINT}, panos/"
+    writes = f"annotations/generated/<scan>.json, {MERGED}"
+
+    def tasks(self, root: Path) -> list[str]:
+        sample = getattr(self.config, "sample", None)
+        return houses_in_splits(root, sample.splits if sample is not None else ["generated"])
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        root = Path(root)
+        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT]
+
+    def run(self, ctx: TaskContext) -> dict[str, float]:
+        root = Path(ctx.root)
+        path = root / trajectories_path(ctx.task)
+        records = [e.model_dump(mode="json", exclude_none=True) for e in load_r2r(path)]
+        for i, r in enumerate(records):
+            if r["scan"] != ctx.task:
+                raise DataError(path, i, "scan", f"{r['scan']!r} in the trajectories of {ctx.task!r}")
+        speaker = load_speaker(root / SPEAKER_CHECKPOINT, ctx.device)
+        clip = load_clip(root / CLIP_CHECKPOINT, ctx.device)
+        out = caption_records(speaker, clip, root, ctx.task, records, self.params, ctx.seed, ctx.device)
+        ctx.write_json(house_annotations(ctx.task), out)
+        return {"paths": len(out), "instructions": sum(len(r["instructions"]) for r in out)}
+
+    def finish(self, ctx: TaskContext) -> dict[str, float]:
+        root = Path(ctx.root)
+        episodes = []
+        for scan in self.tasks(root):
+            episodes += json.loads((root / house_annotations(scan)).read_text(encoding="utf-8"))
+        episodes.sort(key=lambda r: r["path_id"])
+        ctx.write_json(MERGED, episodes)
+        return {"paths": len(episodes), "instructions": sum(len(r["instructions"]) for r in episodes)}

@@ -1,0 +1,178 @@
+"""Views of the source houses and what they show: the CLIP-like encoder's training pairs.
+
+A view is one of the 36 perspective crops of a viewpoint's panorama (``pano_to_views``). Its
+description comes from the house's ground truth: the room the viewpoint is in and the objects
+seen in that view, phrased as a caption or as an instruction fragment, so that the text tower
+learns the words the speaker and the instructions use.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from schemas.errors import DataError, read_json
+
+MAX_OBJECTS = 4
+"""Objects named in one description; views see many, a caption names the most visible few."""
+
+
+# ---------------------------------------------------------------- houses
+
+
+def house_path(root: Path, scan: str) -> Path:
+    return Path(root) / "houses" / f"{scan}.json"
+
+
+def load_house(root: Path, scan: str) -> dict:
+    path = house_path(root, scan)
+    house = read_json(path)
+    if not isinstance(house, dict):
+        raise DataError(path, "-", None, "expected a JSON object")
+    for key in ("split", "rooms", "viewpoints", "objects"):
+        if key not in house:
+            raise DataError(path, "-", key, "missing")
+    return house
+
+
+def houses_in_splits(root: Path, splits: Iterable[str]) -> list[str]:
+    """Scan ids of ``houses/*.json`` whose split is one of ``splits``, sorted."""
+    splits = set(splits)
+    out = []
+    for path in sorted((Path(root) / "houses").glob("*.json")):
+        house = read_json(path)
+        if isinstance(house, dict) and house.get("split") in splits:
+            out.append(path.stem)
+    return out
+
+
+class HouseTruth:
+    """The ground truth a description is made of: rooms, and objects seen per view."""
+
+    def __init__(self, house: dict, path: Path | str = "house"):
+        self.path = path
+        self.room_type = {int(r["id"]): r["type"] for r in house["rooms"]}
+        self.category = {int(o["id"]): o["category"] for o in house["objects"]}
+        self.viewpoints: dict[str, dict] = {v["id"]: v for v in house["viewpoints"]}
+
+    def room_of(self, vp: str) -> str:
+        room = self.viewpoints[vp]["room"]
+        if room not in self.room_type:
+            raise DataError(self.path, vp, "room", f"room {room!r} is not in rooms")
+        return self.room_type[room]
+
+    def objects_seen(self, vp: str, ix: int) -> list[str]:
+        """Spoken names of the objects in view ``ix``, landmarks first, without repeats."""
+        from stages.world.catalog import LANDMARKS, spoken_name
+
+        views = self.viewpoints[vp]["views"]
+        if len(views) != 36:
+            raise DataError(self.path, vp, "views", f"has {len(views)} views, expected 36")
+        cats = []
+        for inst in views[ix]:
+            if inst not in self.category:
+                raise DataError(self.path, vp, f"views[{ix}]", f"object {inst!r} is not in objects")
+            cats.append(self.category[inst])
+        # Landmarks are what instructions name; walls of pictures and windows come after them.
+        cats.sort(key=lambda c: c not in LANDMARKS)
+        names: list[str] = []
+        for c in cats:
+            name = spoken_name(c)
+            if name not in names:
+                names.append(name)
+        return names
+
+
+def _article(word: str) -> str:
+    return ("an " if word[0] in "aeiou" else "a ") + word
+
+
+def _list(names: Sequence[str]) -> str:
+    items = [_article(n) for n in names]
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def canonical_description(room: str, objects: Sequence[str]) -> str:
+    """The one description of a view used for retrieval: room and up to four objects, sorted."""
+    objs = sorted(objects[:MAX_OBJECTS])
+    return f"{_article(room)} with {_list(objs)}" if objs else _article(room)
+
+
+def description_variants(room: str, objects: Sequence[str]) -> list[str]:
+    """Captions and instruction fragments that all fit the view; training draws one at random."""
+    objs = list(objects[:MAX_OBJECTS])
+    out = [canonical_description(room, objs), f"the {room}", f"walk into the {room}"]
+    if objs:
+        first = objs[0]
+        out += [
+            f"{_list(objs)} in the {room}",
+            f"a view of the {room} with {_list(objs)}",
+            f"walk towards the {first} in the {room}",
+            f"go past the {first}",
+            f"stop next to the {first}",
+            f"turn towards the {first} and " + (f"the {objs[1]}" if len(objs) > 1 else f"enter the {room}"),
+        ]
+    return out
+
+
+# ---------------------------------------------------------------- panoramas and views
+
+
+def pano_path(root: Path, scan: str, vp: str) -> Path:
+    return Path(root) / "panos" / scan / f"{vp}.rgb.jpg"
+
+
+def load_pano(root: Path, scan: str, vp: str) -> np.ndarray:
+    """[H, W, 3] uint8 RGB equirectangular panorama."""
+    path = pano_path(root, scan, vp)
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DataError(path, vp, None, "unreadable image")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def render_views(panos: np.ndarray | torch.Tensor, size: tuple[int, int], device="cpu") -> torch.Tensor:
+    """[N,H,W,3] uint8 panoramas -> [N,36,3,h,w] float views in [0,1]."""
+    from stages.world.views import pano_to_views
+
+    x = torch.as_tensor(np.ascontiguousarray(panos), device=device).permute(0, 3, 1, 2).float() / 255.0
+    return pano_to_views(x, size=size)
+
+
+def view_images(root: Path, scan: str, vps: Sequence[str], size: tuple[int, int], chunk: int = 16) -> torch.Tensor:
+    """[len(vps), 36, 3, h, w] uint8 views of ``vps``: kept as bytes, a quarter of float memory."""
+    out = []
+    for i in range(0, len(vps), chunk):
+        panos = np.stack([load_pano(root, scan, vp) for vp in vps[i : i + chunk]])
+        out.append((render_views(panos, size) * 255).round().clamp(0, 255).to(torch.uint8))
+    return torch.cat(out) if out else torch.zeros((0, 36, 3, *size), dtype=torch.uint8)
+
+
+@torch.inference_mode()
+def encode_views(clip, root: Path, scan: str, wanted: dict[str, set[int]], device="cpu",
+                 batch: int = 256) -> dict[tuple[str, int], np.ndarray]:
+    """Frozen CLIP features of the views ``wanted`` ({vp: view indices}) of one house.
+
+    Only the views a trajectory looks along are encoded, not all 36 per viewpoint: captioning
+    reads about one view per step.
+    """
+    keys: list[tuple[str, int]] = []
+    images: list[torch.Tensor] = []
+    vps = sorted(wanted)
+    for i in range(0, len(vps), 16):
+        chunk = vps[i : i + 16]
+        panos = np.stack([load_pano(root, scan, vp) for vp in chunk])
+        views = render_views(panos, clip.image_size, device)
+        for j, vp in enumerate(chunk):
+            ix = sorted(wanted[vp])
+            keys += [(vp, k) for k in ix]
+            images.append(views[j, ix])
+    if not keys:
+        return {}
+    flat = torch.cat(images)
+    feats = torch.cat([clip.encode_image(flat[i : i + batch]) for i in range(0, len(flat), batch)])
+    feats = feats.float().cpu().numpy()
+    return {k: feats[i] for i, k in enumerate(keys)}

@@ -1,0 +1,243 @@
+"""Stage ``train-clip``: the CLIP-like encoder, trained contrastively on views of the source houses.
+
+Reads top to bottom: gather (view, descriptions) pairs from the train houses, build the
+vocabulary, train with the symmetric InfoNCE loss (resuming from the last saved step after a
+kill), measure retrieval on the held-out houses, write the checkpoint, its loss curve and its
+metrics. With ``external_path`` set it trains nothing: the checkpoint points at real CLIP
+weights and the same retrieval metrics are measured for them.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.stage import Stage, TaskContext
+from schemas.errors import DataError
+from stages.clip import checkpoint as ck
+from stages.clip.data import (
+    HouseTruth, canonical_description, description_variants, houses_in_splits, load_house,
+    pano_path, view_images,
+)
+from stages.clip.model import ClipLike, ClipModelConfig, checkpoint_dict, load_clip
+from stages.text import Tokenizer, pad_batch
+
+CHECKPOINT = "checkpoints/clip.pt"
+CURVE = "checkpoints/clip_loss.png"
+METRICS = "checkpoints/clip_metrics.json"
+
+
+class ClipConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    steps: int = Field(3000, description="Training steps (batches).")
+    batch_size: int = Field(128, description="Pairs per batch; the other pairs are each pair's negatives.")
+    lr: float = Field(2e-3, description="Peak AdamW learning rate (warm-up, then cosine decay).")
+    weight_decay: float = Field(0.05, description="AdamW weight decay.")
+    warmup: int = Field(100, description="Warm-up steps.")
+    embed_dim: int = Field(128, description="Size of the joint image/text embedding.")
+    image_h: int = Field(48, description="Height of the perspective views the image encoder takes.")
+    image_w: int = Field(64, description="Width of those views (4:3 with the height, DESIGN.md).")
+    widths: list[int] = Field([16, 32, 64, 128], description="Channels of the conv stages (each halves the resolution).")
+    text_width: int = Field(128, description="Width of the text transformer.")
+    text_layers: int = Field(2, description="Layers of the text transformer.")
+    views_per_house: int = Field(1000, description="Most (viewpoint, view) pairs drawn from one train house.")
+    eval_views: int = Field(500, description="Held-out views used to measure retrieval.")
+    save_every: int = Field(200, description="Steps between resume checkpoints.")
+    train_splits: list[str] = Field(["train"], description="House splits trained on.")
+    eval_splits: list[str] = Field(["heldout"], description="House splits retrieval is measured on.")
+    external_path: str | None = Field(None, description="Directory of real CLIP weights (transformers format); set: load instead of train.")
+
+
+# ---------------------------------------------------------------- pairs
+
+
+def sample_views(root: Path, scan: str, limit: int, rng: np.random.Generator) -> list[tuple[str, int]]:
+    """Up to ``limit`` distinct (viewpoint, view index) pairs of one house, drawn at random."""
+    house = load_house(root, scan)
+    keys = [(vp, ix) for vp in sorted(v["id"] for v in house["viewpoints"]) for ix in range(36)]
+    if len(keys) > limit:
+        keys = [keys[i] for i in sorted(rng.choice(len(keys), limit, replace=False))]
+    return keys
+
+
+def gather_pairs(root: Path, scans: list[str], per_house: int, size: tuple[int, int], seed: int):
+    """(images [N,3,h,w] uint8, variant lists, canonical descriptions) of views of ``scans``."""
+    images, variants, canon = [], [], []
+    for k, scan in enumerate(scans):
+        keys = sample_views(root, scan, per_house, ck.step_rng(seed, k))
+        truth = HouseTruth(load_house(root, scan), f"houses/{scan}.json")
+        vps = sorted({vp for vp, _ in keys})
+        row = {vp: i for i, vp in enumerate(vps)}
+        views = view_images(root, scan, vps, size)
+        for vp, ix in keys:
+            room, objs = truth.room_of(vp), truth.objects_seen(vp, ix)
+            images.append(views[row[vp], ix])
+            variants.append(description_variants(room, objs))
+            canon.append(canonical_description(room, objs))
+    if not images:
+        raise DataError(Path(root) / "houses", "-", "split", f"no views in houses {scans}")
+    return torch.stack(images), variants, canon
+
+
+def source_instructions(root: Path, scans: list[str]) -> list[str]:
+    """Seed instructions of ``scans``, so that the vocabulary holds the words they use."""
+    from schemas.r2r import load_r2r
+
+    path = Path(root) / "annotations" / "R2R_source.json"
+    keep = set(scans)
+    return [t for ep in load_r2r(path) if ep.scan in keep for t in ep.instructions] if path.exists() else []
+
+
+# ---------------------------------------------------------------- retrieval
+
+
+def _chance_any_in_top_k(n: int, m: np.ndarray, k: int) -> np.ndarray:
+    """P(at least one of ``m`` matching items is in a random top ``k`` of ``n``)."""
+    k = min(k, n)
+    # 1 - C(n-m, k) / C(n, k), as a product to stay in floating point.
+    miss = np.ones(len(m))
+    for j in range(k):
+        miss *= np.clip((n - m - j) / (n - j), 0, None)
+    return 1 - miss
+
+
+@torch.inference_mode()
+def retrieval_metrics(clip, images: torch.Tensor, canon: list[str], device="cpu", batch: int = 256) -> dict:
+    """Recall@1/@5 both ways on views whose true text is their canonical description.
+
+    Texts are deduplicated, so image->text has one right answer among the unique texts;
+    text->image counts a hit when any view with that description is in the top k. Chance is
+    the same measure under a random ranking.
+    """
+    texts = sorted(set(canon))
+    label = torch.tensor([texts.index(c) for c in canon])
+    img = torch.cat([clip.encode_image(images[i : i + batch].to(device).float() / 255) for i in range(0, len(images), batch)])
+    txt = torch.cat([clip.encode_text(texts[i : i + batch]) for i in range(0, len(texts), batch)])
+    sim = (img @ txt.T).float().cpu()
+    out = {"views": len(canon), "texts": len(texts)}
+    matches = np.bincount(label.numpy(), minlength=len(texts))
+    for k in (1, 5):
+        top_t = sim.topk(min(k, len(texts)), dim=1).indices
+        out[f"image_to_text_r{k}"] = float((top_t == label[:, None]).any(1).float().mean())
+        out[f"image_to_text_r{k}_chance"] = min(k, len(texts)) / len(texts)
+        top_i = sim.T.topk(min(k, len(canon)), dim=1).indices
+        hit = (label[top_i] == torch.arange(len(texts))[:, None]).any(1)
+        out[f"text_to_image_r{k}"] = float(hit.float().mean())
+        out[f"text_to_image_r{k}_chance"] = float(_chance_any_in_top_k(len(canon), matches, k).mean())
+    return out
+
+
+# ---------------------------------------------------------------- training
+
+
+def model_config(p: ClipConfig, vocab_size: int) -> ClipModelConfig:
+    return ClipModelConfig(image_h=p.image_h, image_w=p.image_w, widths=tuple(p.widths), embed_dim=p.embed_dim,
+                           vocab_size=vocab_size, text_width=p.text_width, text_layers=p.text_layers)
+
+
+def train_clip(p: ClipConfig, images: torch.Tensor, variants: list[list[str]], tok: Tokenizer, seed: int,
+               device="cpu", resume_path: Path | None = None, stop_after: int | None = None,
+               log=None) -> tuple[ClipLike, list[float]]:
+    """Train on ``images`` [N,3,h,w] uint8 and their description ``variants``; returns model, losses.
+
+    ``stop_after`` ends the run early (as a kill would) after that many steps: for tests.
+    """
+    torch.manual_seed(seed)
+    model = ClipLike(model_config(p, len(tok)), tok).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+    run = ck.fingerprint(p.model_dump(mode="json"), seed, len(images), tok.words[:50], len(tok))
+    losses: list[float] = []
+    start = 0
+    state = ck.load_resume(resume_path, run) if resume_path else None
+    if state is not None:
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optim"])
+        start, losses = state["step"], list(state["losses"])
+        if log:
+            log.info("train-clip: resuming at step %d", start)
+    tokens = [tok.encode(v, model.cfg.max_text_len) for vs in variants for v in vs]
+    first = np.cumsum([0] + [len(vs) for vs in variants])
+    model.train()
+    batch = min(p.batch_size, len(images))
+    for step in range(start, p.steps):
+        if stop_after is not None and step >= stop_after:
+            break
+        rng = ck.step_rng(seed, step)
+        idx = np.sort(rng.choice(len(images), batch, replace=False))
+        pick = first[idx] + rng.integers(0, np.diff(first)[idx])
+        ids, _ = pad_batch([tokens[i] for i in pick])
+        for g in opt.param_groups:
+            g["lr"] = ck.lr_at(step, p.steps, p.lr, p.warmup)
+        x = images[torch.from_numpy(idx)].to(device).float() / 255
+        loss = model.loss(x, torch.tensor(ids, device=device))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        losses.append(loss.item())
+        done = step + 1
+        if resume_path and (done % p.save_every == 0 or done == p.steps):
+            ck.atomic_save({"run": run, "step": done, "model": model.state_dict(),
+                            "optim": opt.state_dict(), "losses": losses}, resume_path)
+        if log and done % 100 == 0:
+            log.info("train-clip: step %d/%d loss %.3f", done, p.steps, loss)
+    model.eval()
+    return model, losses
+
+
+class TrainClipStage(Stage):
+    name = "train-clip"
+    config_key = "clip"
+    reads = "houses/*.json, panos/, annotations/R2R_source.json (train and held-out houses)"
+    writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"
+    parallel = False
+
+    def tasks(self, root: Path) -> list[str]:
+        return ["clip"]
+
+    def _scans(self, root: Path) -> tuple[list[str], list[str]]:
+        return houses_in_splits(root, self.params.train_splits), houses_in_splits(root, self.params.eval_splits)
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        train, held = self._scans(root)
+        out = [Path(root) / "houses" / f"{s}.json" for s in train + held]
+        for scan in train + held:
+            out += [pano_path(root, scan, vp) for vp in sorted(v["id"] for v in load_house(root, scan)["viewpoints"])]
+        src = Path(root) / "annotations" / "R2R_source.json"
+        return out + ([src] if src.exists() else [])
+
+    def run(self, ctx: TaskContext) -> dict[str, float]:
+        p: ClipConfig = self.params
+        train, held = self._scans(ctx.root)
+        if not held:
+            raise DataError(Path(ctx.root) / "houses", "-", "split", f"no house in splits {p.eval_splits}")
+        size = (p.image_h, p.image_w)
+        if p.external_path:
+            clip_ckpt = {"kind": "external", "external_path": str(Path(p.external_path).resolve()),
+                         "config": p.model_dump(mode="json"), "step": 0}
+            ck.atomic_save(clip_ckpt, ctx.output(CHECKPOINT))
+            model, losses = load_clip(ctx.output(CHECKPOINT), ctx.device), []
+            size = model.image_size
+        else:
+            if not train:
+                raise DataError(Path(ctx.root) / "houses", "-", "split", f"no house in splits {p.train_splits}")
+            images, variants, _ = gather_pairs(ctx.root, train, p.views_per_house, size, ctx.seed)
+            texts = [v for vs in variants for v in vs] + source_instructions(ctx.root, train)
+            tok = Tokenizer.build(texts)
+            resume = Path(ctx.root) / "cache" / self.name / "resume.pt"
+            model, losses = train_clip(p, images, variants, tok, ctx.seed, ctx.device, resume, log=ctx.log)
+            ck.atomic_save(checkpoint_dict(model, p.steps), ctx.output(CHECKPOINT))
+            ck.plot_curve(losses, ctx.output(CURVE), "CLIP-like encoder: symmetric InfoNCE")
+        eval_images, _, canon = gather_pairs(ctx.root, held, math.ceil(p.eval_views / len(held)), size, ctx.seed + 1)
+        metrics = retrieval_metrics(model, eval_images[: p.eval_views], canon[: p.eval_views], ctx.device)
+        metrics.update(train_houses=len(train), eval_houses=len(held), steps=len(losses),
+                       first_loss=losses[0] if losses else None, last_loss=float(np.mean(losses[-20:])) if losses else None)
+        ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
+        if not p.external_path:
+            (Path(ctx.root) / "cache" / self.name / "resume.pt").unlink(missing_ok=True)
+        return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

@@ -1,0 +1,86 @@
+"""What the dreamer reads from the dataset: houses, their panoramas, rooms and seed episodes."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from schemas.connectivity import ConnectivityEntry, load_connectivity
+from schemas.errors import DataError, read_json
+
+
+def house_split(root: Path, scan: str) -> str:
+    path = root / "houses" / f"{scan}.json"
+    raw = read_json(path)
+    if not isinstance(raw, dict) or not isinstance(raw.get("split"), str):
+        raise DataError(path, scan, "split", "expected an object with a string 'split'")
+    return raw["split"]
+
+
+def scans_of_split(root: Path, split: str) -> list[str]:
+    """Scan ids whose ``houses/<scan>.json`` says ``split``, sorted."""
+    return sorted(p.stem for p in (root / "houses").glob("*.json") if house_split(root, p.stem) == split)
+
+
+def pano_path(root: Path, scan: str, vp: str, kind: str = "rgb") -> Path:
+    return root / "panos" / scan / f"{vp}.{kind}.{'jpg' if kind == 'rgb' else 'png'}"
+
+
+def read_pano(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """[H,W,3] uint8 RGB, resized (area filter) to ``size`` = (H, W) when given."""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DataError(path, "-", None, "unreadable image")
+    if size is not None and img.shape[:2] != tuple(size):
+        img = cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(img[:, :, ::-1])
+
+
+def to_tensor(images: list[np.ndarray], device="cpu") -> torch.Tensor:
+    """uint8 [H,W,3] images -> float [B,3,H,W] in [0,1]."""
+    batch = torch.from_numpy(np.stack(images)).to(device)
+    return batch.permute(0, 3, 1, 2).float().div_(255)
+
+
+def to_uint8(images: torch.Tensor) -> np.ndarray:
+    """float [B,3,H,W] in [0,1] -> uint8 [B,H,W,3]."""
+    return (images.detach().float().clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).cpu().numpy()
+
+
+@dataclass
+class House:
+    scan: str
+    entries: list[ConnectivityEntry]
+    rooms: list[list[str]] = field(default_factory=list)
+    key_nodes: list[str] = field(default_factory=list)
+
+    @property
+    def viewpoints(self) -> list[str]:
+        """The included viewpoints, in connectivity order."""
+        return [e.image_id for e in self.entries if e.included]
+
+    @property
+    def positions(self) -> dict[str, tuple[float, float, float]]:
+        return {e.image_id: e.position for e in self.entries}
+
+
+def load_house(root: Path, scan: str, with_rooms: bool = True) -> House:
+    _, entries = load_connectivity(root / "connectivity" / f"{scan}_connectivity.json")
+    house = House(scan, entries)
+    if with_rooms:
+        path = root / "rooms" / f"{scan}.json"
+        raw = read_json(path)
+        try:
+            house.rooms = [list(map(str, r)) for r in raw["rooms"]]
+            house.key_nodes = list(map(str, raw["key_nodes"]))
+        except (KeyError, TypeError) as exc:
+            raise DataError(path, scan, "rooms" if "rooms" in str(exc) else "key_nodes",
+                            "expected lists 'rooms' [[vp]] and 'key_nodes' [vp]") from None
+        known = {e.image_id for e in entries}
+        for i, vp in enumerate([v for r in house.rooms for v in r] + house.key_nodes):
+            if vp not in known:
+                raise DataError(path, scan, "rooms", f"viewpoint {vp!r} is not in the connectivity file")
+    return house

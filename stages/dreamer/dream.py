@@ -1,0 +1,206 @@
+"""Stage ``dream``: new houses, room by room, as KED's Algorithm 1 (section 3.4).
+
+For a pair (A, B) of different train houses, each room of A takes the texture code of one
+random view of one random room of B and decodes every view of that room with it; each key
+node of A takes the texture code of a random key node of B. The new house keeps A's graph
+(poses, edges), depth and semantics under new image ids; only the RGB panoramas are dreamt.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.stage import Stage, TaskContext
+from schemas.connectivity import dump_connectivity
+from schemas.errors import DataError, read_json
+from stages.dreamer.data import House, load_house, pano_path, read_pano, scans_of_split, to_tensor, to_uint8
+from stages.dreamer.model import Dreamer, load_dreamer
+from stages.dreamer.records import DreamMetadata, KeyNodeSource, RoomSource
+
+COPIED = ("depth", "sem", "inst")
+"""A's structure, copied byte for byte under the new ids."""
+
+
+class DreamConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    num_houses: int = Field(270, ge=0, description="Generated houses (KED: 270).")
+    prefix: str = Field("dream", pattern=r"^[A-Za-z][A-Za-z0-9-]*$", description="Scan ids are <prefix><4 digits>.")
+    checkpoint: str = Field("checkpoints/dreamer.pt", description="The trained dreamer, relative to the dataset.")
+    batch: int = Field(8, ge=1, description="Panoramas per forward pass.")
+    jpeg_quality: int = Field(95, ge=1, le=100, description="JPEG quality of the dreamt panoramas.")
+
+
+@dataclass
+class DreamPlan:
+    """Which view of B dresses each viewpoint of A: Algorithm 1 without the networks."""
+
+    texture_source: dict[str, str] = field(default_factory=dict)
+    rooms: list[RoomSource] = field(default_factory=list)
+    key_nodes: list[KeyNodeSource] = field(default_factory=list)
+    uncovered: list[str] = field(default_factory=list)
+    """Viewpoints of A in no room and not a key node; they are dressed as key nodes."""
+
+
+def plan_dream(a: House, b: House, rng: np.random.Generator) -> DreamPlan:
+    """Algorithm 1, lines 5-21, choosing texture sources for every viewpoint of A."""
+    plan = DreamPlan()
+    rooms_b = [r for r in b.rooms if r] or [b.key_nodes or b.viewpoints]
+    keys_b = b.key_nodes or [vp for r in rooms_b for vp in r]
+    for i, room in enumerate(a.rooms):
+        j = int(rng.integers(len(rooms_b)))
+        v_b = rooms_b[j][int(rng.integers(len(rooms_b[j])))]
+        plan.rooms.append(RoomSource(room=i, source_room=j, source_viewpoint=v_b))
+        for v_a in room:
+            plan.texture_source[v_a] = v_b
+    covered = set(plan.texture_source) | set(a.key_nodes)
+    plan.uncovered = [vp for vp in a.viewpoints if vp not in covered]
+    for v_a in [*a.key_nodes, *plan.uncovered]:
+        v_b = keys_b[int(rng.integers(len(keys_b)))]
+        plan.key_nodes.append(KeyNodeSource(viewpoint=v_a, source_viewpoint=v_b))
+        plan.texture_source[v_a] = v_b
+    return plan
+
+
+def house_pairs(scans: list[str], n: int, seed: int) -> list[tuple[str, str]]:
+    """n ordered pairs (A, B), A != B: a seeded shuffle of all pairs, repeated when n exceeds them."""
+    pairs = [(a, b) for a in scans for b in scans if a != b]
+    if not pairs:
+        return []
+    rng = np.random.default_rng([seed, 0xD2EA])
+    order = [pairs[i] for i in rng.permutation(len(pairs))]
+    return [order[i % len(order)] for i in range(n)]
+
+
+def new_image_id(scan: str, vp: str) -> str:
+    """32 hex digits, like Matterport image ids, stable for (new scan, source viewpoint)."""
+    return hashlib.sha256(f"{scan}/{vp}".encode()).hexdigest()[:32]
+
+
+def _autocast(device: torch.device):
+    if device.type == "cuda":
+        return torch.autocast("cuda", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+@torch.no_grad()
+def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamPlan,
+                    size: tuple[int, int], batch: int, device) -> dict[str, np.ndarray]:
+    """{viewpoint of A: dreamt uint8 RGB panorama at A's own size}, per ``plan``."""
+    dev = torch.device(device)
+    sources = sorted(set(plan.texture_source.values()))
+    codes = {}
+    for i in range(0, len(sources), batch):
+        chunk = sources[i : i + batch]
+        with _autocast(dev):
+            f_tex = model.E.texture(to_tensor([read_pano(pano_path(root, b.scan, vp), size) for vp in chunk], dev))
+        codes.update(zip(chunk, f_tex.float()))
+    vps = [vp for vp in a.viewpoints if vp in plan.texture_source]
+    out = {}
+    for i in range(0, len(vps), batch):
+        chunk = vps[i : i + batch]
+        native = [read_pano(pano_path(root, a.scan, vp)) for vp in chunk]
+        x = to_tensor([cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+                       if img.shape[:2] != tuple(size) else img for img in native], dev)
+        f_tex = torch.stack([codes[plan.texture_source[vp]] for vp in chunk])
+        with _autocast(dev):
+            images = to_uint8(model.G(f_tex, model.E.semantic(x)))
+        for vp, img, src in zip(chunk, images, native):
+            if img.shape[:2] != src.shape[:2]:
+                img = cv2.resize(img, (src.shape[1], src.shape[0]), interpolation=cv2.INTER_LINEAR)
+            out[vp] = img
+    return out
+
+
+def generated_house_record(house_a: dict, scan: str, vp_map: dict[str, str], meta: DreamMetadata) -> dict:
+    """A's ``houses/<scan>.json`` re-labelled for the generated house (ids mapped, split "generated")."""
+    new_of = {old: new for new, old in vp_map.items()}
+    record = json.loads(json.dumps(house_a))
+    record.update(scan=scan, split="generated", source="dream", dream=meta.model_dump(mode="json"))
+    for key in ("viewpoint_rooms", "viewpoint_room", "viewpoints"):
+        value = record.get(key)
+        if isinstance(value, dict):
+            record[key] = {new_of.get(k, k): v for k, v in value.items()}
+        elif isinstance(value, list) and all(isinstance(v, str) for v in value):
+            record[key] = [new_of.get(v, v) for v in value]
+    return record
+
+
+def generated_rooms_record(rooms_a: dict, scan: str, new_of: dict[str, str]) -> dict:
+    return {
+        "scan": scan,
+        "betweenness": {new_of[vp]: bc for vp, bc in rooms_a["betweenness"].items()},
+        "key_nodes": [new_of[vp] for vp in rooms_a["key_nodes"]],
+        "rooms": [[new_of[vp] for vp in room] for room in rooms_a["rooms"]],
+        "key_node_fraction": rooms_a.get("key_node_fraction"),
+    }
+
+
+class DreamStage(Stage):
+    name = "dream"
+    config_key = "dream"
+    reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt"
+    writes = "generated houses: connectivity, panoramas (dreamt RGB, copied depth/semantics), houses/, rooms/"
+    params: DreamConfig
+
+    def tasks(self, root: Path) -> list[str]:
+        return [f"{self.params.prefix}{i:04d}" for i in range(self.params.num_houses)]
+
+    def pair(self, root: Path, task: str) -> tuple[str, str]:
+        index = int(task[len(self.params.prefix):])
+        scans = scans_of_split(root, "train")
+        pairs = house_pairs(scans, self.params.num_houses, self.config.seed)
+        if not pairs:
+            raise DataError(root / "houses", "-", "split", f"dreaming needs 2 or more train houses, found {len(scans)}")
+        return pairs[index]
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        if not (root / "houses").is_dir():
+            return []
+        a, b = self.pair(root, task)
+        files = [root / self.params.checkpoint]
+        for scan in (a, b):
+            files += [root / "houses" / f"{scan}.json", root / "rooms" / f"{scan}.json",
+                      root / "connectivity" / f"{scan}_connectivity.json"]
+        files += sorted((root / "panos" / a).glob("*"))
+        files += sorted((root / "panos" / b).glob("*.rgb.jpg"))
+        return files
+
+    def run(self, ctx: TaskContext) -> dict[str, float]:
+        root, scan = ctx.root, ctx.task
+        a_scan, b_scan = self.pair(root, scan)
+        a, b = load_house(root, a_scan), load_house(root, b_scan)
+        plan = plan_dream(a, b, np.random.default_rng(ctx.seed))
+        model, ckpt = load_dreamer(root / self.params.checkpoint, ctx.device)
+        size = tuple(ckpt["resolution"])
+        images = dream_panoramas(model, root, a, b, plan, size, self.params.batch, ctx.device)
+
+        new_of = {e.image_id: new_image_id(scan, e.image_id) for e in a.entries}
+        for old, img in images.items():
+            ok, jpg = cv2.imencode(".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
+            ctx.write_bytes(f"panos/{scan}/{new_of[old]}.rgb.jpg", jpg.tobytes())
+            for kind in COPIED:
+                src = pano_path(root, a_scan, old, kind)
+                if src.is_file():
+                    ctx.write_bytes(f"panos/{scan}/{new_of[old]}.{kind}.png", src.read_bytes())
+
+        entries = [e.model_copy(update={"image_id": new_of[e.image_id]}) for e in a.entries]
+        ctx.write_text(f"connectivity/{scan}_connectivity.json", dump_connectivity(entries))
+        meta = DreamMetadata(
+            house_a=a_scan, house_b=b_scan, checkpoint_step=int(ckpt.get("step", 0)),
+            room_mapping=plan.rooms, key_node_mapping=plan.key_nodes,
+            vp_mapping={new_of[e.image_id]: e.image_id for e in a.entries},
+        )
+        house_a = read_json(root / "houses" / f"{a_scan}.json")
+        ctx.write_json(f"houses/{scan}.json", generated_house_record(house_a, scan, meta.vp_mapping, meta))
+        ctx.write_json(f"rooms/{scan}.json", generated_rooms_record(read_json(root / "rooms" / f"{a_scan}.json"), scan, new_of))
+        return {"houses": 1, "panoramas": len(images), "rooms": len(plan.rooms),
+                "key_nodes": len(a.key_nodes), "uncovered": len(plan.uncovered)}

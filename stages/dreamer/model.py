@@ -1,0 +1,228 @@
+"""The environmental dreamer of KED (section 3.2): encoder E, decoder G, discriminator D, mapping M.
+
+E splits an equirectangular panorama into a texture code f^T and a semantic code f^S. f^T is
+shallow and wide: a few convolutions, many channels, pooled over azimuth into a handful of
+elevation bands (floor, walls, ceiling), so that it carries no layout and one code can dress
+every view of a room whatever the camera heading. f^S is deep and narrow: a stride-8 map with a
+few channels after residual blocks. G decodes the concatenation [f^T, f^S]; D is a patch
+discriminator; M maps f^T to the global texture vector of eq. 4.
+
+Panoramas wrap around horizontally, so every convolution pads circularly along the width
+(zeros along the height), which makes the whole model equivariant to heading rotations by a
+multiple of its stride.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+STRIDE = 8
+"""Downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE."""
+
+
+@dataclass
+class DreamerNetConfig:
+    channels: tuple[int, int, int] = (32, 64, 128)
+    """Channels after each stride-2 stage of E (and, mirrored, of G)."""
+    sem_channels: int = 8
+    """Channels of the semantic code f^S (narrow)."""
+    sem_blocks: int = 1
+    """Residual blocks at stride 8 in E's semantic branch (deep)."""
+    tex_channels: int = 256
+    """Channels of the texture code f^T (wide)."""
+    tex_rows: int = 4
+    """Elevation bands f^T keeps after pooling over azimuth."""
+    dec_blocks: int = 1
+    """Residual blocks at stride 8 in G."""
+    tex_dim: int = 128
+    """Size of M's global texture vector."""
+    disc_channels: tuple[int, int, int] = (32, 64, 128)
+    """Channels of D's stride-2 stages."""
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DreamerNetConfig":
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+class PanoConv(nn.Conv2d):
+    """A convolution that pads circularly along the width and with zeros along the height."""
+
+    def __init__(self, cin: int, cout: int, k: int = 3, stride: int = 1, bias: bool = True):
+        super().__init__(cin, cout, k, stride=stride, padding=(k // 2, 0), bias=bias)
+        self.wrap = k // 2
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.wrap:
+            x = F.pad(x, (self.wrap, self.wrap, 0, 0), mode="circular")
+        return super().forward(x)
+
+
+class ResBlock(nn.Module):
+    def __init__(self, c: int):
+        super().__init__()
+        self.conv1 = PanoConv(c, c)
+        self.conv2 = PanoConv(c, c)
+        # Starting each block near identity keeps an un-normalised stack trainable.
+        nn.init.zeros_(self.conv2.bias)
+        self.conv2.weight.data.mul_(0.1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv2(F.relu(self.conv1(x), inplace=True))
+
+
+class Encoder(nn.Module):
+    def __init__(self, cfg: DreamerNetConfig):
+        super().__init__()
+        c1, c2, c3 = cfg.channels
+        self.down = nn.ModuleList([PanoConv(3, c1, stride=2), PanoConv(c1, c2, stride=2), PanoConv(c2, c3, stride=2)])
+        self.tex = PanoConv(c3, cfg.tex_channels, stride=2)
+        self.tex_rows = cfg.tex_rows
+        self.sem_blocks = nn.Sequential(*(ResBlock(c3) for _ in range(cfg.sem_blocks)))
+        self.sem_head = nn.Conv2d(c3, cfg.sem_channels, 1)
+
+    def trunk(self, images: torch.Tensor) -> torch.Tensor:
+        x = images * 2 - 1
+        for conv in self.down:
+            x = F.relu(conv(x), inplace=True)
+        return x
+
+    def texture_of(self, h: torch.Tensor) -> torch.Tensor:
+        t = F.relu(self.tex(h), inplace=True)
+        # Mean over azimuth first: a heading rotation of the panorama leaves f^T unchanged.
+        return F.adaptive_avg_pool2d(t.mean(dim=3, keepdim=True), (self.tex_rows, 1))
+
+    def semantic_of(self, h: torch.Tensor) -> torch.Tensor:
+        # Each channel of f^S is normalised over the panorama: its global statistics, the
+        # easiest place to hide a colour palette, are gone, so the look must come from f^T.
+        return F.instance_norm(self.sem_head(self.sem_blocks(h)))
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """[B,3,H,W] in [0,1] -> f^T [B,Ct,rows,1], f^S [B,Cs,H/8,W/8]."""
+        h = self.trunk(images)
+        return self.texture_of(h), self.semantic_of(h)
+
+    def semantic(self, images: torch.Tensor) -> torch.Tensor:
+        """f^S alone (dreaming needs only A's semantics)."""
+        return self.semantic_of(self.trunk(images))
+
+    def texture(self, images: torch.Tensor) -> torch.Tensor:
+        """f^T alone (eq. 4 needs only E(I_C)^T): skips the semantic branch."""
+        return self.texture_of(self.trunk(images))
+
+
+class Decoder(nn.Module):
+    def __init__(self, cfg: DreamerNetConfig):
+        super().__init__()
+        c1, c2, c3 = cfg.channels
+        # G's first layer is a 1x1 convolution of [f^T, f^S]. It is linear, so it splits into
+        # a map of f^T (applied on its few rows, then broadcast) plus a map of f^S: the same
+        # function as convolving the broadcast concatenation, at a fraction of the cost.
+        self.mix_tex = nn.Conv2d(cfg.tex_channels, c3, 1)
+        self.mix_sem = nn.Conv2d(cfg.sem_channels, c3, 1, bias=False)
+        self.blocks = nn.Sequential(*(ResBlock(c3) for _ in range(cfg.dec_blocks)))
+        self.up1 = nn.Conv2d(c3, 4 * c2, 1)
+        self.conv1 = PanoConv(c2, c2)
+        self.up2 = nn.Conv2d(c2, 4 * c1, 1)
+        self.conv2 = PanoConv(c1, c1)
+        # The output layer works at half resolution and unshuffles to RGB: a 3-channel
+        # convolution at full resolution would run far below the machine's matmul rate.
+        self.out = PanoConv(c1, 12)
+
+    def forward(self, f_tex: torch.Tensor, f_sem: torch.Tensor) -> torch.Tensor:
+        """G([f^T, f^S]) -> [B,3,8h,8w] in [0,1]; f^T may have batch 1 (one code for all)."""
+        h, w = f_sem.shape[-2:]
+        t = F.interpolate(self.mix_tex(f_tex), size=(h, 1), mode="bilinear", align_corners=False)
+        x = F.relu(self.mix_sem(f_sem) + t, inplace=True)
+        x = self.blocks(x)
+        x = F.relu(self.conv1(F.pixel_shuffle(self.up1(x), 2)), inplace=True)
+        x = F.relu(self.conv2(F.pixel_shuffle(self.up2(x), 2)), inplace=True)
+        return torch.sigmoid(F.pixel_shuffle(self.out(x), 2))
+
+
+class Discriminator(nn.Module):
+    """Patch discriminator: one logit per stride-8 patch, of the patch being generated.
+
+    KED's eq. 2 writes D as the probability that an image is generated (D is trained to
+    raise D(G(E(I))), G to lower it), so a positive logit here means "generated".
+    """
+
+    def __init__(self, cfg: DreamerNetConfig):
+        super().__init__()
+        c1, c2, c3 = cfg.disc_channels
+        self.convs = nn.ModuleList([PanoConv(3, c1, stride=2), PanoConv(c1, c2, stride=2), PanoConv(c2, c3, stride=2)])
+        self.head = PanoConv(c3, 1)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        x = images * 2 - 1
+        for conv in self.convs:
+            x = F.leaky_relu(conv(x), 0.2, inplace=True)
+        return self.head(x)
+
+
+class Mapping(nn.Module):
+    """M: f^T -> global texture vector.
+
+    The output is batch-normalised without affine parameters: trained on eq. 4 alone, M could
+    otherwise map every code to one constant vector, which makes the cosine 1 and the loss void.
+    """
+
+    def __init__(self, cfg: DreamerNetConfig):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Flatten(), nn.Linear(cfg.tex_channels * cfg.tex_rows, 256), nn.ReLU(inplace=True),
+            nn.Linear(256, cfg.tex_dim),
+        )
+        self.norm = nn.BatchNorm1d(cfg.tex_dim, affine=False)
+
+    def forward(self, f_tex: torch.Tensor) -> torch.Tensor:
+        return self.norm(self.net(f_tex))
+
+
+class Dreamer(nn.Module):
+    """E, G, D and M together, so that one state dict and one config describe the dreamer."""
+
+    def __init__(self, cfg: DreamerNetConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.E = Encoder(cfg)
+        self.G = Decoder(cfg)
+        self.D = Discriminator(cfg)
+        self.M = Mapping(cfg)
+
+    def generator_parameters(self) -> list[nn.Parameter]:
+        return [*self.E.parameters(), *self.G.parameters(), *self.M.parameters()]
+
+    @torch.no_grad()
+    def swap(self, texture_source: torch.Tensor, semantic_source: torch.Tensor) -> torch.Tensor:
+        """G([E(texture_source)^T, E(semantic_source)^S])."""
+        return self.G(self.E.texture(texture_source), self.E.semantic(semantic_source))
+
+
+def check_resolution(h: int, w: int) -> None:
+    if h % (2 * STRIDE) or w % (2 * STRIDE):
+        raise ValueError(f"panorama size {h}x{w} must be a multiple of {2 * STRIDE} on both sides")
+
+
+def checkpoint_dict(model: Dreamer, **extra) -> dict:
+    """A checkpoint of plain types only, so that it loads with ``weights_only=True``."""
+    return {"kind": "dreamer", "net": model.cfg.to_dict(), "model": model.state_dict(), **extra}
+
+
+def dreamer_from_checkpoint(ckpt: dict) -> Dreamer:
+    model = Dreamer(DreamerNetConfig.from_dict(ckpt["net"]))
+    model.load_state_dict(ckpt["model"])
+    return model
+
+
+def load_dreamer(path, device="cpu") -> tuple[Dreamer, dict]:
+    """The frozen dreamer of a checkpoint (eval mode, no gradients) and the checkpoint itself."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    model = dreamer_from_checkpoint(ckpt).to(device).eval()
+    model.requires_grad_(False)
+    return model, ckpt

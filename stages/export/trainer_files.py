@@ -1,0 +1,110 @@
+"""The files MP3D-based trainers read as they are: scans.txt, R2R splits, the candidate file.
+
+The navigation graph (stages.graphlib) is the one EnvDrop, HAMT and DUET build: an edge wherever
+``unobstructed`` holds and both ends are ``included``, weighted by the Euclidean distance between
+the pose translations. Every path the export writes is checked against it.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from schemas.connectivity import SUFFIX
+from schemas.errors import DataError, read_json
+from schemas.r2r import R2REpisode
+from stages.world.views import view_angles
+
+SOURCE_ANNOTATIONS = "annotations/R2R_source.json"
+GENERATED_ANNOTATIONS = "annotations/R2R_generated.json"
+CANDIDATES = "annotations/scanvp_candview_relangles.json"
+SCANS_TXT = "connectivity/scans.txt"
+DISTANCE_TOL = 0.01  # metres; R2R's own distances match their paths to 0.005 m
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles into [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def load_graph(root: Path, scan: str):
+    """The trainers' graph of one house (stages.graphlib: included viewpoints, unobstructed edges)."""
+    from stages.graphlib import read_graph
+
+    return read_graph(Path(root) / "connectivity" / f"{scan}{SUFFIX}")[1]
+
+
+def edge_index(graph) -> np.ndarray:
+    """(E, 2) node indices of every undirected edge, i < j, in graphlib's edge order."""
+    return np.array([(graph.index[a], graph.index[b]) for a, b, _ in graph.edges()], dtype=np.int64).reshape(-1, 2)
+
+
+def path_problem(ep: R2REpisode, graph) -> tuple[str, str] | None:
+    """(field, message) of the first way ``ep`` is not a valid trainer path, or None."""
+    for k, vp in enumerate(ep.path):
+        if vp not in graph.index:
+            return f"path[{k}]", f"viewpoint {vp!r} is not an included viewpoint of {ep.scan}"
+    try:
+        length = graph.path_length(ep.path)
+    except KeyError:
+        for k, (a, b) in enumerate(zip(ep.path[:-1], ep.path[1:])):
+            if b not in graph.neighbors(a):
+                return f"path[{k + 1}]", f"{a!r} -> {b!r} is not an edge"
+        raise
+    if ep.distance is not None and abs(ep.distance - length) > DISTANCE_TOL:
+        return "distance", f"distance {ep.distance:.3f} but the path is {length:.3f} m long"
+    shortest = graph.distances()[graph.index[ep.path[0]], graph.index[ep.path[-1]]]
+    if length > shortest + 1e-3:
+        return "path", f"the path is {length:.3f} m, the shortest is {shortest:.3f} m"
+    return None
+
+
+def check_paths(episodes: list[R2REpisode], graphs: dict, file: str | Path) -> None:
+    """DataError naming the episode and field of the first invalid path."""
+    for i, ep in enumerate(episodes):
+        if ep.scan not in graphs:
+            raise DataError(file, f"{i} (path_id {ep.path_id})", "scan", f"no connectivity for scan {ep.scan!r}")
+        problem = path_problem(ep, graphs[ep.scan])
+        if problem is not None:
+            raise DataError(file, f"{i} (path_id {ep.path_id})", *problem)
+
+
+def candidates(graph) -> dict[str, dict[str, list[float]]]:
+    """{vp: {neighbour: [view_index, angular_distance, relative_heading, relative_elevation]}}.
+
+    The view is the one of the 36 whose centre is nearest (in heading and elevation) to the
+    direction of the neighbour's camera; the relative angles are measured from that view's
+    centre, as MatterSim reports navigable locations.
+    """
+    vh, ve = view_angles()
+    out: dict[str, dict[str, list[float]]] = {}
+    w = graph.weights
+    for i in range(graph.n):
+        nbrs = w.indices[w.indptr[i]:w.indptr[i + 1]]
+        d = graph.positions[nbrs] - graph.positions[i]
+        heading = np.arctan2(d[:, 0], d[:, 1])
+        elevation = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+        rel_h = wrap_angle(heading[:, None] - vh[None, :])  # (n, 36)
+        rel_e = elevation[:, None] - ve[None, :]
+        dist = np.hypot(rel_h, rel_e)
+        best = dist.argmin(axis=1)
+        rows = np.arange(len(nbrs))
+        out[graph.ids[i]] = {
+            graph.ids[j]: [int(best[k]), float(dist[k, best[k]]), float(rel_h[k, best[k]]), float(rel_e[k, best[k]])]
+            for k, j in zip(rows, nbrs)
+        }
+    return out
+
+
+def house_split(root: Path, scan: str) -> str:
+    path = Path(root) / "houses" / f"{scan}.json"
+    rec = read_json(path)
+    split = rec.get("split") if isinstance(rec, dict) else None
+    if not isinstance(split, str) or not split:
+        raise DataError(path, scan, "split", "missing or not a string")
+    return split
+
+
+def annotation_file(split: str) -> str:
+    return f"annotations/R2R_{split}.json"

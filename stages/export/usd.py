@@ -1,0 +1,343 @@
+"""One USD stage per house (usd-core): geometry, materials, viewpoints, the graph and the rooms.
+
+Layout of ``scenes/<scan>.usdc`` (z up, metres, defaultPrim /World):
+  /World/Geometry/<name>    Mesh prims bound to /World/Looks/<name> (UsdPreviewSurface, textured)
+  /World/Viewpoints/<vp>    Xform at the viewpoint with a Camera child looking along heading 0
+                            (panoramas are world-aligned) and its panorama as asset attributes
+  /World/NavGraph           BasisCurves, one linear segment per edge
+  /World/Rooms/<room>       Scope per partition room: its id, members and key nodes
+Houses with a mesh (``meshes/<scan>.glb``) export it with its texture files. Houses without one
+(generated houses) get the new appearance as a textured mesh: each panorama is lifted with its
+depth into a grid mesh textured by the panorama itself, and each viewpoint keeps only the
+surface nearer to it than to any other viewpoint, so that the pieces do not overlap.
+Per-viewpoint ids that are not valid prim names are kept verbatim in ``envdream:`` attributes.
+"""
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from schemas.connectivity import ConnectivityEntry
+from stages.export.trainer_files import edge_index
+
+VFOV_DEG = 60.0
+H_APERTURE = 20.955  # USD's default horizontal aperture (mm); 4:3 views, vertical FOV 60 deg
+V_APERTURE = H_APERTURE * 3 / 4
+FOCAL = V_APERTURE / 2 / math.tan(math.radians(VFOV_DEG / 2))
+MAX_DEPTH_RATIO = 1.25
+"""A grid triangle spanning depths that differ by more than this spans an occlusion edge."""
+
+
+@dataclass
+class SceneInputs:
+    scan: str
+    entries: list[ConnectivityEntry]
+    house: dict | None = None
+    """houses/<scan>.json (ground-truth rooms per viewpoint), when present."""
+    rooms: dict | None = None
+    """rooms/<scan>.json (the partition), when present."""
+    mesh: Path | None = None
+    panos_rel: str = "../panos"
+    """Panorama directory relative to the scene file."""
+    panos_dir: Path | None = None
+    """Where the panoramas are on disk, for the back-projected mesh."""
+    grid_width: int = 96
+    """Columns of the grid each panorama is lifted into (rows are half as many)."""
+
+
+def prim_name(prefix: str, ident: str) -> str:
+    from pxr import Tf
+
+    return Tf.MakeValidIdentifier(f"{prefix}{ident}")
+
+
+def write_scene(usd_path: Path, inp: SceneInputs, texture_dir: Path | None = None,
+                texture_rel: str | None = None) -> dict:
+    """Write the house's stage to ``usd_path``; texture files of a mesh go to ``texture_dir``."""
+    from pxr import Sdf, Usd, UsdGeom
+
+    stage = Usd.Stage.CreateNew(str(usd_path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    world = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(world.GetPrim())
+    world.GetPrim().CreateAttribute("envdream:scanId", Sdf.ValueTypeNames.String, custom=True).Set(inp.scan)
+    UsdGeom.Scope.Define(stage, "/World/Looks")
+    UsdGeom.Scope.Define(stage, "/World/Geometry")
+    from stages.graphlib import Graph
+
+    graph = Graph.from_connectivity(inp.entries, file=f"{inp.scan}_connectivity.json")
+    stats = {"meshes": 0, "triangles": 0}
+    if inp.mesh is not None and inp.mesh.is_file():
+        stats.update(_glb_geometry(stage, inp.mesh, texture_dir, texture_rel))
+    elif inp.panos_dir is not None:
+        stats.update(_pano_geometry(stage, graph, inp))
+    vp_prims = _viewpoints(stage, inp)
+    stats["edges"] = _nav_graph(stage, graph)
+    stats["rooms"] = _rooms(stage, inp, vp_prims)
+    stats["viewpoints"] = len(vp_prims)
+    stage.GetRootLayer().Save()
+    return stats
+
+
+# ---------------------------------------------------------------- materials and meshes
+
+
+def _material(stage, name: str, texture: str | None, color=(0.7, 0.7, 0.7), wrap: str = "repeat"):
+    from pxr import Sdf, UsdShade
+
+    path = f"/World/Looks/{name}"
+    mat = UsdShade.Material.Define(stage, path)
+    pbr = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
+    pbr.CreateIdAttr("UsdPreviewSurface")
+    pbr.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.8)
+    pbr.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    mat.CreateSurfaceOutput().ConnectToSource(pbr.ConnectableAPI(), "surface")
+    diffuse = pbr.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    if texture is None:
+        diffuse.Set(tuple(float(c) for c in color[:3]))
+        return mat
+    reader = UsdShade.Shader.Define(stage, f"{path}/TexCoordReader")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    tex = UsdShade.Shader.Define(stage, f"{path}/DiffuseTexture")
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(texture)
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
+    tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+    tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("clamp" if wrap != "repeat" else wrap)
+    tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+    tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    diffuse.ConnectToSource(tex.ConnectableAPI(), "rgb")
+    return mat
+
+
+def _mesh(stage, name: str, points: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None, material) -> int:
+    from pxr import UsdGeom, UsdShade, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, f"/World/Geometry/{name}")
+    pts = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, dtype=np.float32))
+    mesh.CreatePointsAttr(pts)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, dtype=np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(faces.reshape(-1), dtype=np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(pts))
+    if uvs is not None:
+        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", _type("TexCoord2fArray"), UsdGeom.Tokens.vertex)
+        st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uvs, dtype=np.float32)))
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+    return len(faces)
+
+
+def _type(name: str):
+    from pxr import Sdf
+
+    return getattr(Sdf.ValueTypeNames, name)
+
+
+def _glb_geometry(stage, glb: Path, texture_dir: Path | None, texture_rel: str | None) -> dict:
+    """The house mesh: one Mesh and one Material per glTF mesh, its texture as a PNG file."""
+    import trimesh
+
+    scene = trimesh.load(str(glb), force="scene", process=False)
+    meshes = tris = 0
+    names: set[str] = set()
+    for node in sorted(scene.graph.nodes_geometry):
+        transform, geom_name = scene.graph[node]
+        geom = scene.geometry[geom_name]
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue
+        name = prim_name("", str(geom_name))
+        while name in names:
+            name += "_"
+        names.add(name)
+        # The world stage writes the glb in world coordinates (z up), as trimesh keeps them.
+        verts = trimesh.transform_points(geom.vertices, transform)
+        texture, uvs, color = None, None, (0.7, 0.7, 0.7)
+        visual = geom.visual
+        material = getattr(visual, "material", None)
+        image = _material_image(material)
+        if image is not None and getattr(visual, "uv", None) is not None and texture_dir is not None:
+            texture_dir.mkdir(parents=True, exist_ok=True)
+            buf = io.BytesIO()
+            image.convert("RGB").save(buf, format="PNG")
+            (texture_dir / f"{name}.png").write_bytes(buf.getvalue())
+            texture = f"{texture_rel}/{name}.png"
+            uvs = np.asarray(visual.uv, dtype=np.float32)
+        elif material is not None:
+            color = _material_color(material)
+        tris += _mesh(stage, name, verts, np.asarray(geom.faces), uvs, _material(stage, name, texture, color))
+        meshes += 1
+    return {"meshes": meshes, "triangles": tris}
+
+
+def _material_image(material):
+    for attr in ("baseColorTexture", "image"):
+        img = getattr(material, attr, None)
+        if img is not None:
+            return img
+    return None
+
+
+def _material_color(material) -> tuple[float, float, float]:
+    for attr in ("baseColorFactor", "main_color", "diffuse"):
+        c = getattr(material, attr, None)
+        if c is not None:
+            c = np.asarray(c, dtype=np.float64)[:3]
+            return tuple(c / 255.0 if c.max() > 1.0 else c)
+    return (0.7, 0.7, 0.7)
+
+
+def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
+    """Each included viewpoint's panorama lifted by its depth into a mesh textured by that panorama."""
+    from scipy.spatial import cKDTree
+
+    from stages.world.render import equirect_directions
+
+    if graph.n == 0:
+        return {}
+    tree = cKDTree(graph.positions)
+    gw = inp.grid_width
+    gh = gw // 2
+    dirs = np.concatenate([equirect_directions(gw, gh), equirect_directions(gw, gh)[:, :1]], axis=1)  # seam column
+    u = np.append((np.arange(gw) + 0.5) / gw, 1 + 0.5 / gw)  # past 1 wraps (repeat) onto column 0
+    v = (np.arange(gh) + 0.5) / gh
+    uv = np.stack(np.broadcast_arrays(u[None, :], 1 - v[:, None]), axis=-1).reshape(-1, 2)
+    r, c = np.meshgrid(np.arange(gh - 1), np.arange(gw), indexing="ij")
+    a = r * (gw + 1) + c
+    quads = np.stack([a, a + gw + 1, a + 1, a + 1, a + gw + 1, a + gw + 2], axis=-1).reshape(-1, 3)
+    meshes = tris = 0
+    for i, vp in enumerate(graph.ids):
+        depth_path = inp.panos_dir / f"{vp}.depth.png"
+        if not depth_path.is_file() or not (inp.panos_dir / f"{vp}.rgb.jpg").is_file():
+            continue
+        depth = _read_depth(depth_path)
+        rows = np.minimum((v * depth.shape[0]).astype(int), depth.shape[0] - 1)
+        cols = np.minimum(((u % 1.0) * depth.shape[1]).astype(int), depth.shape[1] - 1)
+        d = depth[rows[:, None], cols[None, :]].reshape(-1)
+        pts = graph.positions[i] + dirs.reshape(-1, 3) * d[:, None]
+        _, owner = tree.query(pts)
+        dq = d[quads]
+        keep = (dq.min(1) > 0) & (dq.max(1) <= MAX_DEPTH_RATIO * dq.min(1)) & (owner[quads] == i).all(1)
+        faces = quads[keep]
+        if len(faces) == 0:
+            continue
+        used, faces = np.unique(faces, return_inverse=True)
+        faces = faces.reshape(-1, 3)
+        name = prim_name("pano_", vp)
+        mat = _material(stage, name, f"{inp.panos_rel}/{inp.scan}/{vp}.rgb.jpg", wrap="repeat")
+        tris += _mesh(stage, name, pts[used], faces, uv[used], mat)
+        meshes += 1
+    return {"meshes": meshes, "triangles": tris}
+
+
+def _read_depth(path: Path) -> np.ndarray:
+    """Depth in metres (0 = nothing hit) from a 16-bit millimetre PNG."""
+    import cv2
+
+    from schemas.errors import DataError
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.dtype != np.uint16 or img.ndim != 2:
+        raise DataError(path, path.name.split(".")[0], None, "depth must be a 16-bit single-channel PNG")
+    return img.astype(np.float64) / 1000.0
+
+
+# ---------------------------------------------------------------- viewpoints, graph, rooms
+
+
+def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
+    from pxr import Gf, Sdf, UsdGeom
+
+    UsdGeom.Scope.Define(stage, "/World/Viewpoints")
+    truth = (inp.house or {}).get("viewpoints") or {}
+    room_type = {str(r.get("id")): r.get("type") for r in (inp.house or {}).get("rooms", []) if isinstance(r, dict)}
+    part_room = {vp: k for k, room in enumerate((inp.rooms or {}).get("rooms", [])) for vp in room}
+    prims = {}
+    for e in inp.entries:
+        path = f"/World/Viewpoints/{prim_name('vp_', e.image_id)}"
+        xf = UsdGeom.Xform.Define(stage, path)
+        xf.AddTranslateOp().Set(Gf.Vec3d(*e.position))
+        prim = xf.GetPrim()
+        attr = lambda name, kind: prim.CreateAttribute(f"envdream:{name}", _type(kind), custom=True)  # noqa: E731
+        attr("viewpointId", "String").Set(e.image_id)
+        attr("included", "Bool").Set(bool(e.included))
+        attr("height", "Double").Set(float(e.height))
+        attr("pose", "Matrix4d").Set(Gf.Matrix4d(*[float(x) for x in e.pose]).GetTranspose())
+        attr("panorama", "Asset").Set(Sdf.AssetPath(f"{inp.panos_rel}/{inp.scan}/{e.image_id}.rgb.jpg"))
+        if inp.panos_dir is not None and (inp.panos_dir / f"{e.image_id}.depth.png").is_file():
+            attr("depth", "Asset").Set(Sdf.AssetPath(f"{inp.panos_rel}/{inp.scan}/{e.image_id}.depth.png"))
+        if e.image_id in part_room:
+            attr("roomIndex", "Int").Set(part_room[e.image_id])
+        rec = truth.get(e.image_id)
+        if isinstance(rec, dict) and "room" in rec:
+            attr("truthRoom", "String").Set(str(rec["room"]))
+            if room_type.get(str(rec["room"])):
+                attr("truthRoomType", "String").Set(str(room_type[str(rec["room"])]))
+        cam = UsdGeom.Camera.Define(stage, f"{path}/Camera")
+        # A USD camera looks down its -Z with +Y up; turning it 90 degrees about X makes it look
+        # along world +y (heading 0) with +z up, the orientation of the panorama's centre column.
+        cam.AddRotateXOp().Set(90.0)
+        cam.CreateFocalLengthAttr(FOCAL)
+        cam.CreateHorizontalApertureAttr(H_APERTURE)
+        cam.CreateVerticalApertureAttr(V_APERTURE)
+        cam.CreateClippingRangeAttr(Gf.Vec2f(0.05, 100.0))
+        prims[e.image_id] = prim
+    return prims
+
+
+def _nav_graph(stage, graph) -> int:
+    from pxr import Sdf, UsdGeom, Vt
+
+    edges = edge_index(graph)
+    curves = UsdGeom.BasisCurves.Define(stage, "/World/NavGraph")
+    curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+    curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+    pts = graph.positions[edges.reshape(-1)] if len(edges) else np.zeros((0, 3))
+    vpts = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pts, dtype=np.float32))
+    curves.CreatePointsAttr(vpts)
+    curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(edges), 2, dtype=np.int32)))
+    curves.CreateWidthsAttr(Vt.FloatArray([0.03]))
+    curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    curves.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(vpts) if len(edges) else [(0, 0, 0), (0, 0, 0)])
+    curves.CreateDisplayColorAttr([(0.1, 0.8, 0.2)])
+    prim = curves.GetPrim()
+    ids = [graph.ids[k] for k in edges.reshape(-1)]
+    prim.CreateAttribute("envdream:edgeViewpoints", Sdf.ValueTypeNames.StringArray, custom=True).Set(ids)
+    return len(edges)
+
+
+def _rooms(stage, inp: SceneInputs, vp_prims: dict[str, object]) -> int:
+    from pxr import Sdf, UsdGeom
+
+    UsdGeom.Scope.Define(stage, "/World/Rooms")
+    if not inp.rooms:
+        return 0
+    keys = set(inp.rooms.get("key_nodes", []))
+    for k, members in enumerate(inp.rooms.get("rooms", [])):
+        prim = UsdGeom.Scope.Define(stage, f"/World/Rooms/room_{k}").GetPrim()
+        prim.CreateAttribute("envdream:roomId", Sdf.ValueTypeNames.Int, custom=True).Set(k)
+        prim.CreateAttribute("envdream:viewpoints", Sdf.ValueTypeNames.StringArray, custom=True).Set(list(members))
+        prim.CreateAttribute("envdream:keyNodes", Sdf.ValueTypeNames.StringArray, custom=True).Set(
+            [vp for vp in members if vp in keys])
+        rel = prim.CreateRelationship("envdream:members", custom=True)
+        rel.SetTargets([vp_prims[vp].GetPath() for vp in members if vp in vp_prims])
+    return len(inp.rooms.get("rooms", []))
+
+
+def validate_scene(path: Path) -> list[str]:
+    """Messages of every error pxr's validators (UsdValidation, all registered) find in the stage."""
+    from pxr import Usd, UsdValidation
+
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        return [f"{path}: cannot open"]
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    return [f"{e.GetValidator().GetMetadata().name}: {e.GetMessage()}" for e in errors
+            if e.GetType() == UsdValidation.ValidationErrorType.Error]

@@ -1,0 +1,181 @@
+"""Per-view features: the frozen CLIP-like image encoder over the 36 views of every viewpoint.
+
+Each house is one task and writes its own shard (``features/<encoder>/<scan>.npy`` with a JSON
+index), so a changed house recomputes only itself; ``finish`` merges the shards into the two
+forms trainers read: ``features/<encoder>.hdf5`` (one ``(36, D)`` dataset per
+``"<scan>_<vp>"``) and the EnvDrop / VLN-BERT TSV ``features/<encoder>.tsv``.
+"""
+from __future__ import annotations
+
+import base64
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.stage import Stage, TaskContext
+from schemas.connectivity import SUFFIX, load_connectivity
+from schemas.errors import DataError, read_json
+
+TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
+VFOV_DEG = 60  # DESIGN.md: every view keeps the 60 degree vertical field of view
+
+
+class FeaturesConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    encoder: str = Field("clip", description="Name of the feature set: features/<encoder>.hdf5 and .tsv.")
+    checkpoint: str = Field("checkpoints/clip.pt", description="Image encoder checkpoint, relative to the dataset root.")
+    batch_viewpoints: int = Field(32, ge=1, description="Viewpoints per encoder batch (36 views each).")
+    dtype: Literal["float16", "float32"] = Field("float32", description="Storage type in the HDF5 file (the TSV is float32, as trainers expect).")
+
+
+def connectivity_scans(root: Path) -> list[str]:
+    """Every scan with a connectivity file, source and generated alike, sorted."""
+    return sorted(p.name[: -len(SUFFIX)] for p in (Path(root) / "connectivity").glob(f"*{SUFFIX}"))
+
+
+def included_viewpoints(root: Path, scan: str) -> list[str]:
+    _, entries = load_connectivity(Path(root) / "connectivity" / f"{scan}{SUFFIX}")
+    return [e.image_id for e in entries if e.included]
+
+
+def pano_path(root: Path, scan: str, vp: str) -> Path:
+    return Path(root) / "panos" / scan / f"{vp}.rgb.jpg"
+
+
+def read_pano(path: Path) -> np.ndarray:
+    """An RGB panorama as (H, W, 3) uint8; DataError when it is missing or not an image."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            return np.array(im.convert("RGB"))
+    except (OSError, UnidentifiedImageError) as exc:
+        raise DataError(path, path.stem.split(".")[0], None, f"unreadable panorama: {exc}") from None
+
+
+def _pano_batches(paths: list[Path], size: int) -> Iterator[np.ndarray]:
+    """Stacked panoramas, ``size`` at a time; the next batch decodes while the encoder runs."""
+    chunks = [paths[i : i + size] for i in range(0, len(paths), size)]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        load = lambda chunk: np.stack(list(map(read_pano, chunk)))  # noqa: E731
+        pending = pool.submit(load, chunks[0]) if chunks else None
+        for k in range(len(chunks)):
+            batch = pending.result()
+            pending = pool.submit(load, chunks[k + 1]) if k + 1 < len(chunks) else None
+            yield batch
+
+
+def encode_viewpoints(model, paths: list[Path], batch_viewpoints: int, device: str) -> np.ndarray:
+    """(N, 36, D) float32 features of the panoramas at ``paths``, rows in view order."""
+    import torch
+
+    from stages.world.views import pano_to_views
+
+    out = []
+    with torch.inference_mode():
+        for batch in _pano_batches(paths, batch_viewpoints):
+            panos = torch.from_numpy(batch).to(device).permute(0, 3, 1, 2).float().div_(255)
+            views = pano_to_views(panos, model.image_size)
+            b, v = views.shape[:2]
+            feats = model.encode_image(views.reshape(b * v, *views.shape[2:]))
+            out.append(feats.reshape(b, v, -1).float().cpu().numpy())
+    if not out:
+        return np.zeros((0, 36, 0), dtype=np.float32)
+    return np.concatenate(out)
+
+
+def shard_paths(encoder: str, scan: str) -> tuple[str, str]:
+    return f"features/{encoder}/{scan}.npy", f"features/{encoder}/{scan}.json"
+
+
+def read_shard(root: Path, encoder: str, scan: str) -> tuple[dict, np.ndarray]:
+    npy, index = shard_paths(encoder, scan)
+    meta = read_json(Path(root) / index)
+    feats = np.load(Path(root) / npy, allow_pickle=False)
+    if feats.shape[:2] != (len(meta["viewpoints"]), 36):
+        raise DataError(Path(root) / npy, scan, "shape",
+                        f"{feats.shape} does not match {len(meta['viewpoints'])} viewpoints x 36 views")
+    return meta, feats
+
+
+def tsv_line(scan: str, vp: str, image_w: int, image_h: int, vfov: int, feats: np.ndarray) -> str:
+    blob = base64.b64encode(np.ascontiguousarray(feats, dtype=np.float32).tobytes()).decode("ascii")
+    return f"{scan}\t{vp}\t{image_w}\t{image_h}\t{vfov}\t{blob}\n"
+
+
+class FeaturesStage(Stage):
+    name = "features"
+    config_key = "features"
+    reads = "connectivity/*, panos/<scan>/<vp>.rgb.jpg, checkpoints/clip.pt"
+    writes = "features/<encoder>/<scan>.npy|.json, features/<encoder>.hdf5, features/<encoder>.tsv"
+
+    def tasks(self, root: Path) -> list[str]:
+        return connectivity_scans(root)
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        root = Path(root)
+        paths = [root / "connectivity" / f"{task}{SUFFIX}", root / self.params.checkpoint]
+        try:
+            paths += [pano_path(root, task, vp) for vp in included_viewpoints(root, task)]
+        except DataError:
+            pass  # run() reports the bad file with its record and field
+        return paths
+
+    def run(self, ctx: TaskContext) -> dict:
+        from stages.clip.model import load_clip
+
+        ckpt = ctx.root / self.params.checkpoint
+        if not ckpt.is_file():
+            raise DataError(ckpt, "-", None, "the image encoder checkpoint is missing (run train-clip first)")
+        vps = included_viewpoints(ctx.root, ctx.task)
+        model = load_clip(ckpt, ctx.device)
+        feats = encode_viewpoints(model, [pano_path(ctx.root, ctx.task, vp) for vp in vps],
+                                  self.params.batch_viewpoints, ctx.device)
+        image_h, image_w = model.image_size
+        npy, index = shard_paths(self.params.encoder, ctx.task)
+        np.save(ctx.output(npy), feats)
+        ctx.write_json(index, {"scan": ctx.task, "viewpoints": vps, "image_w": int(image_w),
+                               "image_h": int(image_h), "vfov": VFOV_DEG, "dim": int(feats.shape[-1])})
+        ctx.log.info("%s: %d viewpoints, %d features each", ctx.task, len(vps), feats.shape[-1])
+        return {"viewpoints": len(vps)}
+
+    def finish(self, ctx: TaskContext) -> dict:
+        import h5py
+
+        enc = self.params.encoder
+        rows = 0
+        # Stream house by house so that memory holds one house's features, never the whole set.
+        with h5py.File(ctx.output(f"features/{enc}.hdf5"), "w", libver="v110") as h5, \
+                open(ctx.output(f"features/{enc}.tsv"), "w", encoding="ascii", newline="") as tsv:
+            for scan in self.tasks(ctx.root):
+                meta, feats = read_shard(ctx.root, enc, scan)
+                for vp, f in zip(meta["viewpoints"], feats):
+                    ds = h5.create_dataset(f"{scan}_{vp}", data=f.astype(self.params.dtype), track_times=False)
+                    ds.attrs["scanId"] = scan
+                    ds.attrs["viewpointId"] = vp
+                    ds.attrs["image_w"] = meta["image_w"]
+                    ds.attrs["image_h"] = meta["image_h"]
+                    ds.attrs["vfov"] = meta["vfov"]
+                    tsv.write(tsv_line(scan, vp, meta["image_w"], meta["image_h"], meta["vfov"], f))
+                    rows += 1
+        ctx.write_json(f"features/{enc}.json", {"encoder": enc, "rows": rows, "views": 36,
+                                                "dtype": self.params.dtype, "view_order": "ix = 12*e + h"})
+        return {"rows": rows}
+
+
+def read_tsv(path: Path) -> Iterator[dict]:
+    """Rows of a features TSV the way EnvDrop reads it: (36, D) float32 under ``features``."""
+    import csv
+    import sys
+
+    csv.field_size_limit(sys.maxsize)
+    with open(path, newline="") as f:
+        for item in csv.DictReader(f, delimiter="\t", fieldnames=TSV_FIELDS):
+            feats = np.frombuffer(base64.b64decode(item["features"]), dtype=np.float32)
+            yield {**item, "image_w": int(item["image_w"]), "image_h": int(item["image_h"]),
+                   "vfov": int(item["vfov"]), "features": feats.reshape(36, -1)}

@@ -1,0 +1,216 @@
+"""The numbers of the QA report: graphs, partitions, instructions and trajectories.
+
+Everything here takes plain data (graphs, label lists, strings) and returns JSON-ready dicts,
+so each metric can be tested on a hand-made case.
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from collections.abc import Sequence
+
+import numpy as np
+
+# Matterport3D over its 90 scans (DESIGN.md), and Room-to-Room's instructions and paths.
+MP3D_REFERENCE = {"viewpoints_per_house": 117.0, "mean_edge_m": 2.27, "median_edge_m": 2.06, "mean_degree": 4.06}
+R2R_REFERENCE = {"mean_words_paper": 29.0, "mean_words_whitespace": 26.3, "path_viewpoints": (5, 7), "path_m": 10.0}
+
+
+# ---------------------------------------------------------------- graphs
+
+
+def graph_statistics(graphs: Sequence) -> dict:
+    """Statistics of stages.graphlib graphs pooled over houses (edges and degrees of all houses)."""
+    if not graphs:
+        return {"houses": 0}
+    lengths = np.concatenate([np.array([w for _, _, w in g.edges()], dtype=np.float64) for g in graphs])
+    degrees = np.concatenate([g.degrees() for g in graphs]).astype(np.float64)
+    sizes = np.array([g.n for g in graphs], dtype=np.float64)
+    connected = sum(len(g.components()) == 1 for g in graphs)
+    return {
+        "houses": len(graphs),
+        "viewpoints": int(sizes.sum()),
+        "viewpoints_per_house": float(sizes.mean()),
+        "edges": int(len(lengths)),
+        "mean_edge_m": float(lengths.mean()) if len(lengths) else float("nan"),
+        "median_edge_m": float(np.median(lengths)) if len(lengths) else float("nan"),
+        "mean_degree": float(degrees.mean()) if len(degrees) else float("nan"),
+        "connected_fraction": connected / len(graphs),
+    }
+
+
+# ---------------------------------------------------------------- partitions
+
+
+def _comb2(x: np.ndarray) -> float:
+    return float((x * (x - 1) / 2).sum())
+
+
+def contingency(truth: Sequence, pred: Sequence) -> np.ndarray:
+    if len(truth) != len(pred):
+        raise ValueError(f"{len(truth)} true labels but {len(pred)} predicted")
+    _, t = np.unique(np.asarray(truth, dtype=object).astype(str), return_inverse=True)
+    _, p = np.unique(np.asarray(pred, dtype=object).astype(str), return_inverse=True)
+    table = np.zeros((t.max() + 1 if len(t) else 0, p.max() + 1 if len(p) else 0), dtype=np.int64)
+    np.add.at(table, (t, p), 1)
+    return table
+
+
+def adjusted_rand_index(truth: Sequence, pred: Sequence) -> float:
+    """Hubert and Arabie's adjusted Rand index: 1 for identical partitions, about 0 for chance."""
+    table = contingency(truth, pred)
+    n = table.sum()
+    if n < 2:
+        return 1.0
+    index = _comb2(table)
+    a, b = _comb2(table.sum(axis=1)), _comb2(table.sum(axis=0))
+    expected = a * b / (n * (n - 1) / 2)
+    top = (a + b) / 2
+    if top == expected:  # both partitions trivial (one block each, or all singletons)
+        return 1.0
+    return float((index - expected) / (top - expected))
+
+
+def purity(truth: Sequence, pred: Sequence) -> float:
+    """Share of viewpoints whose predicted room's majority true room is their own."""
+    table = contingency(truth, pred)
+    n = table.sum()
+    return float(table.max(axis=0).sum() / n) if n else 1.0
+
+
+def partition_statistics(houses: Sequence[tuple[dict, dict]]) -> dict:
+    """Over (rooms/<scan>.json, {viewpoint: true room}) pairs: key nodes, rooms, purity and ARI.
+
+    Purity and ARI are averaged over houses, on the viewpoints that both the partition and the
+    ground truth label.
+    """
+    if not houses:
+        return {"houses": 0}
+    key_frac, rooms, pur, ari, sizes = [], [], [], [], []
+    for part, truth in houses:
+        members = [vp for room in part.get("rooms", []) for vp in room]
+        key_frac.append(len(part.get("key_nodes", [])) / max(1, len(members)))
+        rooms.append(len(part.get("rooms", [])))
+        sizes += [len(r) for r in part.get("rooms", [])]
+        label = {vp: k for k, room in enumerate(part.get("rooms", [])) for vp in room}
+        common = [vp for vp in label if vp in truth]
+        if common:
+            t = [truth[vp] for vp in common]
+            p = [label[vp] for vp in common]
+            pur.append(purity(t, p))
+            ari.append(adjusted_rand_index(t, p))
+    return {
+        "houses": len(houses),
+        "key_node_fraction": float(np.mean(key_frac)),
+        "rooms_per_house": float(np.mean(rooms)),
+        "viewpoints_per_room": float(np.mean(sizes)) if sizes else float("nan"),
+        "purity": float(np.mean(pur)) if pur else None,
+        "adjusted_rand_index": float(np.mean(ari)) if ari else None,
+        "houses_with_truth": len(pur),
+    }
+
+
+# ---------------------------------------------------------------- instructions
+
+
+def words(text: str) -> list[str]:
+    """Whitespace words, as R2R's 26.3-word average counts them."""
+    return text.split()
+
+
+def duplicate_rate(texts: Sequence[str]) -> float:
+    """Share of instructions that repeat an earlier one (case and spacing ignored)."""
+    if not texts:
+        return 0.0
+    norm = [" ".join(t.lower().split()) for t in texts]
+    return 1.0 - len(set(norm)) / len(norm)
+
+
+def landmark_counts(texts: Sequence[str], landmarks: Sequence[str], top: int = 15) -> list[tuple[str, int]]:
+    """The most mentioned landmark phrases (longest match first, so "coffee table" is not a "table")."""
+    phrases = sorted({p.lower() for p in landmarks}, key=lambda p: (-len(p), p))
+    if not phrases or not texts:
+        return []
+    pattern = re.compile(r"\b(" + "|".join(re.escape(p) for p in phrases) + r")s?\b")
+    counts = Counter(m.group(1) for t in texts for m in pattern.finditer(t.lower()))
+    return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:top]
+
+
+def pooled_bleu(hypotheses: Sequence[str], pool: Sequence[str], max_n: int = 4) -> float:
+    """Corpus BLEU of each hypothesis against the whole ``pool`` as its references.
+
+    The clipping count of an n-gram is its largest count in any one pool sentence, and the
+    brevity penalty uses the pool length nearest each hypothesis: how much the phrasing of the
+    hypotheses is the pool's, not whether they describe their own paths.
+    """
+    from stages.text import split_words
+
+    if not hypotheses or not pool:
+        return 0.0
+    refs = [split_words(r) for r in pool]
+    best: list[dict] = [dict() for _ in range(max_n)]
+    for r in refs:
+        for n in range(1, max_n + 1):
+            for g, c in Counter(tuple(r[i : i + n]) for i in range(len(r) - n + 1)).items():
+                if c > best[n - 1].get(g, 0):
+                    best[n - 1][g] = c
+    ref_lengths = np.unique([len(r) for r in refs])
+    matched, total = [0] * max_n, [0] * max_n
+    hyp_len = ref_len = 0
+    for text in hypotheses:
+        h = split_words(text)
+        hyp_len += len(h)
+        k = np.abs(ref_lengths - len(h))
+        ref_len += int(ref_lengths[np.flatnonzero(k == k.min())[0]])
+        for n in range(1, max_n + 1):
+            grams = Counter(tuple(h[i : i + n]) for i in range(len(h) - n + 1))
+            matched[n - 1] += sum(min(c, best[n - 1].get(g, 0)) for g, c in grams.items())
+            total[n - 1] += max(len(h) - n + 1, 0)
+    if min(matched) == 0:
+        return 0.0
+    log_p = sum(math.log(m / t) for m, t in zip(matched, total)) / max_n
+    bp = 1.0 if hyp_len > ref_len else math.exp(1 - ref_len / max(hyp_len, 1))
+    return bp * math.exp(log_p)
+
+
+def instruction_statistics(texts: Sequence[str], landmarks: Sequence[str]) -> dict:
+    from stages.text import split_words
+
+    if not texts:
+        return {"instructions": 0}
+    lengths = np.array([len(words(t)) for t in texts])
+    vocab = Counter(w for t in texts for w in split_words(t))
+    return {
+        "instructions": len(texts),
+        "mean_words": float(lengths.mean()),
+        "median_words": float(np.median(lengths)),
+        "min_words": int(lengths.min()),
+        "max_words": int(lengths.max()),
+        "vocabulary": len(vocab),
+        "duplicate_rate": duplicate_rate(texts),
+        "top_landmarks": landmark_counts(texts, landmarks),
+    }
+
+
+# ---------------------------------------------------------------- trajectories
+
+
+def trajectory_statistics(episodes: Sequence) -> dict:
+    """Paths of R2R records: viewpoints per path, length, and instructions per path."""
+    if not episodes:
+        return {"paths": 0}
+    steps = np.array([len(e.path) for e in episodes])
+    dist = np.array([e.distance or 0.0 for e in episodes], dtype=np.float64)
+    lo, hi = R2R_REFERENCE["path_viewpoints"]
+    return {
+        "paths": len(episodes),
+        "houses": len({e.scan for e in episodes}),
+        "mean_viewpoints": float(steps.mean()),
+        "viewpoints_range": [int(steps.min()), int(steps.max())],
+        "share_5_to_7_viewpoints": float(((steps >= lo) & (steps <= hi)).mean()),
+        "mean_distance_m": float(dist.mean()),
+        "median_distance_m": float(np.median(dist)),
+        "instructions_per_path": float(np.mean([len(e.instructions) for e in episodes])),
+        "distinct_start_goal": len({(e.scan, e.path[0], e.path[-1]) for e in episodes}) / len(episodes),
+    }

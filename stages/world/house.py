@@ -1,0 +1,328 @@
+"""A procedural house: layout, furniture, materials, lights, and its triangle soup.
+
+Everything derives from one numpy Generator, so a seed fixes the house down to the byte.
+Geometry is kept as a triangle soup with per-triangle material, mpcat40 class, instance id and
+room id; the renderer and the GLB export both read it.
+"""
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from stages.world import shapes
+from stages.world.catalog import CATEGORIES, MPCAT40_INDEX, mpcat40_index
+from stages.world.furnish import DOOR_H, NO_FLOOR, RULES, WALL_T, Placed, RoomFurnisher, yaw_facing
+from stages.world.layout import EPS, Door, Layout, Room, make_layout
+from stages.world.materials import OBJECT_SLOTS, MaterialBank, object_material, surface_material
+
+MAX_LIGHTS = 3
+SURFACE_EDGE = 0.5  # metres: longest triangle edge on walls, floors and ceilings
+OBJECT_EDGE = 0.8
+
+
+@dataclass
+class Soup:
+    """Triangles with their attributes; vertices are not shared (each triangle owns three)."""
+
+    tris: np.ndarray  # (T, 3, 3) float32
+    uvs: np.ndarray  # (T, 3, 2) float32, texture tiles (world metres / tile size)
+    material: np.ndarray  # (T,) int32
+    sem: np.ndarray  # (T,) uint16 mpcat40 index
+    inst: np.ndarray  # (T,) uint16 instance id, 0 = walls, floors, ceilings
+    room: np.ndarray  # (T,) int16
+
+
+@dataclass
+class House:
+    layout: Layout
+    height: float
+    objects: list[Placed]
+    bank: MaterialBank
+    room_materials: dict[int, dict[str, int]]
+    lights: np.ndarray  # (R, MAX_LIGHTS, 4): x, y, z, intensity (0 = no light)
+    soup: Soup
+
+    @property
+    def rooms(self) -> list[Room]:
+        return self.layout.rooms
+
+    @property
+    def doors(self) -> list[Door]:
+        return self.layout.doors
+
+    def room_at(self, x: float, y: float) -> int:
+        for r in self.rooms:
+            if r.contains(x, y):
+                return r.id
+        return -1
+
+
+class SoupBuilder:
+    def __init__(self, bank: MaterialBank):
+        self.bank = bank
+        self.chunks: list[tuple] = []
+
+    def add(self, mesh: trimesh.Trimesh, material: int, sem: int, inst: int, room: int, max_edge: float = 0.0) -> None:
+        if max_edge > 0:
+            # large surfaces are cut finer so per-vertex lighting can follow the light falloff
+            v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge)
+            mesh = trimesh.Trimesh(v, f, process=False)
+        tris = mesh.triangles.astype(np.float32)
+        self.chunks.append((tris, box_uvs(tris, mesh.face_normals, self.bank.materials[material].tile_m),
+                            material, sem, inst, room))
+
+    def build(self) -> Soup:
+        n = [len(c[0]) for c in self.chunks]
+        rep = lambda k, dt: np.repeat(np.array([c[k] for c in self.chunks], dtype=dt), n)  # noqa: E731
+        return Soup(np.concatenate([c[0] for c in self.chunks]), np.concatenate([c[1] for c in self.chunks]),
+                    rep(2, np.int32), rep(3, np.uint16), rep(4, np.uint16), rep(5, np.int16))
+
+
+def box_uvs(tris: np.ndarray, normals: np.ndarray, tile_m: float) -> np.ndarray:
+    """World-space UVs by projecting each triangle on the plane its normal is closest to.
+
+    Textures keep their real size on every surface and show the same in the renderer and in
+    the exported mesh, which gets these UVs with a repeating sampler.
+    """
+    axis = np.argmax(np.abs(normals), axis=1)
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[axis]  # x-facing: (y, z); y-facing: (x, z); z: (x, y)
+    uv = np.take_along_axis(tris, np.repeat(keep[:, None, :], 3, axis=1), axis=2)
+    return (uv / tile_m).astype(np.float32)
+
+
+FLOOR_KINDS = {
+    "bathroom": ("tiles", "tiles", "stone"), "kitchen": ("tiles", "stone", "planks"), "laundry room": ("tiles", "stone"),
+    "entryway": ("stone", "tiles", "planks"), "bedroom": ("carpet", "planks", "planks"), "closet": ("carpet", "planks"),
+    "office": ("carpet", "planks"), "family room": ("carpet", "planks"),
+}
+WALL_KINDS = {"bathroom": ("tiles", "paint"), "kitchen": ("paint", "paint", "tiles"), "living room": ("paint", "paint", "paint", "stone")}
+
+
+def _materials(rng, rooms: list[Room], bank: MaterialBank) -> dict[int, dict[str, int]]:
+    main_floor = bank.add(surface_material(rng, "floor-main", str(rng.choice(["planks", "planks", "stone", "tiles"])), "floor"))
+    main_wall = bank.add(surface_material(rng, "wall-main", "paint", "wall"))
+    main_ceiling = bank.add(surface_material(rng, "ceiling-main", "paint", "ceiling"))
+    out = {}
+    for r in rooms:
+        kinds = FLOOR_KINDS.get(r.type)
+        floor = main_floor if kinds is None else bank.add(surface_material(rng, f"floor-{r.id}", str(rng.choice(kinds)), "floor"))
+        wkinds = WALL_KINDS.get(r.type, ("paint",))
+        wall = main_wall if (r.type in ("hallway", "living room", "dining room") and rng.random() < 0.6) else \
+            bank.add(surface_material(rng, f"wall-{r.id}", str(rng.choice(wkinds)), "wall"))
+        ceiling = main_ceiling if rng.random() < 0.8 else bank.add(surface_material(rng, f"ceiling-{r.id}", "paint", "ceiling"))
+        out[r.id] = {"floor": floor, "wall": wall, "ceiling": ceiling}
+    return out
+
+
+def _wall_pieces(room: Room, doors: list[Door], height: float):
+    """Boxes (lo, hi) of the room's wall slabs, with the door openings cut out."""
+    t = WALL_T
+    sides = [("x", room.x0, room.x0, room.x0 + t, room.y0, room.y1), ("x", room.x1, room.x1 - t, room.x1, room.y0, room.y1),
+             ("y", room.y0, room.y0, room.y0 + t, room.x0, room.x1), ("y", room.y1, room.y1 - t, room.y1, room.x0, room.x1)]
+    out = []
+    for ax, coord, a0, a1, s0, s1 in sides:
+        holes = sorted((d.s0, d.s1) for d in doors if room.id in d.rooms and d.axis == ax and abs(d.coord - coord) < EPS)
+        spans, z_spans, cur = [], [], s0
+        for h0, h1 in holes:
+            spans.append((cur, h0, 0.0, height))
+            spans.append((h0, h1, DOOR_H, height))
+            cur = h1
+        spans.append((cur, s1, 0.0, height))
+        for b0, b1, z0, z1 in spans:
+            if b1 - b0 < EPS:
+                continue
+            lo, hi = ((a0, b0, z0), (a1, b1, z1)) if ax == "x" else ((b0, a0, z0), (b1, a1, z1))
+            out.append((np.array(lo), np.array(hi)))
+    return out
+
+
+def _door_frame(d: Door) -> list:
+    f, depth = 0.05, 2 * WALL_T + 0.04
+    w = d.width
+    parts = [(None, shapes.box(-w / 2 + f / 2, 0, DOOR_H / 2, f, depth, DOOR_H), "white"),
+             (None, shapes.box(w / 2 - f / 2, 0, DOOR_H / 2, f, depth, DOOR_H), "white"),
+             (None, shapes.box(0, 0, DOOR_H - f / 2, w, depth, f), "white")]
+    return parts
+
+
+def _to_world(mesh: trimesh.Trimesh, x, y, z, yaw) -> trimesh.Trimesh:
+    m = mesh.copy()
+    m.apply_transform(trimesh.transformations.rotation_matrix(yaw, (0, 0, 1)))
+    m.apply_translation((x, y, z))
+    return m
+
+
+def furnish(rng, layout: Layout, height: float) -> list[Placed]:
+    objects: list[Placed] = []
+    next_id = [1]
+
+    def new_id():
+        next_id[0] += 1
+        return next_id[0] - 1
+
+    for d in layout.doors:
+        if d.kind == "front":
+            continue
+        cx, cy = d.center
+        yaw = 0.0 if d.axis == "y" else np.pi / 2
+        parts = _door_frame(d)
+        from stages.world.furnish import world_aabb
+        lo, hi = world_aabb(parts, cx, cy, 0.0, yaw)
+        objects.append(Placed(new_id(), "door", d.rooms[0], parts, cx, cy, 0.0, yaw, -1, lo, hi))
+    for room in layout.rooms:
+        f = RoomFurnisher(room, layout.doors, height, layout.width, layout.depth, rng)
+        for d in f.doors:
+            if d.kind == "front":
+                k = f.side_of(d)
+                n = f.sides[k][4]
+                cx, cy = d.center
+                parts = shapes.front_door(rng, d.width)
+                f._commit(new_id(), "front_door", parts, cx, cy, 0.0, yaw_facing(n), side=-1, floor=False)
+        if room.type not in ("closet", "hallway"):
+            for k in range(4):
+                if not f.exterior[k] or rng.random() < 0.35:
+                    continue
+                ax, coord, s0, s1, n, _ = f.sides[k]
+                w = float(rng.uniform(0.8, 1.6))
+                if s1 - s0 < w + 0.8:
+                    continue
+                s = float(rng.uniform(s0 + w / 2 + 0.35, s1 - w / 2 - 0.35))
+                if not f.wall_free(k, s - w / 2 - 0.3, s + w / 2 + 0.3, 0.9, 2.1):
+                    continue
+                parts = shapes.window(rng, w, 1.2)
+                x, y, z, yaw = f._against(k, parts, s, 0.9)
+                win = f._commit(new_id(), "window", parts, x, y, z, yaw, side=k, floor=False)
+                if win and rng.random() < 0.6:
+                    for i in range(2):
+                        f.place_related(new_id(), "curtain", shapes.curtain(rng), "flank", win, index=i)
+        for cat, lo_n, hi_n, how in RULES[room.type]:
+            count = int(rng.integers(lo_n, hi_n + 1))
+            for i in range(count):
+                oid = next_id[0]
+                if cat in ("counter", "upper_cabinet"):
+                    length = _counter_length(rng, f) if cat == "counter" else getattr(f.parent("counter"), "length", 0.0)
+                    if length <= 0:
+                        break
+                    parts = getattr(shapes, cat)(rng, length)
+                elif cat == "rug":
+                    parts = shapes.rug(rng, float(rng.uniform(1.4, 2.4)), float(rng.uniform(1.0, 1.8)))
+                else:
+                    parts = shapes.BUILDERS[cat](rng)
+                floor = cat not in NO_FLOOR
+                kind, _, arg = how.partition(":")
+                if kind == "wall":
+                    p = f.place_wall(oid, cat, parts, floor=floor)
+                elif kind == "corner":
+                    p = f.place_wall(oid, cat, parts, corner=True, floor=floor)
+                elif kind == "center":
+                    p = f.place_center(oid, cat, parts, floor=floor)
+                elif kind == "mounted":
+                    p = f.place_wall(oid, cat, parts, z=float(arg), floor=False)
+                else:
+                    pcat, _, z = arg.partition(":")
+                    parent = f.parent(pcat)
+                    p = f.place_related(oid, cat, parts, kind, parent, z=float(z or 0.0), index=i) if parent else None
+                if p is not None:
+                    if cat == "counter":
+                        p.length = float(shapes.footprint(parts)[1][0] * 2)
+                    next_id[0] += 1
+        # ceiling lights: one per ~12 m2, spread along the room's long axis
+        n_lights = int(np.clip(round(room.area / 12.0), 1, MAX_LIGHTS))
+        long_x = room.x1 - room.x0 >= room.y1 - room.y0
+        for k in range(n_lights):
+            fpos = (k + 0.5) / n_lights
+            x = room.x0 + (room.x1 - room.x0) * (fpos if long_x else 0.5)
+            y = room.y0 + (room.y1 - room.y0) * (0.5 if long_x else fpos)
+            f._commit(new_id(), "ceiling_light", shapes.ceiling_light(rng), x, y, height - 0.06, 0.0, floor=False)
+        objects.extend(f.placed)
+    return objects
+
+
+def _counter_length(rng, f: RoomFurnisher) -> float:
+    longest = max(s[3] - s[2] for s in f.sides)
+    return float(np.clip(rng.uniform(0.45, 0.75) * longest, 1.2, 3.2))
+
+
+def _lights(rooms: list[Room], objects: list[Placed], rng) -> np.ndarray:
+    lights = np.zeros((len(rooms), MAX_LIGHTS, 4), dtype=np.float32)
+    count = [0] * len(rooms)
+    for o in objects:
+        if o.category == "ceiling_light" and count[o.room] < MAX_LIGHTS:
+            lights[o.room, count[o.room]] = (o.x, o.y, o.z - 0.15, rng.uniform(0.8, 1.1))
+            count[o.room] += 1
+    return lights
+
+
+def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12) -> House:
+    """A furnished, textured house of ``min_rooms``..``max_rooms`` rooms drawn from ``rng``."""
+    n_rooms = int(rng.integers(min_rooms, max_rooms + 1))
+    layout = make_layout(rng, n_rooms)
+    height = float(np.round(rng.uniform(2.5, 2.9), 2))
+    bank = MaterialBank()
+    room_mats = _materials(rng, layout.rooms, bank)
+    hue = float(rng.uniform(0, 1))
+    slots = {slot: bank.add(object_material(rng, slot, hue)) for slot in OBJECT_SLOTS}
+    objects = furnish(rng, layout, height)
+    builder = SoupBuilder(bank)
+    for r in layout.rooms:
+        mats = room_mats[r.id]
+        builder.add(shapes.box(*r.center, -0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["floor"], MPCAT40_INDEX["floor"], 0, r.id, SURFACE_EDGE)
+        builder.add(shapes.box(*r.center, height + 0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["ceiling"], MPCAT40_INDEX["ceiling"], 0, r.id, SURFACE_EDGE)
+        for lo, hi in _wall_pieces(r, layout.doors, height):
+            builder.add(trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2)),
+                        mats["wall"], MPCAT40_INDEX["wall"], 0, r.id, SURFACE_EDGE)
+    for o in objects:
+        main = mpcat40_index(o.category)
+        for sub, mesh, slot in o.parts:
+            sem = mpcat40_index(sub) if sub else main
+            builder.add(_to_world(mesh, o.x, o.y, o.z, o.yaw), slots[slot], sem, o.id, o.room, OBJECT_EDGE)
+    # sub-parts that are objects of their own (pillows) get fresh instance ids
+    objects = _split_subparts(objects, builder)
+    return House(layout, height, objects, bank, room_mats, _lights(layout.rooms, objects, rng), builder.build())
+
+
+def _split_subparts(objects: list[Placed], builder: SoupBuilder) -> list[Placed]:
+    next_id = max((o.id for o in objects), default=0) + 1
+    out = []
+    k = 0  # chunk cursor: structure chunks come first
+    n_struct = len(builder.chunks) - sum(len(o.parts) for o in objects)
+    k = n_struct
+    for o in objects:
+        out.append(o)
+        for sub, mesh, _ in o.parts:
+            if sub:
+                chunk = builder.chunks[k]
+                builder.chunks[k] = chunk[:4] + (next_id,) + chunk[5:]
+                lo = chunk[0].reshape(-1, 3).min(0)
+                hi = chunk[0].reshape(-1, 3).max(0)
+                out.append(Placed(next_id, sub, o.room, [], float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2), float(lo[2]), o.yaw, -1, lo, hi))
+                next_id += 1
+            k += 1
+    return out
+
+
+def export_glb(house: House) -> bytes:
+    """The house as a binary glTF: one mesh per material, each with its texture image."""
+    from PIL import Image
+
+    soup = house.soup
+    scene = trimesh.Scene()
+    for m in np.unique(soup.material):
+        sel = soup.material == m
+        tris = soup.tris[sel].reshape(-1, 3)
+        faces = np.arange(len(tris)).reshape(-1, 3)
+        mat = house.bank.materials[int(m)]
+        visual = trimesh.visual.TextureVisuals(
+            uv=soup.uvs[sel].reshape(-1, 2),
+            material=trimesh.visual.material.SimpleMaterial(image=Image.fromarray(mat.texture), name=mat.name))
+        mesh = trimesh.Trimesh(vertices=tris, faces=faces, visual=visual, process=False)
+        scene.add_geometry(mesh, geom_name=mat.name, node_name=mat.name)
+    buf = io.BytesIO()
+    scene.export(buf, file_type="glb")
+    return buf.getvalue()
+
+
+__all__ = ["House", "Soup", "generate_house", "export_glb", "CATEGORIES"]

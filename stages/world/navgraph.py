@@ -1,0 +1,133 @@
+"""Viewpoints in free space and the navigation graph between them.
+
+Viewpoints sit on a jittered grid in each room (about ``spacing`` apart, nudged off furniture)
+plus one in every doorway, at camera height. Two viewpoints are joined when the straight
+segment between them is clear at several heights (so an agent could walk it) and no shorter
+detour through a third viewpoint makes the edge redundant; pruning longest-first keeps the
+graph connected. Matterport3D graphs are sparse in the same way: mean degree about 4.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from stages.world.furnish import WALL_T
+from stages.world.house import House
+
+CAMERA_HEIGHT = 1.5
+CLEAR_HEIGHTS = (0.3, 0.75, 1.5)  # a walkable segment is clear at knee, hip and eye height
+BLOCKING_FLOOR = 1.0  # objects whose bottom is above this (wall cabinets, lights) do not block
+
+
+@dataclass
+class NavGraph:
+    ids: list[str]
+    positions: np.ndarray  # (N, 3) camera positions
+    rooms: list[int]
+    doorways: list[int]  # door id of a viewpoint standing in a doorway, else -1
+    adjacency: np.ndarray  # (N, N) bool, symmetric, false diagonal
+
+    def edges(self) -> np.ndarray:
+        i, j = np.nonzero(np.triu(self.adjacency, 1))
+        return np.stack([i, j], axis=1)
+
+    def lengths(self) -> np.ndarray:
+        e = self.edges()
+        return np.linalg.norm(self.positions[e[:, 0]] - self.positions[e[:, 1]], axis=1)
+
+
+def _obstacles(house: House) -> np.ndarray:
+    boxes = [np.r_[o.lo[:2], o.hi[:2]] for o in house.objects
+             if o.lo[2] < BLOCKING_FLOOR and o.hi[2] - o.lo[2] > 0.05 and o.category not in ("door", "rug")]
+    return np.array(boxes).reshape(-1, 4)
+
+
+def _free(x, y, room, obstacles, margin) -> bool:
+    if not room.contains(x, y, WALL_T + margin):
+        return False
+    inside = (obstacles[:, 0] - margin < x) & (x < obstacles[:, 2] + margin) & (obstacles[:, 1] - margin < y) & (y < obstacles[:, 3] + margin)
+    return not inside.any()
+
+
+NUDGES = [(0.0, 0.0)] + [(r * np.cos(a), r * np.sin(a)) for r in (0.3, 0.6, 0.9) for a in np.arange(8) * np.pi / 4]
+
+
+def sample_viewpoints(house: House, rng: np.random.Generator, spacing: float, margin: float = 0.35):
+    obstacles = _obstacles(house)
+    points, rooms, doorways = [], [], []
+    for room in house.rooms:
+        w, d = room.x1 - room.x0, room.y1 - room.y0
+        nx, ny = max(1, int(round(w / spacing))), max(1, int(round(d / spacing)))
+        for i in range(nx):
+            for j in range(ny):
+                jx, jy = rng.uniform(-0.15, 0.15, 2) * spacing
+                x0 = room.x0 + (i + 0.5) * w / nx + jx
+                y0 = room.y0 + (j + 0.5) * d / ny + jy
+                for dx, dy in NUDGES:
+                    if _free(x0 + dx, y0 + dy, room, obstacles, margin):
+                        points.append((x0 + dx, y0 + dy))
+                        rooms.append(room.id)
+                        doorways.append(-1)
+                        break
+    for door in house.doors:
+        if door.kind != "front":
+            points.append(door.center)
+            rooms.append(door.rooms[0])
+            doorways.append(door.id)
+    pos = np.array([(x, y, CAMERA_HEIGHT) for x, y in points], dtype=np.float64)
+    return pos, rooms, doorways
+
+
+def line_of_sight(renderer, pos: np.ndarray, max_dist: float, heights=CLEAR_HEIGHTS) -> np.ndarray:
+    """(N, N) bool: the segment between two viewpoints is clear at every one of ``heights``."""
+    n = len(pos)
+    ii, jj = np.triu_indices(n, 1)
+    delta = pos[jj, :2] - pos[ii, :2]
+    dist = np.linalg.norm(delta, axis=1)
+    near = dist <= max_dist
+    ii, jj, delta, dist = ii[near], jj[near], delta[near], dist[near]
+    clear = np.ones(len(ii), dtype=bool)
+    for h in heights:
+        origins = np.c_[pos[ii, :2], np.full(len(ii), h)]
+        dirs = np.c_[delta / dist[:, None], np.zeros(len(ii))]
+        rays = np.concatenate([origins, dirs], axis=1).astype(np.float32)
+        t = renderer.scene.cast_rays(o3d.core.Tensor(rays), nthreads=renderer.nthreads)["t_hit"].numpy()
+        clear &= t >= dist - 1e-3
+    adj = np.zeros((n, n), dtype=bool)
+    adj[ii[clear], jj[clear]] = True
+    return adj | adj.T
+
+
+def prune(adj: np.ndarray, pos: np.ndarray, beta: float) -> np.ndarray:
+    """Drop edge ab, longest first, when some c joined to both has |ac|^2 + |cb|^2 < beta |ab|^2.
+
+    beta = 1 is the Gabriel rule. The witnesses' edges are shorter and, if they go later, have
+    witnesses of their own, so every removed edge keeps a path: connectivity is preserved.
+    """
+    adj = adj.copy()
+    d2 = ((pos[:, None, :2] - pos[None, :, :2]) ** 2).sum(-1)
+    i, j = np.nonzero(np.triu(adj, 1))
+    for k in np.argsort(-d2[i, j], kind="stable"):
+        a, b = i[k], j[k]
+        common = adj[a] & adj[b]
+        if common.any() and (d2[a, common] + d2[b, common] < beta * d2[a, b]).any():
+            adj[a, b] = adj[b, a] = False
+    return adj
+
+
+def build_graph(house: House, renderer, rng: np.random.Generator, spacing: float, max_dist: float, beta: float) -> NavGraph:
+    pos, rooms, doorways = sample_viewpoints(house, rng, spacing)
+    adj = prune(line_of_sight(renderer, pos, max_dist), pos, beta)
+    n_comp, labels = connected_components(csr_matrix(adj), directed=False)
+    if n_comp > 1:
+        # viewpoints no walkable segment reaches (boxed in by furniture) are dropped
+        keep = labels == np.argmax(np.bincount(labels))
+        pos, adj = pos[keep], adj[np.ix_(keep, keep)]
+        rooms = [r for r, k in zip(rooms, keep) if k]
+        doorways = [d for d, k in zip(doorways, keep) if k]
+    ids = [rng.bytes(16).hex() for _ in range(len(pos))]
+    return NavGraph(ids, pos, rooms, doorways, adj)

@@ -1,0 +1,154 @@
+"""Equirectangular panoramas by ray casting (open3d RaycastingScene), with Lambert shading.
+
+Equirectangular convention (also in schemas/house.py): column u of W has heading
+``((u + 0.5) / W - 0.5) * 2 pi`` (the centre column looks along world +y, heading 0; heading grows
+to the right, clockwise seen from above, heading = atan2(dx, dy)); row v of H has elevation
+``(0.5 - (v + 0.5) / H) * pi`` (top row looks up). Panoramas are world-aligned: the rotation in a
+viewpoint's pose is the camera that looks at heading 0, elevation 0.
+Depth is the distance along the ray in millimetres (0 = nothing hit).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from stages.world.house import House
+
+AMBIENT = 0.42
+# Fast zlib with the filter that suits each map: smooth depth predicts well from its left
+# neighbour; label maps are long runs.
+PNG_DEPTH = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+PNG_LABELS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+
+
+@lru_cache(maxsize=8)
+def equirect_directions(width: int, height: int) -> np.ndarray:
+    """Unit ray directions (H, W, 3) float32 of an equirectangular panorama."""
+    heading = ((np.arange(width) + 0.5) / width - 0.5) * 2 * np.pi
+    elevation = (0.5 - (np.arange(height) + 0.5) / height) * np.pi
+    h, e = np.meshgrid(heading, elevation)
+    d = np.stack([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)], axis=-1).astype(np.float32)
+    d.setflags(write=False)
+    return d
+
+
+@dataclass
+class Frame:
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) uint16 millimetres
+    sem: np.ndarray  # (H, W) uint16 mpcat40 index
+    inst: np.ndarray  # (H, W) uint16 instance id
+
+
+class Renderer:
+    """Casts rays into one house; ``render_rays`` shades any rays, ``pano`` a full panorama.
+
+    Lighting is Lambert from the lights of each surface's room plus ambient, evaluated once per
+    vertex (walls, floors and ceilings are finely tessellated) and interpolated with the same
+    barycentrics as the texture coordinates, so a panorama costs one cast, one gather and a
+    texel lookup.
+    """
+
+    def __init__(self, house: House, nthreads: int = 0):
+        soup = house.soup
+        self.nthreads = nthreads
+        self.scene = o3d.t.geometry.RaycastingScene()
+        verts = soup.tris.reshape(-1, 3)
+        self.scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(np.arange(len(verts), dtype=np.uint32).reshape(-1, 3)))
+        textures, _ = house.bank.atlas()
+        self.tex_size = ts = textures.shape[1]
+        if ts & (ts - 1):
+            raise ValueError("texture size must be a power of two")
+        self.textures = textures.reshape(-1, 3)  # flat, indexed by (material, row, col)
+        n_tri = len(soup.tris)
+        # Shade capped at 1 so texel * shade never overflows a byte (no clamp per pixel).
+        shade = np.minimum(vertex_shading(soup.tris, house.lights[np.maximum(soup.room, 0)]), 1.0)
+        # Per triangle, channels first: (u, v, shade) at vertex 0 and the differences to vertices 1
+        # and 2. u, v are in texels, v negated so that floor(v) & (ts - 1) is the image row
+        # (rows run down, v runs up). Column n_tri is the sentinel a missed ray reads (black).
+        val = np.concatenate([soup.uvs * np.array([ts, -ts], np.float32), shade[..., None]], axis=-1)  # (T, 3, 3)
+        pad = np.zeros((3, 1), np.float32)
+        self.attr = [np.ascontiguousarray(np.concatenate([a.T, pad], axis=1), dtype=np.float32)
+                     for a in (val[:, 0], val[:, 1] - val[:, 0], val[:, 2] - val[:, 0])]
+        self.row_shift = int(np.log2(ts))
+        self.mat_base = np.append(soup.material.astype(np.int32) * ts * ts, 0).astype(np.int32)
+        self.sem = np.append(soup.sem, 0).astype(np.uint16)
+        self.inst = np.append(soup.inst, 0).astype(np.uint16)
+        self.n_tri = n_tri
+        self._rays: dict = {}
+
+    def _ray_buffer(self, dirs: np.ndarray) -> np.ndarray:
+        key = (dirs.__array_interface__["data"][0], dirs.shape)
+        buf = self._rays.get(key)
+        if buf is None:
+            buf = np.empty((*dirs.shape[:-1], 6), dtype=np.float32)
+            buf[..., 3:] = dirs
+            self._rays = {key: buf}
+        return buf
+
+    def cast(self, origin, dirs: np.ndarray) -> dict:
+        """open3d's raw result for rays from one origin: t_hit, primitive_ids, primitive_uvs."""
+        rays = self._ray_buffer(dirs)
+        rays[..., :3] = origin
+        return self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
+
+    def render_rays(self, origin, dirs: np.ndarray) -> Frame:
+        shape = dirs.shape[:-1]
+        out = self.cast(np.asarray(origin, dtype=np.float32), dirs)
+        t = out["t_hit"].numpy().reshape(-1)
+        prim = out["primitive_ids"].numpy().reshape(-1)
+        bary = out["primitive_uvs"].numpy().reshape(-1, 2)
+        p = np.minimum(prim, self.n_tri)
+        # np.take is several times faster than fancy indexing for row gathers
+        val, d1, d2 = (np.take(a, p, axis=1) for a in self.attr)
+        b = np.ascontiguousarray(bary.T)
+        d1 *= b[0]
+        d2 *= b[1]
+        val += d1
+        val += d2
+        mask = self.tex_size - 1
+        index = np.take(self.mat_base, p)
+        index += (np.floor(val[1]).astype(np.int32) & mask) << self.row_shift
+        index += np.floor(val[0]).astype(np.int32) & mask
+        colour = np.take(self.textures, index, axis=0)
+        rgb = (colour * val[2][:, None]).astype(np.uint8)
+        depth = np.minimum(t * 1000.0 + 0.5, 65535.0).astype(np.uint16)
+        depth[p == self.n_tri] = 0
+        return Frame(rgb.reshape(*shape, 3), depth.reshape(shape),
+                     np.take(self.sem, p).reshape(shape), np.take(self.inst, p).reshape(shape))
+
+    def pano(self, position, width: int, height: int) -> Frame:
+        return self.render_rays(np.asarray(position, dtype=np.float32), equirect_directions(width, height))
+
+
+def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
+    """Lambert shade (T, 3) at each triangle vertex from its room's lights (T, L, 4), no shadows.
+
+    Normals are the triangles' own (outward for the closed primitives houses are made of), so
+    the lit side is the side a camera in the room sees.
+    """
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    to_l = lights[:, None, :, :3] - tris[:, :, None, :]  # (T, 3, L, 3)
+    dist2 = np.einsum("tvlk,tvlk->tvl", to_l, to_l) + 1e-6
+    cos = np.maximum(np.einsum("tvlk,tk->tvl", to_l, n), 0.0) / np.sqrt(dist2)
+    falloff = 6.0 / (6.0 + dist2)
+    return (AMBIENT + (lights[:, None, :, 3] * cos * falloff).sum(-1)).astype(np.float32)
+
+
+def encode_frame(frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
+    """The four panorama files: RGB JPEG, 16-bit depth, class and instance PNGs."""
+    ok_rgb, rgb = cv2.imencode(".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
+    out = {"rgb.jpg": rgb.tobytes()}
+    for name, img in (("depth.png", frame.depth), ("sem.png", frame.sem), ("inst.png", frame.inst)):
+        ok, buf = cv2.imencode(".png", img, PNG_DEPTH if name == "depth.png" else PNG_LABELS)
+        if not ok:
+            raise RuntimeError(f"could not encode {name}")
+        out[name] = buf.tobytes()
+    if not ok_rgb:
+        raise RuntimeError("could not encode rgb.jpg")
+    return out
