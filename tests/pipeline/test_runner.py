@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-import toy_stages
+from tests.pipeline import toy_stages
 from pipeline.files import TMP_SUFFIX
 from pipeline.runner import read_marker
 from schemas.errors import DataError
@@ -73,10 +73,10 @@ def test_local_and_ray_give_identical_outputs(tmp_path):
 
 
 def test_kill_mid_stage_then_resume_matches_uninterrupted(tmp_path):
-    here = Path(toy_stages.__file__).parent
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(here), str(here.parent.parent)]))
-    killed = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, str(here / "toy_stages.py"), str(killed), "0.4"], env=env)
+    repo = Path(toy_stages.__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    cmd = [sys.executable, "-m", "tests.pipeline.toy_stages", str(killed := tmp_path / "killed")]
+    proc = subprocess.Popen(cmd + ["0.4"], env=env)
     deadline = time.time() + 60
     done_dir = killed / ".state" / "done" / "make"
     while time.time() < deadline and len(list(done_dir.glob("*.json"))) < 2:
@@ -85,7 +85,7 @@ def test_kill_mid_stage_then_resume_matches_uninterrupted(tmp_path):
     proc.wait()
     assert len(list(done_dir.glob("*.json"))) < 6, "the run finished before it could be killed"
     # The rerun is the same command; the reference run is never interrupted.
-    subprocess.run([sys.executable, str(here / "toy_stages.py"), str(killed), "0.0"], env=env, check=True)
+    subprocess.run(cmd + ["0.0"], env=env, check=True)
     toy_stages.run(tmp_path / "clean", workers=1)
     assert dataset_files(killed) == dataset_files(tmp_path / "clean")
     assert not list(killed.rglob(f"*{TMP_SUFFIX}"))

@@ -69,8 +69,8 @@ class SumStage(Stage):
 
 
 ENTRIES = (
-    StageEntry("make", "make", "toy_stages:MakeStage", "toy_stages:MakeConfig"),
-    StageEntry("sum", "sum", "toy_stages:SumStage", "toy_stages:SumConfig"),
+    StageEntry("make", "make", "tests.pipeline.toy_stages:MakeStage", "tests.pipeline.toy_stages:MakeConfig"),
+    StageEntry("sum", "sum", "tests.pipeline.toy_stages:SumStage", "tests.pipeline.toy_stages:SumConfig"),
 )
 
 

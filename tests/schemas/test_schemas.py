@@ -4,7 +4,6 @@ from pathlib import Path
 
 import pytest
 
-import toy_stages_path  # noqa: F401  (puts tests/pipeline on sys.path)
 from schemas.connectivity import ConnectivityEntry, dump_connectivity, load_connectivity
 from schemas.errors import DataError
 from schemas.manifest import dump_manifest, load_manifest
@@ -103,7 +102,7 @@ def test_r2r_round_trip_and_errors(tmp_path):
 
 
 def test_manifest_round_trip(tmp_path):
-    import toy_stages
+    from tests.pipeline import toy_stages
 
     toy_stages.run(tmp_path, workers=1)
     manifest = load_manifest(tmp_path / "manifest.json")
