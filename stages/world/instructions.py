@@ -103,7 +103,8 @@ def _events(house: House, graph: NavGraph, path: list[int], heading: float):
             move = pos[path[s + 1]] - here
             best = _nearest_landmark(landmarks, here, current, named)
             if best is not None:
-                side = np.cross(move[:2], np.array([best.x, best.y]) - here[:2])
+                to_obj = np.array([best.x, best.y]) - here[:2]
+                side = move[0] * to_obj[1] - move[1] * to_obj[0]  # > 0: object is to the left
                 named.add(best.id)
                 ev.append(("pass", best.category, "left" if side > 0 else "right"))
             word = _turn_word(turn, np.radians(40))

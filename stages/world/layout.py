@@ -124,7 +124,7 @@ def _carve_small(rng, rects: list, n_small: int, keep: int | None) -> list:
         length = (x1 - x0) if along_x else (y1 - y0)
         if length < 3.0 + 1.6:
             break
-        strip = _snap(rng.uniform(1.6, min(2.4, length - 3.0)))
+        strip = _snap(rng.uniform(1.6, max(1.6, min(2.4, length - 3.0))))
         if along_x:
             cut = x0 + strip if rng.random() < 0.5 else x1 - strip
             a, b = (x0, y0, cut, y1), (cut, y0, x1, y1)

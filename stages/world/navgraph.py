@@ -60,6 +60,7 @@ def sample_viewpoints(house: House, rng: np.random.Generator, spacing: float, ma
     obstacles = _obstacles(house)
     points, rooms, doorways = [], [], []
     for room in house.rooms:
+        before = len(points)
         w, d = room.x1 - room.x0, room.y1 - room.y0
         nx, ny = max(1, int(round(w / spacing))), max(1, int(round(d / spacing)))
         for i in range(nx):
@@ -73,6 +74,16 @@ def sample_viewpoints(house: House, rng: np.random.Generator, spacing: float, ma
                         rooms.append(room.id)
                         doorways.append(-1)
                         break
+        if len(points) == before:
+            # a small furnished room (bathroom, closet): the free spot nearest its centre
+            xs, ys = np.meshgrid(np.arange(room.x0, room.x1, 0.1), np.arange(room.y0, room.y1, 0.1))
+            cand = sorted(zip(xs.ravel(), ys.ravel()), key=lambda q: (q[0] - room.center[0]) ** 2 + (q[1] - room.center[1]) ** 2)
+            for x, y in cand:
+                if _free(x, y, room, obstacles, 0.25):
+                    points.append((float(x), float(y)))
+                    rooms.append(room.id)
+                    doorways.append(-1)
+                    break
     for door in house.doors:
         if door.kind != "front":
             points.append(door.center)
@@ -119,10 +130,42 @@ def prune(adj: np.ndarray, pos: np.ndarray, beta: float) -> np.ndarray:
     return adj
 
 
+def _approach_points(house: House, door_id: int, obstacles) -> list[tuple[float, float, int]]:
+    """Free spots a step in front of a door on each side: (x, y, room)."""
+    door = house.doors[door_id]
+    cx, cy = door.center
+    out = []
+    for room_id in door.rooms:
+        if room_id < 0:
+            continue
+        room = house.rooms[room_id]
+        for step in (0.8, 1.1, 0.6):
+            sign = 1.0 if (room.center[0 if door.axis == "x" else 1] > door.coord) else -1.0
+            x, y = (cx + sign * step, cy) if door.axis == "x" else (cx, cy + sign * step)
+            if _free(x, y, room, obstacles, 0.25):
+                out.append((x, y, room_id))
+                break
+    return out
+
+
 def build_graph(house: House, renderer, rng: np.random.Generator, spacing: float, max_dist: float, beta: float) -> NavGraph:
     pos, rooms, doorways = sample_viewpoints(house, rng, spacing)
-    adj = prune(line_of_sight(renderer, pos, max_dist), pos, beta)
-    n_comp, labels = connected_components(csr_matrix(adj), directed=False)
+    obstacles = _obstacles(house)
+    for attempt in range(2):
+        adj = prune(line_of_sight(renderer, pos, max_dist), pos, beta)
+        n_comp, labels = connected_components(csr_matrix(adj), directed=False)
+        if n_comp == 1:
+            break
+        main = np.argmax(np.bincount(labels))
+        if attempt == 0:
+            # a doorway cut off by furniture: add stepping stones just in front of it
+            cut = sorted({doorways[i] for i in range(len(pos)) if labels[i] != main and doorways[i] >= 0})
+            extra = [q for d in cut for q in _approach_points(house, d, obstacles)]
+            if not extra:
+                continue
+            pos = np.concatenate([pos, [(x, y, CAMERA_HEIGHT) for x, y, _ in extra]])
+            rooms = rooms + [r for _, _, r in extra]
+            doorways = doorways + [-1] * len(extra)
     if n_comp > 1:
         # viewpoints no walkable segment reaches (boxed in by furniture) are dropped
         keep = labels == np.argmax(np.bincount(labels))

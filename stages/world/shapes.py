@@ -315,8 +315,9 @@ def curtain(rng, h=2.2) -> list[Part]:
     return [(None, box(0, 0.05, h / 2, 0.35, 0.06, h), "fabric")]
 
 
-def front_door(rng, w=1.0) -> list[Part]:
-    return [(None, box(0, 0.0, 1.03, w, 0.05, 2.06), "wood_dark"), (None, cyl(w / 2 - 0.1, 0.04, 1.0, 0.03, 0.04, axis="y"), "metal")]
+def front_door(rng, w=1.0, h=2.1) -> list[Part]:
+    # fills the whole opening, or rays would leak out of the house above it
+    return [(None, box(0, 0.0, h / 2, w, 0.05, h), "wood_dark"), (None, cyl(w / 2 - 0.1, 0.04, 1.0, 0.03, 0.04, axis="y"), "metal")]
 
 
 def fireplace(rng) -> list[Part]:
