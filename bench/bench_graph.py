@@ -14,20 +14,20 @@ from stages.graphlib import Graph, betweenness_centrality, read_graph
 
 CONNECTIVITY = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mp3d" / "connectivity"
 TARGET_S = 0.25
-REPEATS = 7
+REPEATS = 5
 
 
 def _fresh(graphs: list[Graph]) -> list[Graph]:
     return [Graph(g.ids, g.weights, g.positions) for g in graphs]
 
 
-def _best(fn, graphs: list[Graph]) -> float:
+def _best(fn, graphs: list[Graph], clock=time.perf_counter) -> float:
     best = float("inf")
     for _ in range(REPEATS):
         fresh = _fresh(graphs)
-        start = time.perf_counter()
+        start = clock()
         fn(fresh)
-        best = min(best, time.perf_counter() - start)
+        best = min(best, clock() - start)
     return best
 
 
@@ -50,6 +50,7 @@ def run() -> list[dict]:
     graphs = [g for _, g in houses]
     note = f"{len(graphs)} graphs, {sum(g.n for g in graphs)} nodes, min of {REPEATS}"
     weighted = _best(lambda gs: betweenness_centrality(gs, weighted=True), graphs)
+    weighted_cpu = _best(lambda gs: betweenness_centrality(gs, weighted=True), graphs, time.process_time)
     apsp = _best(lambda gs: _apsp(gs, True), graphs)
     unweighted = _best(lambda gs: betweenness_centrality(gs, weighted=False), graphs)
     per_house = _best(lambda gs: [g.betweenness(True) for g in gs], graphs)
@@ -57,6 +58,8 @@ def run() -> list[dict]:
     rows = [
         {"name": "betweenness weighted, 90 MP3D graphs, batched", "value": weighted, "unit": "s",
          "target": TARGET_S, "note": note + ", all-pairs shortest paths included"},
+        {"name": "betweenness weighted, 90 MP3D graphs, batched, CPU time", "value": weighted_cpu,
+         "unit": "s", "target": None, "note": "process time: less sensitive to other users of the cores"},
         {"name": "  of which all-pairs shortest paths (Floyd-Warshall)", "value": apsp, "unit": "s",
          "target": None, "note": "cached on the graph for later path queries"},
         {"name": "betweenness weighted, 90 MP3D graphs, one call per graph", "value": per_house,

@@ -9,17 +9,19 @@ Betweenness is Brandes' algorithm run for all sources of a whole batch of graphs
 shortest-path DAG of every source is the set of "tight" edges (u, v) with
 d(s, u) + w(u, v) == d(s, v), and the counting and accumulation passes walk those DAGs level by
 level with array operations, so the Python loop runs once per level (tens), not once per node.
+When no two shortest paths tie (always, with real float distances) every DAG is a tree and a
+cheaper pass counts subtree sizes; ties (hop counts, integer weights) take the general pass.
 """
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from schemas.connectivity import ConnectivityEntry, load_connectivity, validate_entries
 from schemas.errors import DataError
 
 RTOL = 1e-9
@@ -70,7 +72,11 @@ class Graph:
         """A graph from (a, b, weight) triples; each undirected edge listed once."""
         index = {v: i for i, v in enumerate(ids)}
         rows, cols, vals = [], [], []
+        seen = set()
         for a, b, w in edges:
+            if frozenset((a, b)) in seen:
+                raise ValueError(f"edge {a} - {b} is listed twice")
+            seen.add(frozenset((a, b)))
             rows += [index[a], index[b]]
             cols += [index[b], index[a]]
             vals += [float(w), float(w)]
@@ -126,9 +132,7 @@ class Graph:
 
     @classmethod
     def from_connectivity(cls, entries: Sequence, file: str | Path = "<entries>") -> "Graph":
-        """The graph of validated connectivity entries (``ConnectivityEntry`` or plain dicts)."""
-        from schemas.connectivity import ConnectivityEntry, validate_entries
-
+        """The graph of connectivity entries (``ConnectivityEntry``, or dicts validated here)."""
         if not all(isinstance(e, ConnectivityEntry) for e in entries):
             raw = [e.model_dump() if isinstance(e, ConnectivityEntry) else e for e in entries]
             entries = validate_entries(raw, Path(file))
@@ -254,8 +258,6 @@ class Graph:
 
 def read_graph(path: str | Path) -> tuple[str, Graph]:
     """(scan id, graph) of a ``<scan>_connectivity.json`` file, validated on read."""
-    from schemas.connectivity import load_connectivity
-
     scan, entries = load_connectivity(path)
     return scan, Graph.from_connectivity(entries, file=path)
 
@@ -296,23 +298,26 @@ class _Tight:
         n = self.n = graph.n
         w = graph._matrix(weighted)
         dist = graph.distances(weighted)
-        reach = np.isfinite(dist)
-        # -1 for "unreachable" makes the tightness test false for those pairs without a mask:
-        # an edge joins two nodes that are either both reachable from s or both not.
-        d = np.where(reach, dist, -1.0)
         deg = np.diff(w.indptr)
         tail = np.repeat(np.arange(n), deg)
         head = w.indices
-        # d is symmetric, so rows d[u] stand for columns d[:, u] and copy contiguously.
-        tight = (np.repeat(d, deg, axis=0) + w.data[:, None]) <= (d * (1.0 + RTOL))[head]
+        m2 = len(head)
+        # Row e of incidence @ dist is (1 + RTOL) d(s, v) - d(s, u) for every source s (dist
+        # is symmetric), so one sparse product does the gathers and arithmetic of the test
+        # d(s, u) + w(u, v) <= (1 + RTOL) d(s, v). Unreachable pairs give inf - inf = nan,
+        # which compares false.
+        incidence = sp.csr_array(
+            (np.tile([1.0 + RTOL, -1.0], m2), np.stack([head, tail], axis=1).ravel(),
+             np.arange(0, 2 * m2 + 1, 2)), shape=(m2, n))
+        with np.errstate(invalid="ignore"):
+            tight = (incidence @ dist) >= w.data[:, None]
         flat = np.flatnonzero(np.ascontiguousarray(tight.T))
-        m2 = max(len(head), 1)
-        s = flat // m2
+        s = flat // max(m2, 1)
         e = flat - s * m2
         self.head = head[e]
         self.tail_pair = s * n + tail[e]
         self.head_pair = s * n + self.head
-        self.reachable_pairs = int(reach.sum())
+        self.reachable_pairs = int(np.isfinite(dist).sum())
         # Unique shortest paths (every reachable pair but the source has one tight in-edge)
         # make each DAG a tree; float-weighted real houses always are.
         self.is_tree = len(flat) == self.reachable_pairs - n
@@ -333,36 +338,49 @@ def _tree_dependencies(group: Sequence[_Tight]) -> list[np.ndarray]:
     shortest-path tree. A triple is the tree edge into its head, so dependencies live on
     triples, and a triple's children (the edges out of its head) are one contiguous run.
     Walking the trees breadth-first keeps every level's triples in one array whose children,
-    in order, are the next level's array: the upward pass needs no scatter.
+    in order, are the next level's array, so the upward pass needs no scatter.
     """
     base = np.cumsum([0] + [len(t.head) for t in group])
-    child_count = np.concatenate([t.out_count[t.head_pair] for t in group])
-    child_start = np.concatenate([b + t.out_start[t.head_pair] for b, t in zip(base, group)])
+    node_base = np.cumsum([0] + [t.n for t in group])
+    # One int64 per triple holds (child start, head node, child count), so the walk gathers
+    # a scattered frontier once per level instead of three times.
+    count_bits = max(max(int(t.out_count.max(initial=0)) for t in group), 1).bit_length()
+    head_bits = max(int(node_base[-1]), 1).bit_length()
+    start_shift = count_bits + head_bits
+    if start_shift + max(int(base[-1]), 1).bit_length() > 63:
+        raise ValueError("batch too large for the packed walk; pass fewer graphs at once")
+    packed = np.empty(int(base[-1]), dtype=np.int64)
+    for b, node_b, t in zip(base, node_base, group):
+        # Packed per pair first (n^2 values, cache-resident), then one gather per triple.
+        per_pair = (t.out_start << start_shift) | t.out_count
+        part = packed[b:b + len(t.head)]
+        np.take(per_pair, t.head_pair, out=part)
+        part += int(b) << start_shift
+        part |= (t.head + node_b) << count_bits
+    count_mask = (1 << count_bits) - 1
+
     diag = [np.arange(t.n) * (t.n + 1) for t in group]
     counts = np.concatenate([t.out_count[i] for t, i in zip(group, diag)])
     starts = np.concatenate([b + t.out_start[i] for b, t, i in zip(base, group, diag)])
-
     frontier = _expand(starts, counts, np.cumsum(counts))
     levels = []
     while len(frontier):
-        counts = child_count[frontier]
+        level = packed[frontier]
+        counts = level & count_mask
         csum = np.cumsum(counts)
-        levels.append((frontier, counts, csum))
-        frontier = _expand(child_start[frontier], counts, csum)
+        levels.append((level, counts, csum))
+        frontier = _expand(level >> start_shift, counts, csum)
 
-    deps = []
+    total = np.zeros(int(node_base[-1]))
     below = np.empty(0)
-    for frontier, counts, csum in reversed(levels):
+    for level, counts, csum in reversed(levels):
         # Subtree sizes are integers, so differences of a running sum are exact.
         run = np.zeros(len(below) + 1)
         np.cumsum(1.0 + below, out=run[1:])
         below = run[csum] - run[csum - counts]
-        deps.append(below)
-    order = np.concatenate([f for f, _, _ in reversed(levels)]) if levels else np.empty(0, int)
-    dep = np.empty(int(base[-1]))
-    dep[order] = np.concatenate(deps) if deps else dep[:0]
-    return [np.bincount(t.head, weights=dep[base[k]:base[k + 1]], minlength=t.n)
-            for k, t in enumerate(group)]
+        total += np.bincount((level >> count_bits) & ((1 << head_bits) - 1), weights=below,
+                             minlength=len(total))
+    return [total[node_base[k]:node_base[k + 1]] for k in range(len(group))]
 
 
 def _dag_dependencies(group: Sequence[_Tight]) -> list[np.ndarray]:
