@@ -30,6 +30,7 @@ validate: setup
 	@exit 2
 
 test: setup
+	@bash scripts/system-deps.sh test
 	$(PY) -m pytest -q
 
 bench: setup

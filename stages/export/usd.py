@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.connectivity import ConnectivityEntry
-from stages.export.trainer_files import edge_index
+from stages.export.trainer_files import edge_index, viewpoint_rooms
 
 VFOV_DEG = 60.0
 H_APERTURE = 20.955  # USD's default horizontal aperture (mm); 4:3 views, vertical FOV 60 deg
@@ -255,7 +255,7 @@ def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
     from pxr import Gf, Sdf, UsdGeom
 
     UsdGeom.Scope.Define(stage, "/World/Viewpoints")
-    truth = (inp.house or {}).get("viewpoints") or {}
+    truth = viewpoint_rooms(inp.house)
     room_type = {str(r.get("id")): r.get("type") for r in (inp.house or {}).get("rooms", []) if isinstance(r, dict)}
     part_room = {vp: k for k, room in enumerate((inp.rooms or {}).get("rooms", [])) for vp in room}
     prims = {}
@@ -274,11 +274,11 @@ def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
             attr("depth", "Asset").Set(Sdf.AssetPath(f"{inp.panos_rel}/{inp.scan}/{e.image_id}.depth.png"))
         if e.image_id in part_room:
             attr("roomIndex", "Int").Set(part_room[e.image_id])
-        rec = truth.get(e.image_id)
-        if isinstance(rec, dict) and "room" in rec:
-            attr("truthRoom", "String").Set(str(rec["room"]))
-            if room_type.get(str(rec["room"])):
-                attr("truthRoomType", "String").Set(str(room_type[str(rec["room"])]))
+        if e.image_id in truth:
+            room = str(truth[e.image_id])
+            attr("truthRoom", "String").Set(room)
+            if room_type.get(room):
+                attr("truthRoomType", "String").Set(str(room_type[room]))
         cam = UsdGeom.Camera.Define(stage, f"{path}/Camera")
         # A USD camera looks down its -Z with +Y up; turning it 90 degrees about X makes it look
         # along world +y (heading 0) with +z up, the orientation of the panorama's centre column.

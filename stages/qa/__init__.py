@@ -1,8 +1,8 @@
 """Stage ``qa``: ``qa/report.html`` (one self-contained page), ``qa/metrics.json`` and ``qa/*.png``.
 
 It reads whatever the other stages left and says plainly which inputs are absent. Its input key
-is the set of the other stages' completion markers, which hash every file they wrote, so the
-report is redone exactly when the dataset changed (and not when only the manifest did).
+is the other stages' completion markers (which hash every file they wrote) and the dataset's
+small files, so the report is redone when the dataset changed, not when only the manifest did.
 """
 from __future__ import annotations
 
@@ -16,7 +16,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import read_json
 from schemas.r2r import load_r2r
-from stages.export.trainer_files import GENERATED_ANNOTATIONS, SOURCE_ANNOTATIONS, annotation_file, load_graph
+from stages.export.trainer_files import (
+    GENERATED_ANNOTATIONS, SOURCE_ANNOTATIONS, annotation_file, load_graph, viewpoint_rooms,
+)
 from stages.features import connectivity_scans, pano_path
 from stages.qa import checks as qa_checks
 from stages.qa import metrics as m
@@ -75,10 +77,14 @@ class QAStage(Stage):
         return ["report"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        done = Path(root) / ".state" / "done"
-        if not done.is_dir():
-            return []
-        return sorted(p for p in done.glob("*/*.json") if p.parent.name != self.name)
+        root = Path(root)
+        files = sorted(p for p in (root / ".state" / "done").glob("*/*.json") if p.parent.name != self.name)
+        # The small files the checks read, so that a hand-edited dataset is re-checked too; the
+        # big ones (shards, features, scenes) are covered by the markers of the stages that wrote them.
+        for pattern in ("connectivity/*", "annotations/*.json", "shards/index.json", "rooms/*.json", "houses/*.json",
+                        "checkpoints/*_metrics.json"):
+            files += sorted(root.glob(pattern))
+        return files
 
     def run(self, ctx: TaskContext) -> dict:
         builder = ReportBuilder(ctx.root, self.params, self.config, ctx.seed)
@@ -130,7 +136,7 @@ class ReportBuilder:
         sections = [self.checks(), self.counts(), self.graph(), self.partition(), self.panoramas(),
                     self.dreamer(), self.models(), self.instructions(), self.trajectories()]
         manifest = self._manifest()
-        header = [f"Dataset {self.root.name}: {len(self.scans)} houses "
+        header = [f"{len(self.scans)} houses "
                   f"({sum(_group(v) == 'source' for v in self.split.values())} source, "
                   f"{sum(v == 'generated' for v in self.split.values())} generated)",
                   f"profile {manifest.get('config', {}).get('profile', '?')}, seed {manifest.get('seed', '?')}; "
@@ -175,8 +181,9 @@ class ReportBuilder:
         rows = []
         for name, st in stages.items():
             stats = ", ".join(f"{k} {report._num(v, 1)}" for k, v in sorted(st.get("stats", {}).items()))
-            rows.append([name, st.get("tasks", 0), st.get("ran", 0), float(st.get("seconds", 0.0)), stats])
-        return _section("counts", "Counts per stage", tables=[_table(["stage", "tasks", "ran last time", "seconds", "stats"], rows)])
+            rows.append([name, st.get("tasks", 0), st.get("ran", 0), stats])
+        # No timings here: the report of a dataset is the same bytes however long its run took.
+        return _section("counts", "Counts per stage", tables=[_table(["stage", "tasks", "ran last time", "stats"], rows)])
 
     def graph(self) -> dict:
         if not self.scans:
@@ -215,11 +222,8 @@ class ReportBuilder:
             house = self.root / "houses" / f"{s}.json"
             if not rooms.is_file():
                 continue
-            truth = {}
             rec = read_json(house) if house.is_file() else {}
-            for vp, v in (rec.get("viewpoints") or {}).items() if isinstance(rec, dict) else []:
-                if isinstance(v, dict) and "room" in v:
-                    truth[vp] = v["room"]
+            truth = viewpoint_rooms(rec if isinstance(rec, dict) else {})
             per_group[_group(self.split[s])].append((read_json(rooms), truth))
         stats = {g: m.partition_statistics(per_group[g]) for g in GROUPS}
         self.metrics["partition"] = stats

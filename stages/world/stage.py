@@ -74,7 +74,7 @@ class WorldStage(Stage):
     name = "world"
     config_key = "world"
     reads = "nothing (procedural source)"
-    writes = "connectivity/, panos/, meshes/, houses/, annotations/R2R_source.json, R2R_heldout.json"
+    writes = "connectivity/, panos/, meshes/, houses/, annotations/R2R_source.json"
 
     def scans(self) -> list[tuple[str, str]]:
         p = self.params
@@ -116,19 +116,15 @@ class WorldStage(Stage):
                 "instructions": sum(len(e["instructions"]) for e in episodes)}
 
     def finish(self, ctx: TaskContext) -> dict[str, float]:
-        scans = self.scans()
-        ctx.write_text("connectivity/scans.txt", "".join(f"{s}\n" for s, _ in scans))
-        counts, next_id = {}, 0
-        for split, name in (("train", "R2R_source.json"), ("heldout", "R2R_heldout.json")):
-            merged = []
-            for scan, s in sorted(scans):
-                if s != split:
-                    continue
-                episodes = read_json(ctx.root / "annotations" / "source" / f"{scan}.json")
-                merged.extend(sorted(episodes, key=lambda e: e["path_id"]))
-            for e in merged:  # unique across both files: held-out ids continue after train's
-                e["path_id"] = next_id
-                next_id += 1
-            ctx.write_text(f"annotations/{name}", json.dumps(merged))
-            counts[f"{split}_episodes"] = len(merged)
-        return counts
+        # One file of every source house's seed episodes (train and held-out); each house's
+        # split is in houses/<scan>.json, training stages keep the train houses, and the export
+        # stage writes the per-split files (R2R_train.json, R2R_heldout.json) and scans.txt.
+        scans = sorted(self.scans(), key=lambda item: (item[1] != "train", item[0]))
+        merged = []
+        for scan, _split in scans:
+            episodes = read_json(ctx.root / "annotations" / "source" / f"{scan}.json")
+            merged.extend(sorted(episodes, key=lambda e: e["path_id"]))
+        for next_id, e in enumerate(merged):
+            e["path_id"] = next_id
+        ctx.write_text("annotations/R2R_source.json", json.dumps(merged))
+        return {"source_episodes": len(merged)}

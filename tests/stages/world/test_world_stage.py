@@ -24,7 +24,7 @@ def _tree_hashes(root: Path) -> dict[str, str]:
 
 
 def test_layout_and_schemas(world_root):
-    assert (world_root / "connectivity" / "scans.txt").read_text().split() == SCANS
+    assert sorted(p.name[:-len("_connectivity.json")] for p in (world_root / "connectivity").glob("*_connectivity.json")) == SCANS
     for scan in SCANS:
         name, entries = load_connectivity(world_root / "connectivity" / f"{scan}_connectivity.json")
         house = HouseFile.load(world_root / "houses" / f"{scan}.json")
@@ -51,9 +51,10 @@ def test_layout_and_schemas(world_root):
 def test_graphs_connected_and_episodes_are_shortest_paths(world_root):
     from scipy.sparse.csgraph import connected_components, dijkstra
 
-    episodes = load_r2r(world_root / "annotations" / "R2R_source.json") + load_r2r(world_root / "annotations" / "R2R_heldout.json")
+    episodes = load_r2r(world_root / "annotations" / "R2R_source.json")
     assert len({e.path_id for e in episodes}) == len(episodes) == 30
-    assert {e.scan for e in load_r2r(world_root / "annotations" / "R2R_heldout.json")} == {"proc0002"}
+    assert {e.scan for e in episodes} == set(SCANS)
+    assert [e.path_id for e in episodes] == list(range(30))
     graphs = {}
     for scan in SCANS:
         _, entries = load_connectivity(world_root / "connectivity" / f"{scan}_connectivity.json")

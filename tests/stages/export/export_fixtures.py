@@ -83,8 +83,8 @@ def shortest_episodes(scan: str, start_id: int, instructions: int, rng) -> list[
 
 
 def house_record(scan: str, split: str) -> dict:
-    vps = {vp_id(scan, k): {"room": 0 if x < 3.5 else 1, "views": [[] for _ in range(36)]}
-           for k, (x, _) in enumerate(GRID + [(5.5, 3.5)])}
+    vps = [{"id": vp_id(scan, k), "room": 0 if x < 3.5 else 1, "doorway": -1, "position": [x, y, CAMERA_Z],
+            "views": [[] for _ in range(36)]} for k, (x, y) in enumerate(GRID + [(5.5, 3.5)])]
     rec = {"scan": scan, "split": split, "rooms": [{"id": 0, "type": "kitchen"}, {"id": 1, "type": "bedroom"}],
            "objects": [], "viewpoints": vps}
     if split == "generated":
@@ -164,3 +164,18 @@ def config(**sections):
     from pipeline.config import config_from_dict
 
     return config_from_dict({"profile": "test", "seed": 0, "device": "cpu", **sections})
+
+
+def run_stages(root: Path, stages: list[str], **sections) -> None:
+    from pipeline.config import RunOptions
+    from pipeline.runner import run_pipeline
+
+    sections.setdefault("export", {"shard_episodes": 3})
+    run_pipeline(config(**sections), root, stages, RunOptions(workers=1, progress=False), echo=lambda line: None)
+
+
+def exported_dataset(root: Path) -> Path:
+    """The fixture dataset after the features, export and qa stages."""
+    make_dataset(root)
+    run_stages(root, ["features", "export", "qa"])
+    return root

@@ -1,0 +1,39 @@
+"""QA metrics on hand-made cases."""
+import pytest
+
+from stages.qa import metrics as m
+
+
+def test_adjusted_rand_index():
+    assert m.adjusted_rand_index([0, 0, 1, 1], [5, 5, 7, 7]) == pytest.approx(1.0)  # labels renamed
+    assert m.adjusted_rand_index([0, 0, 1, 1], [0, 0, 1, 2]) == pytest.approx(4 / 7)  # sklearn's documented 0.57
+    assert m.adjusted_rand_index([0, 0, 0, 1, 1, 1], [0, 1, 0, 1, 0, 1]) < 0  # worse than chance
+
+
+def test_purity():
+    assert m.purity(["a", "a", "b", "b"], [0, 0, 0, 1]) == pytest.approx(0.75)
+    assert m.purity(["a", "b", "c"], [0, 1, 2]) == 1.0
+
+
+def test_partition_statistics_against_truth():
+    part = {"rooms": [["v0", "v1"], ["v2", "v3"]], "key_nodes": ["v1"]}
+    truth = {"v0": 1, "v1": 1, "v2": 2, "v3": 1}
+    s = m.partition_statistics([(part, truth)])
+    assert s["purity"] == pytest.approx(0.75) and s["key_node_fraction"] == pytest.approx(0.25) and s["rooms_per_house"] == 2
+
+
+def test_instruction_measures():
+    texts = ["Walk past the coffee table.", "walk past the  coffee table.", "Stop by the table in the kitchen."]
+    assert m.duplicate_rate(texts) == pytest.approx(1 / 3)
+    top = dict(m.landmark_counts(texts, ["table", "coffee table", "kitchen"]))
+    assert top == {"coffee table": 2, "table": 1, "kitchen": 1}
+    assert m.pooled_bleu(["walk past the coffee table ."], texts) == pytest.approx(1.0)
+    assert m.pooled_bleu(["turn left at the stairs now please"], texts) == 0.0
+
+
+def test_graph_statistics():
+    from stages.graphlib import Graph
+
+    g = Graph.from_edges(["a", "b", "c"], [("a", "b", 2.0), ("b", "c", 4.0)])
+    s = m.graph_statistics([g])
+    assert (s["mean_edge_m"], s["median_edge_m"], s["mean_degree"], s["connected_fraction"]) == (3.0, 3.0, 4 / 3, 1.0)
