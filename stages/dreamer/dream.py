@@ -121,16 +121,14 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
 
 
 def generated_house_record(house_a: dict, scan: str, vp_map: dict[str, str], meta: DreamMetadata) -> dict:
-    """A's ``houses/<scan>.json`` re-labelled for the generated house (ids mapped, split "generated")."""
+    """A's ``houses/<scan>.json`` (schemas.house.HouseFile) for the generated house: same rooms,
+    doors and objects, viewpoint ids mapped, split "generated", source "dream", and ``dream``."""
     new_of = {old: new for new, old in vp_map.items()}
     record = json.loads(json.dumps(house_a))
     record.update(scan=scan, split="generated", source="dream", dream=meta.model_dump(mode="json"))
-    for key in ("viewpoint_rooms", "viewpoint_room", "viewpoints"):
-        value = record.get(key)
-        if isinstance(value, dict):
-            record[key] = {new_of.get(k, k): v for k, v in value.items()}
-        elif isinstance(value, list) and all(isinstance(v, str) for v in value):
-            record[key] = [new_of.get(v, v) for v in value]
+    for vp in record.get("viewpoints", []):
+        if isinstance(vp, dict) and vp.get("id") in new_of:
+            vp["id"] = new_of[vp["id"]]
     return record
 
 

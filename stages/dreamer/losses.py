@@ -187,7 +187,7 @@ def generator_step(model: Dreamer, pano_a: torch.Tensor, pano_b: torch.Tensor, s
         "dec": decomposition_loss(logits[2 * b : 3 * b], logits[3 * b :]),
     }
     zero = terms["rec"].new_zeros(())
-    terms["tex"] = texture_loss(model, f_tex_b, model.E.texture(pano_c)) if s.use_tex else zero
+    terms["tex"] = texture_loss(model, f_tex_b.detach(), model.E.texture(pano_c)) if s.use_tex else zero
     terms["sec"] = (semantic_loss(frozen, pano_a, pano_c, s.sec_views)
                     if s.use_sec and frozen.clip is not None else zero)
     terms["ins"] = (instruction_loss(model, frozen, list(trajectories))

@@ -20,7 +20,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 STRIDE = 8
-"""Downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE."""
+"""Downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE (the texture branch goes one stride further)."""
 
 
 @dataclass
@@ -31,8 +31,10 @@ class DreamerNetConfig:
     """Channels of the semantic code f^S (narrow)."""
     sem_blocks: int = 1
     """Residual blocks at stride 8 in E's semantic branch (deep)."""
+    tex_branch: tuple[int, int, int] = (16, 32, 64)
+    """Channels of the first three stride-2 convolutions of the texture branch (shallow)."""
     tex_channels: int = 256
-    """Channels of the texture code f^T (wide)."""
+    """Channels of the texture code f^T (wide), after a fourth stride-2 convolution."""
     tex_rows: int = 4
     """Elevation bands f^T keeps after pooling over azimuth."""
     dec_blocks: int = 1
@@ -77,43 +79,45 @@ class ResBlock(nn.Module):
 
 
 class Encoder(nn.Module):
+    """Two branches over one panorama.
+
+    The texture branch (shallow, wide) reads the RGB image through four stride-2 convolutions
+    and pools over azimuth. The semantic branch (deep, narrow) reads the image's luminance,
+    standardised per panorama, so it cannot carry hue, tone or contrast: those reach G only
+    through f^T, which is what lets f_B^T re-dress A's semantics. Each channel of f^S is also
+    normalised over the panorama, for the same reason.
+    """
+
     def __init__(self, cfg: DreamerNetConfig):
         super().__init__()
+        t1, t2, t3 = cfg.tex_branch
         c1, c2, c3 = cfg.channels
-        self.down = nn.ModuleList([PanoConv(3, c1, stride=2), PanoConv(c1, c2, stride=2), PanoConv(c2, c3, stride=2)])
-        self.tex = PanoConv(c3, cfg.tex_channels, stride=2)
+        self.tex_convs = nn.ModuleList([PanoConv(3, t1, stride=2), PanoConv(t1, t2, stride=2),
+                                        PanoConv(t2, t3, stride=2), PanoConv(t3, cfg.tex_channels, stride=2)])
         self.tex_rows = cfg.tex_rows
+        self.sem_convs = nn.ModuleList([PanoConv(1, c1, stride=2), PanoConv(c1, c2, stride=2), PanoConv(c2, c3, stride=2)])
         self.sem_blocks = nn.Sequential(*(ResBlock(c3) for _ in range(cfg.sem_blocks)))
         self.sem_head = nn.Conv2d(c3, cfg.sem_channels, 1)
-
-    def trunk(self, images: torch.Tensor) -> torch.Tensor:
-        x = images * 2 - 1
-        for conv in self.down:
-            x = F.relu(conv(x), inplace=True)
-        return x
-
-    def texture_of(self, h: torch.Tensor) -> torch.Tensor:
-        t = F.relu(self.tex(h), inplace=True)
-        # Mean over azimuth first: a heading rotation of the panorama leaves f^T unchanged.
-        return F.adaptive_avg_pool2d(t.mean(dim=3, keepdim=True), (self.tex_rows, 1))
-
-    def semantic_of(self, h: torch.Tensor) -> torch.Tensor:
-        # Each channel of f^S is normalised over the panorama: its global statistics, the
-        # easiest place to hide a colour palette, are gone, so the look must come from f^T.
-        return F.instance_norm(self.sem_head(self.sem_blocks(h)))
-
-    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """[B,3,H,W] in [0,1] -> f^T [B,Ct,rows,1], f^S [B,Cs,H/8,W/8]."""
-        h = self.trunk(images)
-        return self.texture_of(h), self.semantic_of(h)
-
-    def semantic(self, images: torch.Tensor) -> torch.Tensor:
-        """f^S alone (dreaming needs only A's semantics)."""
-        return self.semantic_of(self.trunk(images))
+        self.register_buffer("luma", torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1), persistent=False)
 
     def texture(self, images: torch.Tensor) -> torch.Tensor:
-        """f^T alone (eq. 4 needs only E(I_C)^T): skips the semantic branch."""
-        return self.texture_of(self.trunk(images))
+        """[B,3,H,W] in [0,1] -> f^T [B,Ct,rows,1]."""
+        x = images * 2 - 1
+        for conv in self.tex_convs:
+            x = F.relu(conv(x), inplace=True)
+        # Mean over azimuth first: a heading rotation of the panorama leaves f^T unchanged.
+        return F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
+
+    def semantic(self, images: torch.Tensor) -> torch.Tensor:
+        """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/8,W/8]."""
+        x = F.instance_norm((images * self.luma.to(images.dtype)).sum(1, keepdim=True))
+        for conv in self.sem_convs:
+            x = F.relu(conv(x), inplace=True)
+        return F.instance_norm(self.sem_head(self.sem_blocks(x)))
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """E(I) = (f^T, f^S)."""
+        return self.texture(images), self.semantic(images)
 
 
 class Decoder(nn.Module):

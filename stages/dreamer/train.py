@@ -60,6 +60,7 @@ class DreamerConfig(BaseModel):
     channels: tuple[int, int, int] = Field((32, 64, 128), description="Channels of E's and G's three stride-2 stages.")
     sem_channels: int = Field(8, ge=1, description="Channels of the semantic code f^S (deep, narrow).")
     sem_blocks: int = Field(1, ge=0, description="Residual blocks of E's semantic branch.")
+    tex_branch: tuple[int, int, int] = Field((16, 32, 64), description="Channels of the texture branch's first three convolutions.")
     tex_channels: int = Field(256, ge=8, description="Channels of the texture code f^T (shallow, wide).")
     tex_rows: int = Field(4, ge=1, description="Elevation bands of f^T.")
     dec_blocks: int = Field(1, ge=0, description="Residual blocks of G at stride 8.")
@@ -71,7 +72,7 @@ class DreamerConfig(BaseModel):
     def net(self) -> DreamerNetConfig:
         return DreamerNetConfig(
             channels=tuple(self.channels), sem_channels=self.sem_channels, sem_blocks=self.sem_blocks,
-            tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
+            tex_branch=tuple(self.tex_branch), tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
             tex_dim=self.tex_dim, disc_channels=tuple(self.disc_channels),
         )
 
@@ -360,9 +361,10 @@ class TrainDreamerStage(Stage):
         return ["dreamer"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        files = sorted((root / "houses").glob("*.json"))
+        files = []
+        # Train houses only: generated houses written later must not make this task stale.
         for scan in scans_of_split(root, "train") if (root / "houses").is_dir() else []:
-            files.append(root / "connectivity" / f"{scan}_connectivity.json")
+            files += [root / "houses" / f"{scan}.json", root / "connectivity" / f"{scan}_connectivity.json"]
             files.extend(sorted((root / "panos" / scan).glob("*.rgb.jpg")))
         p = self.params
         if p.use_sec or p.use_ins:

@@ -79,7 +79,8 @@ def make_dataset(root: Path, houses: int = 3, vps: int = 7, size: tuple[int, int
         rooms = [ids[:mid], ids[mid + 1 :]]
         (root / "houses").mkdir(exist_ok=True)
         (root / "houses" / f"{scan}.json").write_text(json.dumps(
-            {"scan": scan, "split": split, "viewpoint_rooms": {vp: int(i > mid) for i, vp in enumerate(ids)}}))
+            {"scan": scan, "split": split, "source": "synthetic",
+             "viewpoints": [{"id": vp, "room": int(i > mid)} for i, vp in enumerate(ids)]}))
         (root / "rooms").mkdir(exist_ok=True)
         (root / "rooms" / f"{scan}.json").write_text(json.dumps({
             "scan": scan, "betweenness": {vp: float(i == mid) for i, vp in enumerate(ids)},

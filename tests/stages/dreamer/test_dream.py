@@ -1,0 +1,112 @@
+"""Stage dream follows Algorithm 1 and writes a complete, reproducible generated house."""
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+import fakes
+from pipeline.stage import TaskContext
+from schemas.connectivity import load_connectivity
+from stages.dreamer.data import House, load_house, read_pano, to_tensor
+from stages.dreamer.dream import DreamConfig, DreamStage, house_pairs, plan_dream
+from stages.dreamer.model import Dreamer, DreamerNetConfig, checkpoint_dict
+
+SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,
+                         disc_channels=(8, 8, 16))
+
+
+def test_plan_is_algorithm_1():
+    a = House("A", [], rooms=[["a0", "a1", "a2"], ["a3", "a4"], ["a5"]], key_nodes=["k0", "k1"])
+    b = House("B", [], rooms=[["b0", "b1"], ["b2", "b3", "b4"]], key_nodes=["bk0", "bk1", "bk2"])
+    for seed in range(20):
+        plan = plan_dream(a, b, np.random.default_rng(seed))
+        assert len(plan.rooms) == 3
+        for src in plan.rooms:
+            sources = {plan.texture_source[vp] for vp in a.rooms[src.room]}
+            assert sources == {src.source_viewpoint}, "a room takes one texture source"
+            assert src.source_viewpoint in b.rooms[src.source_room]
+        assert [k.viewpoint for k in plan.key_nodes] == ["k0", "k1"]
+        assert all(plan.texture_source[k] in b.key_nodes for k in a.key_nodes)
+        assert plan == plan_dream(a, b, np.random.default_rng(seed))
+    chosen = {plan_dream(a, b, np.random.default_rng(s)).rooms[0].source_viewpoint for s in range(40)}
+    assert chosen == {"b0", "b1", "b2", "b3", "b4"}, "every view of every room of B can be drawn"
+
+
+def test_pairs_are_distinct_houses_and_reproducible():
+    scans = ["h0", "h1", "h2", "h3"]
+    pairs = house_pairs(scans, 30, seed=3)
+    assert all(a != b for a, b in pairs) and len(set(pairs[:12])) == 12
+    assert pairs == house_pairs(scans, 30, seed=3) and pairs != house_pairs(scans, 30, seed=4)
+
+
+@pytest.fixture()
+def dataset(tmp_path):
+    fakes.make_dataset(tmp_path, houses=3, vps=7, size=(32, 64), heldout=1)
+    torch.manual_seed(0)
+    model = Dreamer(SMALL)
+    torch.save(checkpoint_dict(model, step=7, resolution=[32, 64]), tmp_path / "checkpoints.pt")
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints.pt").rename(tmp_path / "checkpoints" / "dreamer.pt")
+    return tmp_path, model.eval()
+
+
+def run_task(root, stage, task, staging):
+    ctx = TaskContext("dream", task, root, root / staging, seed=42)
+    stage.run(ctx)
+    return root / staging
+
+
+def test_dream_writes_house_c(dataset):
+    root, model = dataset
+    stage = DreamStage(SimpleNamespace(dream=DreamConfig(num_houses=5), seed=0))
+    assert stage.tasks(root) == [f"dream{i:04d}" for i in range(5)]
+    out = run_task(root, stage, "dream0001", "s1")
+    house = json.loads((out / "houses" / "dream0001.json").read_text())
+    meta = house["dream"]
+    assert house["split"] == "generated" and house["source"] == "dream"
+    assert meta["house_a"] != meta["house_b"] and "house3" not in (meta["house_a"], meta["house_b"])
+    assert meta["checkpoint_step"] == 7
+    a = load_house(root, meta["house_a"])
+    b = load_house(root, meta["house_b"])
+    old_of = meta["vp_mapping"]
+    assert sorted(old_of.values()) == sorted(a.viewpoints)
+
+    scan, entries = load_connectivity(out / "connectivity" / "dream0001_connectivity.json")
+    assert [old_of[e.image_id] for e in entries] == [e.image_id for e in a.entries]
+    assert [e.pose for e in entries] == [e.pose for e in a.entries]
+    assert [e.unobstructed for e in entries] == [e.unobstructed for e in a.entries]
+
+    rooms = json.loads((out / "rooms" / "dream0001.json").read_text())
+    assert [[old_of[v] for v in r] for r in rooms["rooms"]] == a.rooms
+    assert [old_of[v] for v in rooms["key_nodes"]] == a.key_nodes
+
+    # Every room of C is dressed by one view of one room of B; key nodes by key nodes of B.
+    for src in meta["room_mapping"]:
+        assert src["source_viewpoint"] in b.rooms[src["source_room"]]
+    assert all(k["source_viewpoint"] in b.key_nodes for k in meta["key_node_mapping"])
+    source = {vp: s["source_viewpoint"] for s in meta["room_mapping"] for vp in a.rooms[s["room"]]}
+    source.update({k["viewpoint"]: k["source_viewpoint"] for k in meta["key_node_mapping"]})
+
+    for new, old in old_of.items():
+        assert (out / "panos" / scan / f"{new}.depth.png").read_bytes() == \
+            (root / "panos" / a.scan / f"{old}.depth.png").read_bytes()
+        got = read_pano(out / "panos" / scan / f"{new}.rgb.jpg")
+        want = model.swap(to_tensor([read_pano(root / "panos" / b.scan / f"{source[old]}.rgb.jpg")]),
+                          to_tensor([read_pano(root / "panos" / a.scan / f"{old}.rgb.jpg")]))
+        err = np.abs(got.astype(float) - (want[0].permute(1, 2, 0).numpy() * 255)).mean()
+        assert err < 3, f"{new}: the panorama is not G(f^T of its source, f^S of A's view) (error {err:.1f})"
+
+
+def test_dream_is_reproducible(dataset):
+    root, _ = dataset
+    stage = DreamStage(SimpleNamespace(dream=DreamConfig(num_houses=3), seed=0))
+    one, two = run_task(root, stage, "dream0002", "s1"), run_task(root, stage, "dream0002", "s2")
+    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(two) for p in two.rglob("*") if p.is_file())
+    assert all((one / f).read_bytes() == (two / f).read_bytes() for f in files)
+    assert cv2.imread(str(next(one.rglob("*.rgb.jpg")))) is not None
