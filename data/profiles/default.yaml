@@ -8,3 +8,23 @@ world:
   max_rooms: 12
   pano_width: 512
   pano_height: 256
+partition:
+  key_node_fraction: 0.1   # KED: the top 10% by betweenness are key nodes
+dreamer:
+  # Sized for a 2-core CPU (about 0.5 s a step): trains and dreams at 256x128. With a GPU,
+  # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
+  steps: 2000
+  batch: 4
+  resolution: [128, 256]
+  ablation_steps: 300
+dream:
+  num_houses: 270
+features:
+  batch_viewpoints: 64
+  dtype: float16
+export:
+  shard_episodes: 2000
+  usd_grid_width: 64
+qa:
+  panorama_houses: 6
+  bleu_hypotheses: 5000

@@ -9,3 +9,30 @@ world:
   pano_height: 64
   episodes_per_house: 10
   instructions_per_path: 3
+partition:
+  key_node_fraction: 0.1
+dreamer:
+  steps: 60
+  batch: 2
+  resolution: [64, 128]
+  image_every: 30
+  checkpoint_every: 30
+  ablation_steps: 20
+  channels: [16, 32, 32]
+  tex_branch: [8, 16, 32]
+  tex_channels: 64
+  disc_channels: [16, 32, 32]
+  tex_dim: 32
+  ins_trajectories: 1
+dream:
+  num_houses: 4
+features:
+  batch_viewpoints: 16
+  dtype: float32
+export:
+  shard_episodes: 200
+  mcap_chunk_bytes: 1048576
+  usd_grid_width: 48
+qa:
+  panorama_houses: 4
+  bleu_hypotheses: 500

@@ -23,7 +23,7 @@ from schemas.connectivity import dump_connectivity
 from schemas.errors import DataError, read_json
 from stages.dreamer.data import House, load_house, pano_path, read_pano, scans_of_split, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
-from stages.dreamer.records import DreamMetadata, KeyNodeSource, RoomSource
+from schemas.house import DreamMetadata, KeyNodeSource, RoomSource
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
