@@ -70,7 +70,7 @@ def bench_caption_sampled(device) -> dict:
 
     sec = _timed(decode, 2)
     return {"name": "caption sampled decoding", "value": batch / sec, "unit": "instructions/s", "target": None,
-            "note": f"as above, temperature 1"}
+            "note": "as above, temperature 1"}
 
 
 def bench_speaker_training(device) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Literal
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -16,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.r2r import load_r2r
-from stages.clip.data import houses_in_splits
+from stages.clip.data import houses_in_splits, load_house, pano_path
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path
 from stages.speaker.data import house_trajectory_features
@@ -30,9 +31,9 @@ SPEAKER_CHECKPOINT = "checkpoints/speaker.pt"
 class CaptionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    instructions_per_path: int = Field(1, description="Instructions written for each sampled path.")
-    method: str = Field("greedy", description="Decoding of the first instruction: greedy, sample or beam.")
-    temperature: float = Field(1.0, description="Softmax temperature of sampled instructions.")
+    instructions_per_path: int = Field(3, description="Instructions written for each sampled path (R2R has 3).")
+    method: Literal["greedy", "sample", "beam"] = Field("greedy", description="Decoding of the first instruction: greedy, sample or beam.")
+    temperature: float = Field(0.8, description="Softmax temperature of sampled instructions (below 1: fewer odd words).")
     beam: int = Field(4, description="Beam width when method is beam.")
     batch_size: int = Field(1024, description="Trajectories decoded together.")
 
@@ -74,7 +75,8 @@ class CaptionStage(Stage):
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
-        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT]
+        panos = [pano_path(root, task, v["id"]) for v in load_house(root, task)["viewpoints"]]
+        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT, *panos]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         root = Path(ctx.root)
@@ -96,4 +98,5 @@ class CaptionStage(Stage):
             episodes += json.loads((root / house_annotations(scan)).read_text(encoding="utf-8"))
         episodes.sort(key=lambda r: r["path_id"])
         ctx.write_json(MERGED, episodes)
-        return {"paths": len(episodes), "instructions": sum(len(r["instructions"]) for r in episodes)}
+        # Named apart from the per-house counts: the runner adds finish's stats to the tasks'.
+        return {"merged_paths": len(episodes), "merged_instructions": sum(len(r["instructions"]) for r in episodes)}

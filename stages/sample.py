@@ -2,9 +2,13 @@
 
 A trajectory is the shortest path between two viewpoints, kept when it has 4-7 viewpoints and
 is 5-20 m long (the range of R2R's paths), with a start heading drawn uniformly as R2R's are.
-Each (start, goal) pair is used at most once. Every house gets the same quota of paths, so that
-paths x instructions per path reaches the profile's target over all houses; a house with fewer
-candidates gives all it has, and the shortfall is reported.
+Each (start, goal) pair is used at most once.
+
+Houses differ a lot in how many such paths they have (tens to thousands), so the per-house
+quotas are water-filled: every house gets the same quota, and a house with fewer candidates
+gives all it has while the others take up the rest, until paths x instructions per path
+reaches the profile's target. That needs every house's count, so the stage is one task over
+all houses; sampling is cheap (milliseconds a house) next to captioning.
 """
 from __future__ import annotations
 
@@ -15,7 +19,6 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.errors import DataError
 from stages.clip.data import houses_in_splits
 
 PATH_ID_STRIDE = 100_000
@@ -56,15 +59,23 @@ def candidate_paths(graph, p: SampleConfig) -> list[tuple[list[str], float]]:
             for s, t in zip(src[keep], dst[keep])]
 
 
-def quota(p: SampleConfig, houses: int, instructions_per_path: int) -> int:
-    """Paths per house so that houses x quota x instructions reaches the target."""
-    return math.ceil(p.target_pairs / max(1, instructions_per_path) / max(1, houses))
+def water_fill(counts: list[int], target: int) -> list[int]:
+    """Per-house quotas min(count, level), with the lowest level whose sum reaches ``target``."""
+    if sum(counts) <= target:
+        return list(counts)
+    lo, hi = 0, max(counts)
+    while lo < hi:  # smallest level with sum(min(c, level)) >= target
+        mid = (lo + hi) // 2
+        if sum(min(c, mid) for c in counts) >= target:
+            hi = mid
+        else:
+            lo = mid + 1
+    return [min(c, lo) for c in counts]
 
 
-def sample_house(graph, scan: str, house_index: int, p: SampleConfig, n_paths: int,
+def sample_house(cands: list[tuple[list[str], float]], scan: str, house_index: int, n_paths: int,
                  rng: np.random.Generator) -> list[dict]:
-    """Up to ``n_paths`` distinct R2R records (without instructions) of one house."""
-    cands = candidate_paths(graph, p)
+    """``n_paths`` of a house's candidate paths, drawn without repeats, as R2R records."""
     if n_paths >= PATH_ID_STRIDE:
         raise ValueError(f"a quota of {n_paths} paths per house exceeds the path_id stride {PATH_ID_STRIDE}")
     take = np.sort(rng.choice(len(cands), min(n_paths, len(cands)), replace=False)) if cands else []
@@ -88,11 +99,16 @@ class SampleStage(Stage):
     reads = "connectivity/<scan>_connectivity.json of the houses in the sampled splits"
     writes = "trajectories/<scan>.json"
 
-    def tasks(self, root: Path) -> list[str]:
+    def _houses(self, root: Path) -> list[str]:
         return houses_in_splits(root, self.params.splits)
 
+    def tasks(self, root: Path) -> list[str]:
+        return ["all"] if self._houses(root) else []
+
     def inputs(self, root: Path, task: str) -> list[Path]:
-        return [Path(root) / "connectivity" / f"{task}_connectivity.json", Path(root) / "houses" / f"{task}.json"]
+        root = Path(root)
+        return [f for s in self._houses(root)
+                for f in (root / "connectivity" / f"{s}_connectivity.json", root / "houses" / f"{s}.json")]
 
     def _instructions_per_path(self) -> int:
         caption = getattr(self.config, "caption", None)
@@ -100,14 +116,16 @@ class SampleStage(Stage):
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: SampleConfig = self.params
-        houses = self.tasks(ctx.root)
-        if ctx.task not in houses:
-            raise DataError(Path(ctx.root) / "houses" / f"{ctx.task}.json", ctx.task, "split",
-                            f"not in the sampled splits {p.splits}")
-        n = quota(p, len(houses), self._instructions_per_path())
-        graph = load_graph(ctx.root, ctx.task)
-        records = sample_house(graph, ctx.task, houses.index(ctx.task), p, n, np.random.default_rng(ctx.seed))
-        ctx.write_json(trajectories_path(ctx.task), records)
-        if len(records) < n:
-            ctx.log.warning("sample: %s has %d paths that fit, quota %d", ctx.task, len(records), n)
-        return {"paths": len(records), "quota": n, "shortfall": n - len(records)}
+        houses = self._houses(ctx.root)
+        target = math.ceil(p.target_pairs / max(1, self._instructions_per_path()))
+        cands = [candidate_paths(load_graph(ctx.root, scan), p) for scan in houses]
+        quotas = water_fill([len(c) for c in cands], target)
+        total = 0
+        for k, (scan, cand, n) in enumerate(zip(houses, cands, quotas)):
+            records = sample_house(cand, scan, k, n, np.random.default_rng([ctx.seed, k]))
+            ctx.write_json(trajectories_path(scan), records)
+            total += len(records)
+        if total < target:
+            ctx.log.warning("sample: %d paths fit in %d houses, fewer than the %d wanted", total, len(houses), target)
+        return {"houses": len(houses), "paths": total, "target_paths": target, "shortfall": max(0, target - total),
+                "largest_quota": max(quotas, default=0)}

@@ -19,6 +19,10 @@ dreamer:
   ablation_steps: 300
 dream:
   num_houses: 270
+sample:
+  target_pairs: 500000   # KED: about 500K instruction-trajectory pairs
+caption:
+  instructions_per_path: 3
 features:
   batch_viewpoints: 64
   dtype: float16

@@ -11,6 +11,23 @@ world:
   instructions_per_path: 3
 partition:
   key_node_fraction: 0.1
+clip:
+  steps: 100
+  batch_size: 64
+  widths: [8, 16, 32, 64]
+  views_per_house: 300
+  eval_views: 200
+  warmup: 20
+  save_every: 50
+speaker:
+  steps: 200
+  batch_size: 32
+  hidden: 96
+  word_dim: 48
+  lr: 0.005
+  dropout: 0.1
+  warmup: 20
+  save_every: 50
 dreamer:
   steps: 60
   batch: 2
@@ -26,6 +43,11 @@ dreamer:
   ins_trajectories: 1
 dream:
   num_houses: 4
+sample:
+  target_pairs: 240
+caption:
+  instructions_per_path: 3
+  batch_size: 256
 features:
   batch_viewpoints: 16
   dtype: float32

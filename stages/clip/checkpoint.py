@@ -42,6 +42,17 @@ def load_resume(path: Path, key: str) -> dict | None:
     return state if state.get("run") == key else None
 
 
+def drop_resume(path: Path) -> None:
+    """Delete a finished run's resume state, and its folders if they are left empty."""
+    path = Path(path)
+    path.unlink(missing_ok=True)
+    for folder in (path.parent, path.parent.parent):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (another stage's state) or already gone
+            break
+
+
 def step_rng(seed: int, step: int) -> np.random.Generator:
     return np.random.default_rng([seed, step])
 

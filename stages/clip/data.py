@@ -16,7 +16,7 @@ import torch
 
 from schemas.errors import DataError, read_json
 
-MAX_OBJECTS = 4
+MAX_OBJECTS = 3
 """Objects named in one description; views see many, a caption names the most visible few."""
 
 
@@ -50,13 +50,21 @@ def houses_in_splits(root: Path, splits: Iterable[str]) -> list[str]:
 
 
 class HouseTruth:
-    """The ground truth a description is made of: rooms, and objects seen per view."""
+    """The ground truth a description is made of: rooms, and the objects seen in each view.
 
-    def __init__(self, house: dict, path: Path | str = "house"):
+    Objects are ranked by how much of the view they cover, measured on the instance panorama
+    (``panos/<scan>/<vp>.inst.png``) when the house has one; the house file's per-view lists
+    count a sliver of two pixels as seen, which would make captions name what no one can see.
+    """
+
+    def __init__(self, house: dict, path: Path | str = "house", root: Path | None = None):
         self.path = path
+        self.root = root
+        self.scan = house.get("scan")
         self.room_type = {int(r["id"]): r["type"] for r in house["rooms"]}
         self.category = {int(o["id"]): o["category"] for o in house["objects"]}
         self.viewpoints: dict[str, dict] = {v["id"]: v for v in house["viewpoints"]}
+        self._ranked: dict[str, list[list[str]]] = {}
 
     def room_of(self, vp: str) -> str:
         room = self.viewpoints[vp]["room"]
@@ -65,28 +73,65 @@ class HouseTruth:
         return self.room_type[room]
 
     def objects_seen(self, vp: str, ix: int) -> list[str]:
-        """Spoken names of the objects in view ``ix``, landmarks first, without repeats."""
-        from stages.world.catalog import LANDMARKS, spoken_name
+        """Spoken names of the objects in view ``ix``, the most visible first, without repeats."""
+        if vp not in self._ranked:
+            self._ranked[vp] = self._rank(vp)
+        return self._ranked[vp][ix]
+
+    def _rank(self, vp: str) -> list[list[str]]:
+        from stages.world.catalog import spoken_name
 
         views = self.viewpoints[vp]["views"]
         if len(views) != 36:
             raise DataError(self.path, vp, "views", f"has {len(views)} views, expected 36")
-        cats = []
-        for inst in views[ix]:
-            if inst not in self.category:
-                raise DataError(self.path, vp, f"views[{ix}]", f"object {inst!r} is not in objects")
-            cats.append(self.category[inst])
-        # Landmarks are what instructions name; walls of pictures and windows come after them.
-        cats.sort(key=lambda c: c not in LANDMARKS)
-        names: list[str] = []
-        for c in cats:
-            name = spoken_name(c)
-            if name not in names:
-                names.append(name)
-        return names
+        inst = None if self.root is None else inst_pano_path(self.root, self.scan, vp)
+        areas = view_instance_areas(inst) if inst is not None and inst.exists() else None
+        out = []
+        for ix, ids in enumerate(views):
+            for i in ids:
+                if i not in self.category:
+                    raise DataError(self.path, vp, f"views[{ix}]", f"object {i!r} is not in objects")
+            if areas is not None:
+                ranked = [i for i, frac in areas[ix] if frac >= MIN_AREA and i in self.category]
+            else:
+                ranked = list(ids)
+            names: list[str] = []
+            for i in ranked:
+                name = spoken_name(self.category[i])
+                if name not in names:
+                    names.append(name)
+            out.append(names)
+        return out
+
+
+MIN_AREA = 0.02
+"""Share of a view an object must cover to be named in its description."""
+
+
+def inst_pano_path(root: Path, scan: str, vp: str) -> Path:
+    return Path(root) / "panos" / scan / f"{vp}.inst.png"
+
+
+def view_instance_areas(path: Path, size: tuple[int, int] = (24, 32)) -> list[list[tuple[int, float]]]:
+    """Per view, (instance id, share of the view) of every object in it, largest first."""
+    from stages.world.views import pano_to_views
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(path, "-", None, "unreadable image")
+    t = torch.from_numpy(img.astype(np.int32))[None, None]
+    views = pano_to_views(t, size, mode="nearest")[0, :, 0].reshape(36, -1).numpy()
+    out = []
+    for v in views:
+        ids, counts = np.unique(v[v > 0], return_counts=True)
+        order = np.lexsort((ids, -counts))
+        out.append([(int(ids[k]), float(counts[k]) / v.size) for k in order])
+    return out
 
 
 def _article(word: str) -> str:
+    if word.endswith("s") and not word.endswith("ss"):  # plurals: cabinets, curtains, shelves
+        return word
     return ("an " if word[0] in "aeiou" else "a ") + word
 
 
@@ -96,26 +141,27 @@ def _list(names: Sequence[str]) -> str:
 
 
 def canonical_description(room: str, objects: Sequence[str]) -> str:
-    """The one description of a view used for retrieval: room and up to four objects, sorted."""
+    """The one description of a view used for retrieval: room and its most visible objects, sorted."""
     objs = sorted(objects[:MAX_OBJECTS])
     return f"{_article(room)} with {_list(objs)}" if objs else _article(room)
 
 
 def description_variants(room: str, objects: Sequence[str]) -> list[str]:
-    """Captions and instruction fragments that all fit the view; training draws one at random."""
+    """Captions and instruction fragments that all fit the view; training draws one at random.
+
+    Each names the room and every object the canonical description names (in other orders and
+    phrasings), so that no draw is less informative than the caption used for retrieval.
+    """
     objs = list(objects[:MAX_OBJECTS])
-    out = [canonical_description(room, objs), f"the {room}", f"walk into the {room}"]
-    if objs:
-        first = objs[0]
-        out += [
-            f"{_list(objs)} in the {room}",
-            f"a view of the {room} with {_list(objs)}",
-            f"walk towards the {first} in the {room}",
-            f"go past the {first}",
-            f"stop next to the {first}",
-            f"turn towards the {first} and " + (f"the {objs[1]}" if len(objs) > 1 else f"enter the {room}"),
-        ]
-    return out
+    if not objs:
+        return [canonical_description(room, objs), f"the {room}", f"walk into the {room}"]
+    return [
+        canonical_description(room, objs),
+        f"{_list(objs)} in the {room}",
+        f"a view of the {room} with {_list(objs)}",
+        f"walk towards the {objs[0]} in the {room}" + (f", past {_list(objs[1:])}" if len(objs) > 1 else ""),
+        f"stop in the {room} next to {_list(objs)}",
+    ]
 
 
 # ---------------------------------------------------------------- panoramas and views

@@ -70,7 +70,7 @@ def gather_pairs(root: Path, scans: list[str], per_house: int, size: tuple[int, 
     images, variants, canon = [], [], []
     for k, scan in enumerate(scans):
         keys = sample_views(root, scan, per_house, ck.step_rng(seed, k))
-        truth = HouseTruth(load_house(root, scan), f"houses/{scan}.json")
+        truth = HouseTruth(load_house(root, scan), f"houses/{scan}.json", root)
         vps = sorted({vp for vp, _ in keys})
         row = {vp: i for i, vp in enumerate(vps)}
         views = view_images(root, scan, vps, size)
@@ -185,7 +185,7 @@ def train_clip(p: ClipConfig, images: torch.Tensor, variants: list[list[str]], t
             ck.atomic_save({"run": run, "step": done, "model": model.state_dict(),
                             "optim": opt.state_dict(), "losses": losses}, resume_path)
         if log and done % 100 == 0:
-            log.info("train-clip: step %d/%d loss %.3f", done, p.steps, loss)
+            log.info("train-clip: step %d/%d loss %.3f", done, p.steps, losses[-1])
     model.eval()
     return model, losses
 
@@ -218,6 +218,9 @@ class TrainClipStage(Stage):
             raise DataError(Path(ctx.root) / "houses", "-", "split", f"no house in splits {p.eval_splits}")
         size = (p.image_h, p.image_w)
         if p.external_path:
+            if not (Path(p.external_path) / "config.json").is_file():
+                raise DataError(p.external_path, "-", "clip.external_path",
+                                "not a directory of CLIP weights (no config.json; see CLIPModel.save_pretrained)")
             clip_ckpt = {"kind": "external", "external_path": str(Path(p.external_path).resolve()),
                          "config": p.model_dump(mode="json"), "step": 0}
             ck.atomic_save(clip_ckpt, ctx.output(CHECKPOINT))
@@ -239,5 +242,5 @@ class TrainClipStage(Stage):
                        first_loss=losses[0] if losses else None, last_loss=float(np.mean(losses[-20:])) if losses else None)
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
         if not p.external_path:
-            (Path(ctx.root) / "cache" / self.name / "resume.pt").unlink(missing_ok=True)
+            ck.drop_resume(Path(ctx.root) / "cache" / self.name / "resume.pt")
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

@@ -98,7 +98,16 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
     """
     from stages.clip.data import encode_views
 
+    from pathlib import Path
+
+    from schemas.errors import DataError
+
     pos = positions_of(root, scan)
+    for n, (path, _) in enumerate(episodes):
+        missing = [vp for vp in path if vp not in pos]
+        if missing:
+            raise DataError(Path(root) / "connectivity" / f"{scan}_connectivity.json", n, "path",
+                            f"viewpoint {missing[0]!r} of trajectory {n} is not in the house")
     inputs = [trajectory_inputs(pos, path, heading) for path, heading in episodes]
     wanted: dict[str, set[int]] = {}
     for (path, _), (ix, _) in zip(episodes, inputs):

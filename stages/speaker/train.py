@@ -11,6 +11,7 @@ import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -29,8 +30,8 @@ from stages.text import Tokenizer, corpus_bleu, pad_batch
 CHECKPOINT = "checkpoints/speaker.pt"
 CURVE = "checkpoints/speaker_loss.png"
 METRICS = "checkpoints/speaker_metrics.json"
-SOURCES = ("annotations/R2R_source.json", "annotations/R2R_heldout.json")
-"""Seed episodes of the train houses, and of the held-out houses (the world stage's files)."""
+SOURCE = "annotations/R2R_source.json"
+"""Seed episodes of every source house (the world stage's file); house splits pick train and eval."""
 CLIP_CHECKPOINT = "checkpoints/clip.pt"
 
 
@@ -44,11 +45,11 @@ class SpeakerConfig(BaseModel):
     warmup: int = Field(100, description="Warm-up steps.")
     word_dim: int = Field(128, description="Word embedding size.")
     hidden: int = Field(256, description="LSTM hidden size of encoder and decoder.")
-    dropout: float = Field(0.3, description="Dropout on features, embeddings and decoder outputs.")
+    dropout: float = Field(0.2, description="Dropout on features, embeddings and decoder outputs.")
     max_len: int = Field(60, description="Longest instruction, in tokens with bos and eos (longer ones are cut).")
     min_word_count: int = Field(1, description="Words seen fewer times in training become <unk>.")
     save_every: int = Field(200, description="Steps between resume checkpoints.")
-    eval_method: str = Field("greedy", description="Decoding for the held-out BLEU: greedy, sample or beam.")
+    eval_method: Literal["greedy", "sample", "beam"] = Field("greedy", description="Decoding for the held-out BLEU: greedy, sample or beam.")
     beam: int = Field(4, description="Beam width when eval_method is beam.")
     train_splits: list[str] = Field(["train"], description="House splits trained on.")
     eval_splits: list[str] = Field(["heldout"], description="House splits BLEU is measured on.")
@@ -67,11 +68,8 @@ class EpisodeSet:
 def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSet:
     """Every seed episode of ``scans`` with its trajectory features."""
     by_scan: dict[str, list] = {}
-    for rel in SOURCES:
-        path = Path(root) / rel
-        if path.exists():
-            for ep in load_r2r(path):
-                by_scan.setdefault(ep.scan, []).append(ep)
+    for ep in load_r2r(Path(root) / SOURCE):
+        by_scan.setdefault(ep.scan, []).append(ep)
     feats, angles, steps, texts = [], [], [], []
     width = 0
     for scan in scans:
@@ -83,7 +81,7 @@ def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSe
         texts += [list(e.instructions) for e in eps]
         width = max(width, f.shape[1])
     if not texts:
-        raise DataError(Path(root) / SOURCES[0], "-", "scan", f"no seed episode in houses {scans}")
+        raise DataError(Path(root) / SOURCE, "-", "scan", f"no seed episode in houses {scans}")
 
     def pad(xs):
         return torch.from_numpy(np.concatenate([np.pad(x, ((0, 0), (0, width - x.shape[1]), (0, 0))) for x in xs]))
@@ -138,7 +136,7 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
             ck.atomic_save({"run": run, "step": done, "model": model.state_dict(),
                             "optim": opt.state_dict(), "losses": losses}, resume_path)
         if log and done % 100 == 0:
-            log.info("train-speaker: step %d/%d loss %.3f", done, p.steps, loss)
+            log.info("train-speaker: step %d/%d loss %.3f", done, p.steps, losses[-1])
     model.eval()
     return model, losses
 
@@ -174,7 +172,7 @@ def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], met
 class TrainSpeakerStage(Stage):
     name = "train-speaker"
     config_key = "speaker"
-    reads = f"{', '.join(SOURCES)}, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
+    reads = f"{SOURCE}, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
     writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"
     parallel = False
 
@@ -184,7 +182,7 @@ class TrainSpeakerStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
         scans = houses_in_splits(root, self.params.train_splits + self.params.eval_splits)
-        return ([root / rel for rel in SOURCES if (root / rel).exists()] + [root / CLIP_CHECKPOINT]
+        return ([root / SOURCE, root / CLIP_CHECKPOINT]
                 + [root / "houses" / f"{s}.json" for s in scans])
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
@@ -202,5 +200,5 @@ class TrainSpeakerStage(Stage):
         ck.atomic_save(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
         ck.plot_curve(losses, ctx.output(CURVE), "speaker: teacher-forced cross-entropy")
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
-        resume.unlink(missing_ok=True)
+        ck.drop_resume(resume)
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

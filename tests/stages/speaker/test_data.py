@@ -33,3 +33,19 @@ def test_trajectory_views_and_relative_angles():
 def test_single_viewpoint_trajectory_looks_ahead():
     ix = trajectory_view_indices({"a": (0, 0, 0)}, ["a"], heading=math.radians(61))
     assert ix.tolist() == [14]
+
+
+def test_unknown_viewpoint_is_a_data_error(tmp_path):
+    import json
+
+    import pytest
+
+    from schemas.errors import DataError
+    from stages.speaker.data import house_trajectory_features
+
+    (tmp_path / "connectivity").mkdir()
+    pose = [1, 0, 0, 0, 0, 0, 1, 0, 0, -1, 0, 1.5, 0, 0, 0, 1]
+    entries = [{"image_id": "a", "pose": pose, "included": True, "visible": [False], "unobstructed": [False], "height": 1.5}]
+    (tmp_path / "connectivity" / "h1_connectivity.json").write_text(json.dumps(entries))
+    with pytest.raises(DataError, match="'zz'"):
+        house_trajectory_features(None, tmp_path, "h1", [(["a", "zz"], 0.0)])

@@ -1,0 +1,88 @@
+"""The CLIP-like encoder trained on rendered houses (the session's ``models_root``)."""
+import json
+
+import torch
+
+from stages.clip.data import houses_in_splits, view_images
+from stages.clip.model import load_clip
+from stages.clip.train import ClipConfig, gather_pairs, train_clip
+from stages.text import Tokenizer
+
+
+def test_loss_falls_on_rendered_views(models_root):
+    m = json.loads((models_root / "checkpoints" / "clip_metrics.json").read_text())
+    assert m["steps"] > 0 and m["last_loss"] < 0.85 * m["first_loss"]
+    assert (models_root / "checkpoints" / "clip_loss.png").stat().st_size > 1000
+
+
+def test_retrieval_on_heldout_houses_beats_chance_widely(models_root):
+    m = json.loads((models_root / "checkpoints" / "clip_metrics.json").read_text())
+    assert m["eval_houses"] >= 1 and m["views"] >= 200
+    for way in ("image_to_text", "text_to_image"):
+        assert m[f"{way}_r5"] > 3 * m[f"{way}_r5_chance"], (way, m)
+        assert m[f"{way}_r1"] > 2 * m[f"{way}_r1_chance"], (way, m)
+
+
+def test_checkpoint_loads_frozen_and_encodes_rendered_views(models_root):
+    path = models_root / "checkpoints" / "clip.pt"
+    ckpt = torch.load(path, weights_only=True)
+    assert {"config", "model", "vocab", "step"} <= set(ckpt)
+    clip = load_clip(path, "cpu")
+    scan = houses_in_splits(models_root, ["heldout"])[0]
+    vp = json.loads((models_root / "houses" / f"{scan}.json").read_text())["viewpoints"][0]["id"]
+    views = view_images(models_root, scan, [vp], clip.image_size)[0].float() / 255
+    x = views.clone().requires_grad_(True)
+    f = clip.encode_image(x)
+    assert f.shape == (36, clip.cfg.embed_dim)
+    f[:, 0].sum().backward()
+    assert x.grad.abs().sum() > 0 and all(p.grad is None for p in clip.parameters())
+    # Views of one panorama differ: the encoder is not constant.
+    assert (f @ f.T).min() < 0.99
+
+
+def test_training_resumes_after_interruption_to_the_same_weights(models_root, tmp_path):
+    scan = houses_in_splits(models_root, ["train"])[0]
+    p = ClipConfig(steps=6, batch_size=16, widths=[8, 8, 16, 16], text_width=32, text_layers=1, save_every=2, warmup=2)
+    images, variants, _ = gather_pairs(models_root, [scan], 48, (p.image_h, p.image_w), seed=0)
+    tok = Tokenizer.build([v for vs in variants for v in vs])
+    whole, losses = train_clip(p, images, variants, tok, seed=3)
+    resume = tmp_path / "resume.pt"
+    _, first = train_clip(p, images, variants, tok, seed=3, resume_path=resume, stop_after=3)  # "killed" at 3
+    assert len(first) == 3 and torch.load(resume, weights_only=True)["step"] == 2
+    again, rest = train_clip(p, images, variants, tok, seed=3, resume_path=resume)
+    assert rest == losses
+    for a, b in zip(whole.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_stage_with_external_clip_writes_a_pointer_checkpoint_and_metrics(models_root, tmp_path):
+    from types import SimpleNamespace
+
+    from pipeline.stage import TaskContext
+    from stages.clip import TrainClipStage
+    from tests.stages.clip.test_model import _tiny_hf_clip
+
+    (tmp_path / "hf").mkdir()
+    _tiny_hf_clip(tmp_path / "hf")
+    cfg = SimpleNamespace(seed=0, clip=ClipConfig(external_path=str(tmp_path / "hf"), eval_views=72))
+    staging = tmp_path / "staging"
+    stats = TrainClipStage(cfg).run(TaskContext("train-clip", "clip", models_root, staging, seed=1))
+    ckpt = torch.load(staging / "checkpoints" / "clip.pt", weights_only=True)
+    assert ckpt["kind"] == "external" and ckpt["external_path"] == str((tmp_path / "hf").resolve())
+    metrics = json.loads((staging / "checkpoints" / "clip_metrics.json").read_text())
+    assert metrics["views"] == 72 and stats["image_to_text_r5_chance"] > 0
+    assert load_clip(staging / "checkpoints" / "clip.pt").image_size == (24, 32)
+
+
+def test_stage_rejects_an_external_path_without_clip_weights(models_root, tmp_path):
+    from types import SimpleNamespace
+
+    import pytest
+
+    from pipeline.stage import TaskContext
+    from schemas.errors import DataError
+    from stages.clip import TrainClipStage
+
+    cfg = SimpleNamespace(seed=0, clip=ClipConfig(external_path=str(tmp_path / "nothing-here")))
+    with pytest.raises(DataError, match="external_path"):
+        TrainClipStage(cfg).run(TaskContext("train-clip", "clip", models_root, tmp_path / "staging", seed=1))
