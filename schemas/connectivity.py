@@ -89,7 +89,12 @@ def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
         for field in ("visible", "unobstructed"):
             if len(getattr(e, field)) != n:
                 raise DataError(path, i, field, f"has {len(getattr(e, field))} values, expected {n}")
-    unob = np.array([e.unobstructed for e in entries], dtype=bool)
+    check_unobstructed(np.array([e.unobstructed for e in entries], dtype=bool), path)
+    return entries
+
+
+def check_unobstructed(unob: np.ndarray, path: str | Path) -> None:
+    """An (N, N) boolean matrix must be symmetric and false on the diagonal."""
     if unob.diagonal().any():
         i = int(np.flatnonzero(unob.diagonal())[0])
         raise DataError(path, i, "unobstructed", "a viewpoint is marked unobstructed from itself")
@@ -97,7 +102,6 @@ def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
     if len(asym):
         i, j = (int(x) for x in asym[0])
         raise DataError(path, i, f"unobstructed[{j}]", f"not symmetric: record {j} disagrees")
-    return entries
 
 
 def load_connectivity(path: str | Path) -> tuple[str, list[ConnectivityEntry]]:

@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from schemas.connectivity import ConnectivityEntry, load_connectivity, validate_entries
+from schemas.connectivity import ConnectivityEntry, check_unobstructed, load_connectivity, validate_entries
 from schemas.errors import DataError
 
 RTOL = 1e-9
@@ -110,13 +110,7 @@ class Graph:
         bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
         if len(bad):
             raise DataError(file, int(bad[0]), "pose", "position is NaN or infinite")
-        if unob.diagonal().any():
-            i = int(np.flatnonzero(unob.diagonal())[0])
-            raise DataError(file, i, "unobstructed", "a viewpoint is marked unobstructed from itself")
-        asym = np.argwhere(unob != unob.T)
-        if len(asym):
-            i, j = (int(x) for x in asym[0])
-            raise DataError(file, i, f"unobstructed[{j}]", f"not symmetric: record {j} disagrees")
+        check_unobstructed(unob, file)
         keep = np.flatnonzero(inc)
         sub = unob[np.ix_(keep, keep)]
         a, b = np.nonzero(sub)

@@ -115,8 +115,13 @@ def corpus_bleu(hypotheses: Sequence[str], references: Sequence[Sequence[str]], 
                 best |= _ngrams(r, n)
             matched[n - 1] += sum(min(c, best[g]) for g, c in hc.items())
             total[n - 1] += max(len(h) - n + 1, 0)
+    return bleu_from_counts(matched, total, hyp_len, ref_len)
+
+
+def bleu_from_counts(matched: Sequence[int], total: Sequence[int], hyp_len: int, ref_len: int) -> float:
+    """BLEU from clipped n-gram matches and totals per order and the corpus lengths."""
     if min(matched) == 0:
         return 0.0
-    log_p = sum(math.log(m / t) for m, t in zip(matched, total)) / max_n
+    log_p = sum(math.log(m / t) for m, t in zip(matched, total)) / len(matched)
     bp = 1.0 if hyp_len > ref_len else math.exp(1 - ref_len / max(hyp_len, 1))
     return bp * math.exp(log_p)

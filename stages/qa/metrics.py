@@ -144,7 +144,7 @@ def pooled_bleu(hypotheses: Sequence[str], pool: Sequence[str], max_n: int = 4) 
     brevity penalty uses the pool length nearest each hypothesis: how much the phrasing of the
     hypotheses is the pool's, not whether they describe their own paths.
     """
-    from stages.text import split_words
+    from stages.text import bleu_from_counts, split_words
 
     if not hypotheses or not pool:
         return 0.0
@@ -167,11 +167,7 @@ def pooled_bleu(hypotheses: Sequence[str], pool: Sequence[str], max_n: int = 4) 
             grams = Counter(tuple(h[i : i + n]) for i in range(len(h) - n + 1))
             matched[n - 1] += sum(min(c, best[n - 1].get(g, 0)) for g, c in grams.items())
             total[n - 1] += max(len(h) - n + 1, 0)
-    if min(matched) == 0:
-        return 0.0
-    log_p = sum(math.log(m / t) for m, t in zip(matched, total)) / max_n
-    bp = 1.0 if hyp_len > ref_len else math.exp(1 - ref_len / max(hyp_len, 1))
-    return bp * math.exp(log_p)
+    return bleu_from_counts(matched, total, hyp_len, ref_len)
 
 
 def instruction_statistics(texts: Sequence[str], landmarks: Sequence[str]) -> dict:

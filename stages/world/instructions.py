@@ -7,8 +7,7 @@ clauses are joined with varied connectives, so three instructions of one path di
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from stages.graphlib import Graph
 
 from stages.world.catalog import LANDMARKS, spoken_name
 from stages.world.house import House
@@ -29,23 +28,10 @@ def wrap(angle: float) -> float:
     return float((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
-def shortest_paths(graph: NavGraph):
-    """(distances, predecessors) between all viewpoints, edge weight = Euclidean length."""
-    i, j = np.nonzero(graph.adjacency)
-    w = np.linalg.norm(graph.positions[i] - graph.positions[j], axis=1)
-    m = csr_matrix((w, (i, j)), shape=graph.adjacency.shape)
-    return dijkstra(m, directed=False, return_predecessors=True)
-
-
-def _path(pred: np.ndarray, a: int, b: int) -> list[int]:
-    out = [b]
-    while out[-1] != a:
-        out.append(int(pred[a, out[-1]]))
-    return out[::-1]
-
-
 def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[list[int]]:
-    dist, pred = shortest_paths(graph)
+    """Up to ``count`` R2R-like shortest paths (node indices), in a random order of (start, goal)."""
+    g = Graph.from_arrays(graph.ids, graph.positions, np.ones(len(graph.ids), dtype=bool), graph.adjacency)
+    dist = g.distances()
     cand = []
     n = len(graph.ids)
     for a in range(n):
@@ -53,11 +39,10 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
             if a != b and MIN_DIST <= dist[a, b] <= MAX_DIST:
                 cand.append((a, b))
     rng.shuffle(cand)
-    paths, used = [], set()
+    paths = []
     for a, b in cand:
-        p = _path(pred, a, b)
-        if MIN_NODES <= len(p) <= MAX_NODES and (a, b) not in used:
-            used.add((a, b))
+        p = [g.index[vp] for vp in g.shortest_path(g.ids[a], g.ids[b])]
+        if MIN_NODES <= len(p) <= MAX_NODES:
             paths.append(p)
             if len(paths) >= count:
                 break
