@@ -214,3 +214,19 @@ class HouseFile(BaseModel):
         tmp.write_text(self.dumps(), encoding="utf-8")
         os.replace(tmp, path)
         return path
+
+
+def house_split(root: str | Path, scan: str) -> str:
+    """The split (train, heldout, generated) that ``houses/<scan>.json`` gives its house."""
+    path = Path(root) / "houses" / f"{scan}.json"
+    rec = read_json(path)
+    split = rec.get("split") if isinstance(rec, dict) else None
+    if not isinstance(split, str) or not split:
+        raise DataError(path, scan, "split", "missing or not a string")
+    return split
+
+
+def houses_in_splits(root: str | Path, splits) -> list[str]:
+    """Scan ids of ``houses/*.json`` whose split is one of ``splits``, sorted."""
+    wanted = set(splits)
+    return [p.stem for p in sorted((Path(root) / "houses").glob("*.json")) if house_split(root, p.stem) in wanted]

@@ -17,7 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.r2r import load_r2r
-from stages.clip.data import houses_in_splits, load_house, pano_path
+from schemas.house import houses_in_splits
+from stages.clip.data import load_house, pano_path
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path
 from stages.speaker.data import house_trajectory_features

@@ -14,6 +14,7 @@ from pipeline.files import atomic_write_bytes
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import SUFFIX
 from schemas.errors import DataError
+from schemas.house import house_split
 from schemas.rooms import RoomsFile, dump_rooms, key_node_count
 from stages.graphlib import Graph, betweenness_centrality, read_graph
 
@@ -79,7 +80,11 @@ class PartitionStage(Stage):
     writes = "rooms/<scan>.json"
 
     def tasks(self, root: Path) -> list[str]:
-        return sorted(p.name[: -len(SUFFIX)] for p in (root / "connectivity").glob(f"*{SUFFIX}"))
+        scans = sorted(p.name[: -len(SUFFIX)] for p in (root / "connectivity").glob(f"*{SUFFIX}"))
+        # A generated house keeps its source house's rooms: the dream stage writes them, mapped
+        # to the new viewpoint ids, since Algorithm 1 dresses exactly those rooms.
+        return [s for s in scans
+                if not (root / "houses" / f"{s}.json").is_file() or house_split(root, s) != "generated"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         return [root / "connectivity" / f"{task}{SUFFIX}"]

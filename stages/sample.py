@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from stages.clip.data import houses_in_splits
+from schemas.house import houses_in_splits
 
 PATH_ID_STRIDE = 100_000
 """path_id = house index * stride + k: unique over the dataset without coordination."""

@@ -38,17 +38,6 @@ def load_house(root: Path, scan: str) -> dict:
     return house
 
 
-def houses_in_splits(root: Path, splits: Iterable[str]) -> list[str]:
-    """Scan ids of ``houses/*.json`` whose split is one of ``splits``, sorted."""
-    splits = set(splits)
-    out = []
-    for path in sorted((Path(root) / "houses").glob("*.json")):
-        house = read_json(path)
-        if isinstance(house, dict) and house.get("split") in splits:
-            out.append(path.stem)
-    return out
-
-
 class HouseTruth:
     """The ground truth a description is made of: rooms, and the objects seen in each view.
 

@@ -19,8 +19,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from stages.clip import checkpoint as ck
+from schemas.house import houses_in_splits
 from stages.clip.data import (
-    HouseTruth, canonical_description, description_variants, houses_in_splits, load_house,
+    HouseTruth, canonical_description, description_variants, load_house,
     pano_path, view_images,
 )
 from stages.clip.model import ClipLike, ClipModelConfig, checkpoint_dict, load_clip

@@ -12,19 +12,6 @@ from schemas.connectivity import ConnectivityEntry, load_connectivity
 from schemas.errors import DataError, read_json
 
 
-def house_split(root: Path, scan: str) -> str:
-    path = root / "houses" / f"{scan}.json"
-    raw = read_json(path)
-    if not isinstance(raw, dict) or not isinstance(raw.get("split"), str):
-        raise DataError(path, scan, "split", "expected an object with a string 'split'")
-    return raw["split"]
-
-
-def scans_of_split(root: Path, split: str) -> list[str]:
-    """Scan ids whose ``houses/<scan>.json`` says ``split``, sorted."""
-    return sorted(p.stem for p in (root / "houses").glob("*.json") if house_split(root, p.stem) == split)
-
-
 def pano_path(root: Path, scan: str, vp: str, kind: str = "rgb") -> Path:
     return root / "panos" / scan / f"{vp}.{kind}.{'jpg' if kind == 'rgb' else 'png'}"
 

@@ -21,7 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import dump_connectivity
 from schemas.errors import DataError, read_json
-from stages.dreamer.data import House, load_house, pano_path, read_pano, scans_of_split, to_tensor, to_uint8
+from schemas.house import houses_in_splits
+from stages.dreamer.data import House, load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
 from schemas.house import DreamMetadata, KeyNodeSource, RoomSource
 
@@ -80,9 +81,14 @@ def house_pairs(scans: list[str], n: int, seed: int) -> list[tuple[str, str]]:
     return [order[i % len(order)] for i in range(n)]
 
 
-def new_image_id(scan: str, vp: str) -> str:
-    """32 hex digits, like Matterport image ids, stable for (new scan, source viewpoint)."""
-    return hashlib.sha256(f"{scan}/{vp}".encode()).hexdigest()[:32]
+def new_image_ids(scan: str, old_ids: list[str]) -> dict[str, str]:
+    """Old id -> new id: 32 hex digits like Matterport's, stable for (new scan, source viewpoint).
+
+    The new ids sort in the same order as the old ones, so every sorted list of A (room members,
+    the rooms themselves) stays sorted under the mapping and room indices stay A's.
+    """
+    fresh = sorted(hashlib.sha256(f"{scan}/{vp}".encode()).hexdigest()[:32] for vp in old_ids)
+    return dict(zip(sorted(old_ids), fresh))
 
 
 def _autocast(device: torch.device):
@@ -154,7 +160,7 @@ class DreamStage(Stage):
 
     def pair(self, root: Path, task: str) -> tuple[str, str]:
         index = int(task[len(self.params.prefix):])
-        scans = scans_of_split(root, "train")
+        scans = houses_in_splits(root, ["train"])
         pairs = house_pairs(scans, self.params.num_houses, self.config.seed)
         if not pairs:
             raise DataError(root / "houses", "-", "split", f"dreaming needs 2 or more train houses, found {len(scans)}")
@@ -181,7 +187,7 @@ class DreamStage(Stage):
         size = tuple(ckpt["resolution"])
         images = dream_panoramas(model, root, a, b, plan, size, self.params.batch, ctx.device)
 
-        new_of = {e.image_id: new_image_id(scan, e.image_id) for e in a.entries}
+        new_of = new_image_ids(scan, [e.image_id for e in a.entries])
         for old, img in images.items():
             ok, jpg = cv2.imencode(".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
             ctx.write_bytes(f"panos/{scan}/{new_of[old]}.rgb.jpg", jpg.tobytes())

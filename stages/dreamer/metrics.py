@@ -20,7 +20,8 @@ import scipy.linalg
 import torch
 import torch.nn.functional as F
 
-from stages.dreamer.data import load_house, pano_path, read_pano, scans_of_split, to_tensor
+from schemas.house import houses_in_splits
+from stages.dreamer.data import load_house, pano_path, read_pano, to_tensor
 from stages.dreamer.dream import dream_panoramas, house_pairs, plan_dream
 from stages.dreamer.losses import HORIZON_VIEWS, Frozen
 from stages.dreamer.model import load_dreamer
@@ -67,7 +68,7 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
         from stages.clip.model import load_clip
 
         frozen.clip = load_clip(clip_path, device)
-    scans = scans_of_split(root, "train")
+    scans = houses_in_splits(root, ["train"])
     pairs = house_pairs(scans, houses, seed)
     loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
     out: dict = {"houses": len(pairs)}

@@ -24,7 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.r2r import load_r2r
-from stages.dreamer.data import load_house, pano_path, read_pano, scans_of_split, to_tensor, to_uint8
+from schemas.house import houses_in_splits
+from stages.dreamer.data import load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.losses import (HORIZON_VIEWS, Frozen, LossSettings, Trajectory, discriminator_step,
                                    generator_step)
 from stages.dreamer.model import Dreamer, DreamerNetConfig, check_resolution, checkpoint_dict
@@ -95,7 +96,7 @@ class PanoSampler:
                  max_tokens: int | None = None):
         self.root = root
         self.size = tuple(resolution)
-        self.scans = scans_of_split(root, "train")
+        self.scans = houses_in_splits(root, ["train"])
         if len(self.scans) < 2:
             raise DataError(root / "houses", "-", "split", f"the dreamer needs 2 or more train houses, found {len(self.scans)}")
         self.houses = {s: load_house(root, s, with_rooms=False) for s in self.scans}
@@ -363,7 +364,7 @@ class TrainDreamerStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         files = []
         # Train houses only: generated houses written later must not make this task stale.
-        for scan in scans_of_split(root, "train") if (root / "houses").is_dir() else []:
+        for scan in houses_in_splits(root, ["train"]) if (root / "houses").is_dir() else []:
             files += [root / "houses" / f"{scan}.json", root / "connectivity" / f"{scan}_connectivity.json"]
             files.extend(sorted((root / "panos" / scan).glob("*.rgb.jpg")))
         p = self.params

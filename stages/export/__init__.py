@@ -25,8 +25,9 @@ from schemas.errors import DataError, read_json
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
 from stages.export.trainer_files import (
     CANDIDATES, GENERATED_ANNOTATIONS, SCANS_TXT, SOURCE_ANNOTATIONS, annotation_file, candidates, check_paths,
-    house_split, load_graph,
+    load_graph,
 )
+from schemas.house import house_split
 from stages.features import connectivity_scans
 
 TRAINER = "trainer"

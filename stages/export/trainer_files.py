@@ -97,15 +97,6 @@ def candidates(graph) -> dict[str, dict[str, list[float]]]:
     return out
 
 
-def house_split(root: Path, scan: str) -> str:
-    path = Path(root) / "houses" / f"{scan}.json"
-    rec = read_json(path)
-    split = rec.get("split") if isinstance(rec, dict) else None
-    if not isinstance(split, str) or not split:
-        raise DataError(path, scan, "split", "missing or not a string")
-    return split
-
-
 def annotation_file(split: str) -> str:
     return f"annotations/R2R_{split}.json"
 

@@ -21,7 +21,7 @@ from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.r2r import load_r2r
 from stages.clip import checkpoint as ck
-from stages.clip.data import houses_in_splits
+from schemas.house import houses_in_splits
 from stages.clip.model import load_clip
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from schemas.r2r import load_r2r
-from stages.clip.data import houses_in_splits
+from schemas.house import houses_in_splits
 from stages.graphlib import read_graph
 from stages.sample import PATH_ID_STRIDE, SampleConfig, candidate_paths, sample_house, water_fill
 from tests.stages.conftest import run_stages

@@ -3,7 +3,8 @@ import json
 
 import torch
 
-from stages.clip.data import houses_in_splits, view_images
+from schemas.house import houses_in_splits
+from stages.clip.data import view_images
 from stages.clip.model import load_clip
 from stages.clip.train import ClipConfig, gather_pairs, train_clip
 from stages.text import Tokenizer

@@ -3,7 +3,7 @@ import json
 
 import torch
 
-from stages.clip.data import houses_in_splits
+from schemas.house import houses_in_splits
 from stages.clip.model import load_clip
 from stages.speaker.model import load_speaker
 from stages.speaker.train import SpeakerConfig, load_episodes, train_speaker
