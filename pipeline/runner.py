@@ -16,7 +16,7 @@ import os
 import shutil
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pydantic import BaseModel
@@ -80,6 +80,8 @@ class TaskSpec:
     entries: tuple = ()
     """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
     threads: int = 0
+    step_bars: bool = False
+    """Draw bars over a task's own steps (only for tasks run in the main process)."""
 
 
 @dataclass
@@ -96,6 +98,7 @@ def execute_task(spec: TaskSpec) -> TaskResult:
         import torch
 
         torch.set_num_threads(spec.threads)
+    progress.set_step_bars(spec.step_bars)
     root = Path(spec.root)
     entries = tuple(StageEntry(*e) for e in spec.entries)
     config = config_from_dict(spec.config, entries)
@@ -218,7 +221,11 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executo
             if not is_done(root, stage.name, t, keys[t])]
     stats: dict[str, float] = {}
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
-    results = executor.map(execute_task, todo) if executor is not None and len(todo) > 1 else map(execute_task, todo)
+    if executor is not None and len(todo) > 1:
+        results = executor.map(execute_task, todo)
+    else:  # in this process: a long task may draw its own bar under the stage's
+        todo = [replace(spec, step_bars=options.progress) for spec in todo]
+        results = map(execute_task, todo)
     for result in results:
         for k, v in result.stats.items():
             if isinstance(v, (int, float)):

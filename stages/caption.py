@@ -16,8 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.r2r import load_r2r
 from schemas.house import houses_in_splits
+from schemas.r2r import load_r2r
 from stages.clip.data import load_house, pano_path
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path

@@ -16,10 +16,11 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from stages.clip import checkpoint as ck
 from schemas.house import houses_in_splits
+from stages.clip import checkpoint as ck
 from stages.clip.data import (
     HouseTruth, canonical_description, description_variants, load_house,
     pano_path, view_images,
@@ -165,7 +166,7 @@ def train_clip(p: ClipConfig, images: torch.Tensor, variants: list[list[str]], t
     first = np.cumsum([0] + [len(vs) for vs in variants])
     model.train()
     batch = min(p.batch_size, len(images))
-    for step in range(start, p.steps):
+    for step in step_range(start, p.steps, "train-clip"):
         if stop_after is not None and step >= stop_after:
             break
         rng = ck.step_rng(seed, step)

@@ -21,10 +21,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import dump_connectivity
 from schemas.errors import DataError, read_json
-from schemas.house import houses_in_splits
+from schemas.house import DreamMetadata, KeyNodeSource, RoomSource, houses_in_splits
 from stages.dreamer.data import House, load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
-from schemas.house import DreamMetadata, KeyNodeSource, RoomSource
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""

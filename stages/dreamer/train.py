@@ -21,10 +21,11 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.r2r import load_r2r
 from schemas.house import houses_in_splits
+from schemas.r2r import load_r2r
 from stages.dreamer.data import load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.losses import (HORIZON_VIEWS, Frozen, LossSettings, Trajectory, discriminator_step,
                                    generator_step)
@@ -236,7 +237,7 @@ def fit(params: DreamerConfig, run: Run, sampler: PanoSampler, frozen: Frozen, s
     preview = sampler.pairs(np.random.default_rng([seed, 1 << 30]), params.grid_pairs, dev)
     use_ins = run.settings.use_ins and frozen.speaker is not None
     t0 = time.perf_counter()
-    for step in range(start, run.steps):
+    for step in step_range(start, run.steps, f"train-dreamer ({run.tag})"):
         rng = np.random.default_rng([seed, step])
         pano_a, pano_b, _ = sampler.pairs(rng, params.batch, dev)
         trajectories = sampler.trajectories(rng, params.ins_trajectories, dev) if use_ins else []

@@ -17,11 +17,12 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
+from schemas.house import houses_in_splits
 from schemas.r2r import load_r2r
 from stages.clip import checkpoint as ck
-from schemas.house import houses_in_splits
 from stages.clip.model import load_clip
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
@@ -115,7 +116,7 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
     feats, angles, steps = data.feats.to(device), data.angles.to(device), data.steps.to(device)
     batch = min(p.batch_size, len(pairs))
     model.train()
-    for step in range(start, p.steps):
+    for step in step_range(start, p.steps, "train-speaker"):
         if stop_after is not None and step >= stop_after:
             break
         pick = np.sort(ck.step_rng(seed, step).choice(len(pairs), batch, replace=False))
