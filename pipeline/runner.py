@@ -2,6 +2,7 @@
 
 State lives under ``<root>/.state``:
   staging/<stage>/<task>/   outputs of a running task, moved into place when it succeeds
+  scratch/<stage>/<task>/<key>/  what a task keeps across a kill (resume checkpoints)
   done/<stage>/<task>.json  completion marker: input key, output hashes, stats
   logs/<stage>/<task>.log   per-task log
 A task is redone when its marker is missing, its key (stage fingerprint + input hashes)
@@ -113,14 +114,21 @@ def execute_task(spec: TaskSpec) -> TaskResult:
     handler = logging.FileHandler(log_path, mode="w")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     logger.addHandler(handler)
+    scratch_root = state_dir(root) / "scratch" / spec.stage / spec.task
+    scratch = scratch_root / spec.key[:16]
+    for old in scratch_root.glob("*"):
+        if old != scratch:  # left by a run with other inputs or config: never resume from it
+            shutil.rmtree(old, ignore_errors=True)
+    scratch.mkdir(parents=True, exist_ok=True)
     ctx = TaskContext(
         stage=spec.stage, task=spec.task, root=root, staging=staging,
-        seed=task_seed(config.seed, spec.stage, spec.task), device=spec.device, log=logger,
+        seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=spec.device, log=logger,
     )
     start = time.perf_counter()
     try:
         stats = stage.finish(ctx) if spec.task == FINISH else stage.run(ctx)
         outputs = _commit(root, staging)
+        shutil.rmtree(scratch_root, ignore_errors=True)
     except BaseException:
         logger.error("task failed:\n%s", traceback.format_exc())
         shutil.rmtree(staging, ignore_errors=True)
@@ -219,17 +227,13 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executo
     keys = {t: task_key(stage, root, t) for t in tasks}
     todo = [TaskSpec(stage.name, t, keys[t], str(root), conf, device, plain) for t in tasks
             if not is_done(root, stage.name, t, keys[t])]
-    stats: dict[str, float] = {}
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
     if executor is not None and len(todo) > 1:
         results = executor.map(execute_task, todo)
     else:  # in this process: a long task may draw its own bar under the stage's
         todo = [replace(spec, step_bars=options.progress) for spec in todo]
         results = map(execute_task, todo)
-    for result in results:
-        for k, v in result.stats.items():
-            if isinstance(v, (int, float)):
-                stats[k] = stats.get(k, 0) + v
+    for _ in results:
         bar.update(1)
     bar.close()
     # The gather step reruns whenever any task changed: its key is the set of task keys.
@@ -238,11 +242,25 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executo
     ).hexdigest()
     ran = len(todo)
     if type(stage).finish is not Stage.finish and not is_done(root, stage.name, FINISH, finish_key):
-        result = execute_task(TaskSpec(stage.name, FINISH, finish_key, str(root), conf, device, plain))
-        for k, v in result.stats.items():
+        execute_task(TaskSpec(stage.name, FINISH, finish_key, str(root), conf, device, plain))
+    _remove_orphans(root, stage.name, set(tasks) | {FINISH})
+    # Totals over every task's marker, so they describe the dataset, not the last (resumed) run.
+    stats: dict[str, float] = {}
+    for task in tasks + [FINISH]:
+        for k, v in (read_marker(root, stage.name, task) or {}).get("stats", {}).items():
             if isinstance(v, (int, float)):
                 stats[k] = stats.get(k, 0) + v
     return StageSummary(stage.name, len(tasks), ran, time.perf_counter() - start, stats)
+
+
+def _remove_orphans(root: Path, stage: str, tasks: set[str]) -> None:
+    """Outputs of tasks the stage no longer has (fewer houses than last time) go, with their markers."""
+    for marker in sorted((state_dir(root) / "done" / stage).glob("*.json")):
+        if marker.stem in tasks:
+            continue
+        for rel in (read_marker(root, stage, marker.stem) or {}).get("outputs", {}):
+            (root / rel).unlink(missing_ok=True)
+        marker.unlink()
 
 
 def _versions() -> dict[str, str]:

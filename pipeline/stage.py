@@ -28,6 +28,10 @@ class TaskContext:
     """Where this task's outputs go until the runner commits them."""
     seed: int
     """A seed derived from the run seed, the stage and the task: stable across reruns."""
+    scratch: Path | None = None
+    """State that must outlive a kill (a trainer's resume checkpoint). It belongs to this task's
+    inputs and config: a task whose key changed starts with an empty one, and it is deleted once
+    the task's outputs are committed."""
     device: str = "cpu"
     log: logging.Logger = field(default_factory=lambda: logging.getLogger("envdream"))
 

@@ -42,7 +42,7 @@ class ConnectivityEntry(BaseModel):
             raise ValueError("pose has a NaN or infinite value")
         rot = np.asarray(v, dtype=np.float64).reshape(4, 4)[:3, :3]
         # Real files carry rotations estimated to ~1e-3; zeros or scaling are errors.
-        if not np.allclose(rot @ rot.T, np.eye(3), atol=2e-2):
+        if not np.allclose(rot @ rot.T, np.eye(3), atol=2e-2) or np.linalg.det(rot) <= 0:
             raise ValueError("pose rotation block is not a rotation")
         return v
 

@@ -1,7 +1,8 @@
 """What the two trainers (CLIP-like encoder, speaker) share: atomic checkpoints, resuming, curves.
 
-A trainer saves its resume state every few steps under ``<root>/cache/<stage>/`` (not a task
-output: it must outlive a killed task). Batches and dropout are drawn from generators seeded
+A trainer saves its resume state every few steps in its task's scratch folder (``ctx.scratch``,
+not a task output: it must outlive a killed task; the runner empties it when the task's inputs
+or config change and deletes it when the task succeeds). Batches and dropout are drawn from generators seeded
 with (seed, step), so a resumed run draws exactly what the uninterrupted run would have, and
 ends with the same weights.
 """
@@ -16,11 +17,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.files import TMP_SUFFIX
+
 
 def atomic_save(obj, path: Path) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}{TMP_SUFFIX}")
     torch.save(obj, tmp)
     os.replace(tmp, path)
 
@@ -40,17 +43,6 @@ def load_resume(path: Path, key: str) -> dict | None:
     except Exception:  # a torn or foreign file: start over rather than fail
         return None
     return state if state.get("run") == key else None
-
-
-def drop_resume(path: Path) -> None:
-    """Delete a finished run's resume state, and its folders if they are left empty."""
-    path = Path(path)
-    path.unlink(missing_ok=True)
-    for folder in (path.parent, path.parent.parent):
-        try:
-            folder.rmdir()
-        except OSError:  # not empty (another stage's state) or already gone
-            break
 
 
 def step_rng(seed: int, step: int) -> np.random.Generator:

@@ -234,7 +234,7 @@ class TrainClipStage(Stage):
             images, variants, _ = gather_pairs(ctx.root, train, p.views_per_house, size, ctx.seed)
             texts = [v for vs in variants for v in vs] + source_instructions(ctx.root, train)
             tok = Tokenizer.build(texts)
-            resume = Path(ctx.root) / "cache" / self.name / "resume.pt"
+            resume = ctx.scratch / "resume.pt"
             model, losses = train_clip(p, images, variants, tok, ctx.seed, ctx.device, resume, log=ctx.log)
             ck.atomic_save(checkpoint_dict(model, p.steps), ctx.output(CHECKPOINT))
             ck.plot_curve(losses, ctx.output(CURVE), "CLIP-like encoder: symmetric InfoNCE")
@@ -243,6 +243,4 @@ class TrainClipStage(Stage):
         metrics.update(train_houses=len(train), eval_houses=len(held), steps=len(losses),
                        first_loss=losses[0] if losses else None, last_loss=float(np.mean(losses[-20:])) if losses else None)
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
-        if not p.external_path:
-            ck.drop_resume(Path(ctx.root) / "cache" / self.name / "resume.pt")
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

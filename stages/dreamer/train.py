@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline.files import TMP_SUFFIX
 from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
@@ -192,7 +193,7 @@ def _autocast(device: torch.device):
 
 def _save_atomic(obj, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".envdream-tmp")
+    tmp = path.with_name(path.name + TMP_SUFFIX)
     torch.save(obj, tmp)
     os.replace(tmp, path)
 
@@ -390,10 +391,9 @@ class TrainDreamerStage(Stage):
         sampler = PanoSampler(ctx.root, p.resolution, episodes=p.use_ins,
                               tokenizer=speaker.tokenizer if speaker is not None else None,
                               max_tokens=speaker.cfg.max_len if speaker is not None else None)
-        scratch = ctx.root / ".state" / "resume" / self.name
+        scratch = ctx.scratch
         stats: dict[str, float] = {}
         for run in self.runs():
-            t0 = time.perf_counter()
             final, figures = fit(p, run, sampler, frozen, ctx.seed, ctx.device, scratch, ctx.log)
             snapshot = final.pop("snapshot")
             torch.save(final, ctx.output(run.checkpoint))
@@ -403,7 +403,6 @@ class TrainDreamerStage(Stage):
                 ctx.write_bytes(rel, data)
             hist = final["history"]
             stats[f"{run.tag}_steps"] = run.steps
-            stats[f"{run.tag}_seconds"] = round(time.perf_counter() - t0, 1)
             for k in ("rec", "total"):
                 tail = hist[k][-max(1, run.steps // 10):]
                 stats[f"{run.tag}_{k}_last"] = round(float(np.mean(tail)), 4)

@@ -174,16 +174,16 @@ class ReportBuilder:
 
     def counts(self) -> dict:
         stages = self._manifest().get("stages", {})
-        self.metrics["counts"] = {k: {"tasks": v.get("tasks"), "ran": v.get("ran"), "stats": v.get("stats", {})}
-                                  for k, v in stages.items()}
+        self.metrics["counts"] = {k: {"tasks": v.get("tasks"), "stats": v.get("stats", {})} for k, v in stages.items()}
         if not stages:
             return _section("counts", "Counts per stage", absent="No manifest.json (or no stage has run).")
         rows = []
         for name, st in stages.items():
             stats = ", ".join(f"{k} {report._num(v, 1)}" for k, v in sorted(st.get("stats", {}).items()))
-            rows.append([name, st.get("tasks", 0), st.get("ran", 0), stats])
-        # No timings here: the report of a dataset is the same bytes however long its run took.
-        return _section("counts", "Counts per stage", tables=[_table(["stage", "tasks", "ran last time", "stats"], rows)])
+            rows.append([name, st.get("tasks", 0), stats])
+        # No timings and no "ran this time": the report of a dataset is the same bytes however
+        # its run went (killed and resumed or not); stats are totals over every task's marker.
+        return _section("counts", "Counts per stage", tables=[_table(["stage", "tasks", "stats"], rows)])
 
     def graph(self) -> dict:
         if not self.scans:

@@ -193,7 +193,7 @@ class TrainSpeakerStage(Stage):
         train = load_episodes(root, houses_in_splits(root, p.train_splits), clip, ctx.device)
         held = load_episodes(root, houses_in_splits(root, p.eval_splits), clip, ctx.device)
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
-        resume = root / "cache" / self.name / "resume.pt"
+        resume = ctx.scratch / "resume.pt"
         model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)
         metrics = evaluate(model, held, train.instructions, p.eval_method, p.beam, ctx.seed)
         metrics.update(train_paths=len(train.steps), steps=len(losses), first_loss=losses[0] if losses else None,
@@ -201,5 +201,4 @@ class TrainSpeakerStage(Stage):
         ck.atomic_save(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
         ck.plot_curve(losses, ctx.output(CURVE), "speaker: teacher-forced cross-entropy")
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
-        ck.drop_resume(resume)
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

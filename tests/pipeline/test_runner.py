@@ -106,3 +106,19 @@ def test_bad_input_names_file_record_field_and_keeps_earlier_outputs(tmp_path):
     assert after["sums/house01.json"] == before["sums/house01.json"]
     assert {k: v for k, v in after.items() if k.startswith("toy/") and k != "toy/house01.json"} == \
         {k: v for k, v in before.items() if k.startswith("toy/") and k != "toy/house01.json"}
+
+
+def test_fewer_tasks_remove_the_outputs_of_the_dropped_ones(tmp_path):
+    toy_stages.run(tmp_path, workers=1)
+    summaries = toy_stages.run(tmp_path, workers=1, make__houses=4)
+    assert sorted(p.name for p in (tmp_path / "toy").glob("*.npy")) == [f"house{i:02d}.npy" for i in range(4)]
+    assert sorted(p.name for p in (tmp_path / "sums").iterdir()) == [f"house{i:02d}.json" for i in range(4)]
+    assert summaries[1].stats == {"sums": 4}  # totals over the markers, not over what ran
+    assert not (tmp_path / ".state" / "done" / "make" / "house05.json").exists()
+
+
+def test_scratch_belongs_to_one_key_and_goes_when_the_task_is_done(tmp_path):
+    stale = tmp_path / ".state" / "scratch" / "make" / "house01" / "0123456789abcdef"
+    stale.mkdir(parents=True)
+    toy_stages.run(tmp_path, workers=1)  # MakeStage asserts that it never sees the stale folder
+    assert not any((tmp_path / ".state" / "scratch").rglob("*.txt"))

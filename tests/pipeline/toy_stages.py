@@ -35,6 +35,9 @@ class MakeStage(Stage):
         return [f"house{i:02d}" for i in range(self.params.houses)]
 
     def run(self, ctx: TaskContext) -> dict:
+        stale = sorted(p.name for p in ctx.scratch.parent.iterdir() if p != ctx.scratch)
+        assert not stale, f"scratch of another key survived: {stale}"
+        (ctx.scratch / "state.txt").write_text("half done")  # what a trainer would resume from
         rng = np.random.default_rng(ctx.seed)
         values = rng.normal(size=self.params.values)
         ctx.write_json(f"toy/{ctx.task}.json", {"house": ctx.task, "values": values[:10].tolist()})

@@ -51,6 +51,7 @@ def test_connectivity_round_trip(good, tmp_path):
     (lambda r: r[0].__setitem__("image_id", "a_b"), 0, "image_id"),
     (lambda r: r[2].__setitem__("image_id", "vp000"), 2, "image_id"),
     (lambda r: r[1].__setitem__("pose", [0.0] * 16), 1, "pose"),
+    (lambda r: r[1]["pose"].__setitem__(0, -1.0), 1, "pose"),  # a mirror is not a rotation
     (lambda r: r[0].pop("height"), 0, "height"),
     (lambda r: r[0].__setitem__("included", "maybe"), 0, "included"),
 ])

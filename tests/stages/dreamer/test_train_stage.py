@@ -27,7 +27,7 @@ def test_stage_trains_with_every_term_and_writes_outputs(root):
     params = DreamerConfig(steps=3, image_every=2, checkpoint_every=2, ablation_steps=2, **SMALL)
     stage = TrainDreamerStage(SimpleNamespace(dreamer=params, seed=0))
     assert stage.tasks(root) == ["dreamer"] and not stage.parallel
-    ctx = TaskContext("train-dreamer", "dreamer", root, root / "staging", seed=5)
+    ctx = TaskContext("train-dreamer", "dreamer", root, root / "staging", seed=5, scratch=root / "scratch")
     stats = stage.run(ctx)
     out = root / "staging" / "checkpoints"
     ckpt = torch.load(out / "dreamer.pt", weights_only=True)
