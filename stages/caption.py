@@ -77,7 +77,9 @@ class CaptionStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
         panos = [pano_path(root, task, v["id"]) for v in load_house(root, task)["viewpoints"]]
-        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT, *panos]
+        # Connectivity decides each step's view towards the next viewpoint.
+        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT,
+                root / "connectivity" / f"{task}_connectivity.json", *panos]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         root = Path(ctx.root)

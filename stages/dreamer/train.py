@@ -108,7 +108,14 @@ class PanoSampler:
             path = root / SOURCE_EPISODES
             train = set(self.scans)
             # One entry per instruction, so that every instruction is equally likely.
-            self.episodes = [(ep, text) for ep in load_r2r(path) if ep.scan in train for text in ep.instructions]
+            episodes = [(i, ep) for i, ep in enumerate(load_r2r(path)) if ep.scan in train]
+            known = {s: set(h.positions) for s, h in self.houses.items()}
+            for i, ep in episodes:  # now, not hours into training when a step first draws it
+                unknown = [k for k, vp in enumerate(ep.path) if vp not in known[ep.scan]]
+                if unknown:
+                    raise DataError(path, i, f"path[{unknown[0]}]",
+                                    f"viewpoint {ep.path[unknown[0]]!r} is not in {ep.scan}'s connectivity")
+            self.episodes = [(ep, text) for _, ep in episodes for text in ep.instructions]
             if not self.episodes:
                 raise DataError(path, "-", "scan", "no seed episode lies in a train house (L_ins needs some)")
         self.tokenizer = tokenizer

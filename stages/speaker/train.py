@@ -183,8 +183,12 @@ class TrainSpeakerStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
         scans = houses_in_splits(root, self.params.train_splits + self.params.eval_splits)
-        return ([root / SOURCE, root / CLIP_CHECKPOINT]
-                + [root / "houses" / f"{s}.json" for s in scans])
+        # The seed paths' views come from the panoramas, their view indices from connectivity.
+        files = [root / SOURCE, root / CLIP_CHECKPOINT]
+        for s in scans:
+            files += [root / "houses" / f"{s}.json", root / "connectivity" / f"{s}_connectivity.json"]
+            files += sorted((root / "panos" / s).glob("*.rgb.jpg"))
+        return files
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: SpeakerConfig = self.params

@@ -88,3 +88,17 @@ def test_pairs_come_from_different_train_houses(root):
     _, _, picks = sampler.pairs(np.random.default_rng(0), 50, "cpu")
     assert all(a != b for a, _, b, _ in picks)
     assert {a for a, *_ in picks} == set(sampler.scans)
+
+
+def test_a_seed_path_off_the_graph_is_named_before_training(root):
+    import json
+
+    from schemas.errors import DataError
+
+    path = root / "annotations" / "R2R_source.json"
+    episodes = json.loads(path.read_text())
+    episodes[1]["path"][2] = "nowhere"
+    path.write_text(json.dumps(episodes))
+    with pytest.raises(DataError) as err:
+        PanoSampler(root, (32, 64), episodes=True)
+    assert err.value.record == 1 and err.value.field == "path[2]" and "nowhere" in str(err.value)
