@@ -12,7 +12,7 @@ import numpy as np
 
 from stages.world.house import generate_house
 from stages.world.navgraph import build_graph
-from stages.world.render import Renderer, encode_frame, equirect_directions
+from stages.world.render import Renderer, equirect_directions
 
 W, H = 512, 256
 
@@ -24,14 +24,14 @@ def measure(seed: int = 3, n_views: int = 12, passes: int = 5, nthreads: int = 0
     points = graph.positions[:n_views].astype(np.float32)
     dirs = equirect_directions(W, H)
 
-    encode_frame(renderer.pano(points[0], W, H), 90)  # warm caches
+    renderer.encode(renderer.pano(points[0], W, H), 90)  # warm caches (and the thread pool)
     t_cast, t_full = [], []
     for _ in range(passes):
         for p in points:
             t0 = time.perf_counter()
             renderer.cast(p, dirs)["t_hit"].numpy()
             t1 = time.perf_counter()
-            encode_frame(renderer.pano(p, W, H), 90)
+            renderer.encode(renderer.pano(p, W, H), 90)
             t2 = time.perf_counter()
             t_cast.append(t1 - t0)
             t_full.append(t2 - t1)

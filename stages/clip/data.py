@@ -14,7 +14,8 @@ import cv2
 import numpy as np
 import torch
 
-from schemas.errors import DataError, read_json
+from schemas.errors import DataError
+from schemas.house import HouseFile
 
 MAX_OBJECTS = 3
 """Objects named in one description; views see many, a caption names the most visible few."""
@@ -28,14 +29,8 @@ def house_path(root: Path, scan: str) -> Path:
 
 
 def load_house(root: Path, scan: str) -> dict:
-    path = house_path(root, scan)
-    house = read_json(path)
-    if not isinstance(house, dict):
-        raise DataError(path, "-", None, "expected a JSON object")
-    for key in ("split", "rooms", "viewpoints", "objects"):
-        if key not in house:
-            raise DataError(path, "-", key, "missing")
-    return house
+    """``houses/<scan>.json`` validated through its schema (errors name file, record, field)."""
+    return HouseFile.load(house_path(root, scan)).model_dump(mode="json")
 
 
 class HouseTruth:

@@ -21,7 +21,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import dump_connectivity
 from schemas.errors import DataError, read_json
-from schemas.house import DreamMetadata, KeyNodeSource, RoomSource, houses_in_splits
+from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource, houses_in_splits
+from schemas.rooms import RoomsFile, dump_rooms, load_rooms
 from stages.dreamer.data import House, load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
 
@@ -202,8 +203,13 @@ class DreamStage(Stage):
             room_mapping=plan.rooms, key_node_mapping=plan.key_nodes,
             vp_mapping={new_of[e.image_id]: e.image_id for e in a.entries},
         )
-        house_a = read_json(root / "houses" / f"{a_scan}.json")
-        ctx.write_json(f"houses/{scan}.json", generated_house_record(house_a, scan, meta.vp_mapping, meta))
-        ctx.write_json(f"rooms/{scan}.json", generated_rooms_record(read_json(root / "rooms" / f"{a_scan}.json"), scan, new_of))
+        # Through the schemas both ways: A's files are checked on read, C's before they are written.
+        house_a = HouseFile.load(root / "houses" / f"{a_scan}.json").model_dump(mode="json")
+        house_c = generated_house_record(house_a, scan, meta.vp_mapping, meta)
+        ctx.write_text(f"houses/{scan}.json", HouseFile.model_validate(house_c).check(f"houses/{scan}.json").dumps())
+        rooms_a = load_rooms(root / "rooms" / f"{a_scan}.json").model_dump(mode="json")
+        rooms_c = RoomsFile.model_validate(generated_rooms_record(rooms_a, scan, new_of),
+                                           context={"file": f"rooms/{scan}.json"})
+        ctx.write_text(f"rooms/{scan}.json", dump_rooms(rooms_c))
         return {"houses": 1, "panoramas": len(images), "rooms": len(plan.rooms),
                 "key_nodes": len(a.key_nodes), "uncovered": len(plan.uncovered)}

@@ -9,6 +9,8 @@ Depth is the distance along the ray in millimetres (0 = nothing hit).
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -80,6 +82,7 @@ class Renderer:
         self.inst = np.append(soup.inst, 0).astype(np.uint16)
         self.n_tri = n_tri
         self._rays: dict = {}
+        self._pool: ThreadPoolExecutor | None = None
 
     def _ray_buffer(self, dirs: np.ndarray) -> np.ndarray:
         key = (dirs.__array_interface__["data"][0], dirs.shape)
@@ -96,30 +99,68 @@ class Renderer:
         rays[..., :3] = origin
         return self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
 
+    @property
+    def workers(self) -> int:
+        """Threads for shading and encoding: the cast's own count (0 = all cores)."""
+        return self.nthreads or os.cpu_count() or 1
+
+    def _executor(self) -> ThreadPoolExecutor | None:
+        # numpy's take/ufuncs and cv2's encoders release the GIL, so plain threads scale; with one
+        # thread everything stays on the caller's thread, like the single-threaded cast.
+        if self.workers <= 1:
+            return None
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="render")
+        return self._pool
+
     def render_rays(self, origin, dirs: np.ndarray) -> Frame:
         shape = dirs.shape[:-1]
         out = self.cast(np.asarray(origin, dtype=np.float32), dirs)
         t = out["t_hit"].numpy().reshape(-1)
         prim = out["primitive_ids"].numpy().reshape(-1)
         bary = out["primitive_uvs"].numpy().reshape(-1, 2)
-        p = np.minimum(prim, self.n_tri)
-        # np.take is several times faster than fancy indexing for row gathers
-        val, d1, d2 = (np.take(a, p, axis=1) for a in self.attr)
-        b = np.ascontiguousarray(bary.T)
+        n = len(t)
+        rgb = np.empty((n, 3), np.uint8)
+        depth, sem, inst = (np.empty(n, np.uint16) for _ in range(3))
+        pool = self._executor()
+        # Chunks of at least 16k rays, so small casts (views, line of sight) skip the pool.
+        chunks = min(self.workers, n // 16384) if pool else 1
+        if chunks <= 1:
+            self._shade(slice(0, n), t, prim, bary, rgb, depth, sem, inst)
+        else:
+            bounds = np.linspace(0, n, chunks + 1).astype(int)
+            jobs = [pool.submit(self._shade, slice(a, b), t, prim, bary, rgb, depth, sem, inst)
+                    for a, b in zip(bounds[:-1], bounds[1:])]
+            for j in jobs:
+                j.result()
+        return Frame(rgb.reshape(*shape, 3), depth.reshape(shape), sem.reshape(shape), inst.reshape(shape))
+
+    def _shade(self, s: slice, t, prim, bary, rgb, depth, sem, inst) -> None:
+        """Shades rays s of one cast into the output arrays (per ray, so chunks are independent)."""
+        p = np.minimum(prim[s], self.n_tri)
+        # take with mode="clip" (p is in range anyway) skips the bounds pass and the buffered copy
+        # that mode="raise" makes; it is several times faster than fancy indexing for row gathers.
+        val, d1, d2 = (np.take(a, p, axis=1, mode="clip") for a in self.attr)
+        b = np.ascontiguousarray(bary[s].T)
         d1 *= b[0]
         d2 *= b[1]
         val += d1
         val += d2
         mask = self.tex_size - 1
-        index = np.take(self.mat_base, p)
+        index = np.take(self.mat_base, p, mode="clip")
         index += (np.floor(val[1]).astype(np.int32) & mask) << self.row_shift
         index += np.floor(val[0]).astype(np.int32) & mask
-        colour = np.take(self.textures, index, axis=0)
-        rgb = (colour * val[2][:, None]).astype(np.uint8)
-        depth = np.minimum(t * 1000.0 + 0.5, 65535.0).astype(np.uint16)
-        depth[p == self.n_tri] = 0
-        return Frame(rgb.reshape(*shape, 3), depth.reshape(shape),
-                     np.take(self.sem, p).reshape(shape), np.take(self.inst, p).reshape(shape))
+        colour = np.take(self.textures, index, axis=0, mode="clip")
+        rgb[s] = colour * val[2][:, None]  # float32 product truncated to a byte, as astype(uint8)
+        d = depth[s]
+        np.minimum(t[s] * 1000.0 + 0.5, 65535.0, out=d, casting="unsafe")
+        d[p == self.n_tri] = 0
+        np.take(self.sem, p, out=sem[s], mode="clip")
+        np.take(self.inst, p, out=inst[s], mode="clip")
+
+    def encode(self, frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
+        """``encode_frame`` with the four images encoded concurrently on the renderer's threads."""
+        return encode_frame(frame, jpeg_quality, self._executor())
 
     def pano(self, position, width: int, height: int) -> Frame:
         return self.render_rays(np.asarray(position, dtype=np.float32), equirect_directions(width, height))
@@ -140,15 +181,23 @@ def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
     return (AMBIENT + (lights[:, None, :, 3] * cos * falloff).sum(-1)).astype(np.float32)
 
 
-def encode_frame(frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
-    """The four panorama files: RGB JPEG, 16-bit depth, class and instance PNGs."""
-    ok_rgb, rgb = cv2.imencode(".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
-    out = {"rgb.jpg": rgb.tobytes()}
-    for name, img in (("depth.png", frame.depth), ("sem.png", frame.sem), ("inst.png", frame.inst)):
-        ok, buf = cv2.imencode(".png", img, PNG_DEPTH if name == "depth.png" else PNG_LABELS)
+def encode_frame(frame: Frame, jpeg_quality: int, pool: ThreadPoolExecutor | None = None) -> dict[str, bytes]:
+    """The four panorama files: RGB JPEG, 16-bit depth, class and instance PNGs.
+
+    With a pool the four encodes run concurrently (cv2 releases the GIL); the bytes are the same.
+    """
+    jobs = {"rgb.jpg": (".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]),
+            "depth.png": (".png", frame.depth, PNG_DEPTH),
+            "sem.png": (".png", frame.sem, PNG_LABELS),
+            "inst.png": (".png", frame.inst, PNG_LABELS)}
+    if pool is None:
+        results = {name: cv2.imencode(*job) for name, job in jobs.items()}
+    else:
+        futures = {name: pool.submit(cv2.imencode, *job) for name, job in jobs.items()}
+        results = {name: f.result() for name, f in futures.items()}
+    out = {}
+    for name, (ok, buf) in results.items():
         if not ok:
             raise RuntimeError(f"could not encode {name}")
         out[name] = buf.tobytes()
-    if not ok_rgb:
-        raise RuntimeError("could not encode rgb.jpg")
     return out

@@ -14,7 +14,7 @@ from stages.world.catalog import CATEGORIES, mpcat40_index
 from stages.world.house import House, export_glb, generate_house
 from stages.world.instructions import make_episodes
 from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, build_graph, line_of_sight
-from stages.world.render import Renderer, encode_frame
+from stages.world.render import Renderer
 from stages.world.views import visible_instances
 
 VISIBLE_RANGE = 12.0  # metres: "visible" in connectivity = clear line of sight at eye height
@@ -101,7 +101,7 @@ class WorldStage(Stage):
         views = []
         for i, vp in enumerate(graph.ids):
             frame = renderer.pano(graph.positions[i], p.pano_width, p.pano_height)
-            for suffix, data in encode_frame(frame, p.jpeg_quality).items():
+            for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
                 ctx.write_bytes(f"panos/{scan}/{vp}.{suffix}", data)
             views.append(visible_instances(frame.inst, tuple(p.view_size)))
         record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)

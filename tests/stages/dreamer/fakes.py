@@ -61,6 +61,18 @@ def grid_entries(n: int, spacing: float = 2.0) -> list[dict]:
     return entries
 
 
+def house_record(scan: str, split: str, entries: list[dict], mid: int, size: tuple[int, int]) -> dict:
+    """A schema-valid houses/<scan>.json: two rooms along the line, no objects."""
+    rooms = [{"id": r, "type": t, "bbox": [0.0, 0.0, 1.0, 1.0], "polygon": [[0, 0], [1, 0], [1, 1]]}
+             for r, t in ((0, "kitchen"), (1, "bedroom"))]
+    viewpoints = [{"id": e["image_id"], "room": int(i > mid), "doorway": -1,
+                   "position": [e["pose"][3], e["pose"][7], e["pose"][11]], "views": [[] for _ in range(36)]}
+                  for i, e in enumerate(entries)]
+    return {"scan": scan, "split": split, "source": "synthetic", "seed": 0, "ceiling_height": 2.5,
+            "camera_height": 1.5, "rooms": rooms, "doors": [], "objects": [], "viewpoints": viewpoints,
+            "pano": {"width": size[1], "height": size[0]}}
+
+
 def make_dataset(root: Path, houses: int = 3, vps: int = 7, size: tuple[int, int] = (64, 128),
                  heldout: int = 0) -> Path:
     """houses/, connectivity/, panos/, rooms/ and annotations/R2R_source.json of synthetic houses.
@@ -78,9 +90,7 @@ def make_dataset(root: Path, houses: int = 3, vps: int = 7, size: tuple[int, int
         mid = vps // 2
         rooms = [ids[:mid], ids[mid + 1 :]]
         (root / "houses").mkdir(exist_ok=True)
-        (root / "houses" / f"{scan}.json").write_text(json.dumps(
-            {"scan": scan, "split": split, "source": "synthetic",
-             "viewpoints": [{"id": vp, "room": int(i > mid)} for i, vp in enumerate(ids)]}))
+        (root / "houses" / f"{scan}.json").write_text(json.dumps(house_record(scan, split, entries, mid, size)))
         (root / "rooms").mkdir(exist_ok=True)
         (root / "rooms" / f"{scan}.json").write_text(json.dumps({
             "scan": scan, "betweenness": {vp: float(i == mid) for i, vp in enumerate(ids)},
