@@ -127,7 +127,10 @@ def execute_task(spec: TaskSpec) -> TaskResult:
     start = time.perf_counter()
     try:
         stats = stage.finish(ctx) if spec.task == FINISH else stage.run(ctx)
+        previous = (read_marker(root, spec.stage, spec.task) or {}).get("outputs", {})
         outputs = _commit(root, staging)
+        for rel in set(previous) - set(outputs):  # what the task wrote last time and not now
+            (root / rel).unlink(missing_ok=True)
         shutil.rmtree(scratch_root, ignore_errors=True)
     except BaseException:
         logger.error("task failed:\n%s", traceback.format_exc())

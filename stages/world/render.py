@@ -65,7 +65,11 @@ class Renderer:
         self.tex_size = ts = textures.shape[1]
         if ts & (ts - 1):
             raise ValueError("texture size must be a power of two")
-        self.textures = textures.reshape(-1, 3)  # flat, indexed by (material, row, col)
+        # Texels flat, indexed by (material, row, col), padded to 4 bytes: a gather of one uint32
+        # per ray is much faster than one of 3-byte rows.
+        rgbx = np.zeros((textures.size // 3, 4), np.uint8)
+        rgbx[:, :3] = textures.reshape(-1, 3)
+        self.texels = rgbx.view(np.uint32).reshape(-1)
         n_tri = len(soup.tris)
         # Shade capped at 1 so texel * shade never overflows a byte (no clamp per pixel).
         shade = np.minimum(vertex_shading(soup.tris, house.lights[np.maximum(soup.room, 0)]), 1.0)
@@ -138,25 +142,28 @@ class Renderer:
     def _shade(self, s: slice, t, prim, bary, rgb, depth, sem, inst) -> None:
         """Shades rays s of one cast into the output arrays (per ray, so chunks are independent)."""
         p = np.minimum(prim[s], self.n_tri)
-        # take with mode="clip" (p is in range anyway) skips the bounds pass and the buffered copy
-        # that mode="raise" makes; it is several times faster than fancy indexing for row gathers.
-        val, d1, d2 = (np.take(a, p, axis=1, mode="clip") for a in self.attr)
+        # np.take is several times faster than fancy indexing for row gathers; every index here is
+        # in range, and mode="wrap" measures fastest (no bounds error path, no buffered out=).
+        val, d1, d2 = (np.take(a, p, axis=1, mode="wrap") for a in self.attr)
         b = np.ascontiguousarray(bary[s].T)
         d1 *= b[0]
         d2 *= b[1]
         val += d1
         val += d2
         mask = self.tex_size - 1
-        index = np.take(self.mat_base, p, mode="clip")
+        index = np.take(self.mat_base, p, mode="wrap")
         index += (np.floor(val[1]).astype(np.int32) & mask) << self.row_shift
         index += np.floor(val[0]).astype(np.int32) & mask
-        colour = np.take(self.textures, index, axis=0, mode="clip")
-        rgb[s] = colour * val[2][:, None]  # float32 product truncated to a byte, as astype(uint8)
+        colour = np.take(self.texels, index, mode="wrap").view(np.uint8).reshape(-1, 4)
+        out = rgb[s]
+        for c in range(3):  # one contiguous-shade loop per channel beats an (N, 3) broadcast
+            # float32 product truncated to a byte, exactly as astype(uint8) would
+            np.multiply(colour[:, c], val[2], out=out[:, c], casting="unsafe")
         d = depth[s]
         np.minimum(t[s] * 1000.0 + 0.5, 65535.0, out=d, casting="unsafe")
         d[p == self.n_tri] = 0
-        np.take(self.sem, p, out=sem[s], mode="clip")
-        np.take(self.inst, p, out=inst[s], mode="clip")
+        np.take(self.sem, p, out=sem[s], mode="wrap")
+        np.take(self.inst, p, out=inst[s], mode="wrap")
 
     def encode(self, frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
         """``encode_frame`` with the four images encoded concurrently on the renderer's threads."""

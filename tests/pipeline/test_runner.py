@@ -117,6 +117,14 @@ def test_fewer_tasks_remove_the_outputs_of_the_dropped_ones(tmp_path):
     assert not (tmp_path / ".state" / "done" / "make" / "house05.json").exists()
 
 
+def test_a_redone_task_leaves_none_of_its_old_outputs(tmp_path):
+    toy_stages.run(tmp_path, workers=1)
+    assert (tmp_path / "toy" / "house00.npy").exists()
+    toy_stages.run(tmp_path, workers=1, make__values=0)  # MakeStage writes no .npy for empty values
+    assert not list((tmp_path / "toy").glob("*.npy"))
+    assert len(list((tmp_path / "toy").glob("*.json"))) == 6
+
+
 def test_scratch_belongs_to_one_key_and_goes_when_the_task_is_done(tmp_path):
     stale = tmp_path / ".state" / "scratch" / "make" / "house01" / "0123456789abcdef"
     stale.mkdir(parents=True)

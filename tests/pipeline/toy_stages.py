@@ -42,7 +42,8 @@ class MakeStage(Stage):
         values = rng.normal(size=self.params.values)
         ctx.write_json(f"toy/{ctx.task}.json", {"house": ctx.task, "values": values[:10].tolist()})
         time.sleep(self.params.sleep)
-        np.save(ctx.output(f"toy/{ctx.task}.npy"), values)
+        if len(values):
+            np.save(ctx.output(f"toy/{ctx.task}.npy"), values)
         return {"values": len(values)}
 
     def finish(self, ctx: TaskContext) -> dict:
