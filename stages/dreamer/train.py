@@ -317,16 +317,18 @@ def image_grid(columns: list[torch.Tensor], labels: list[str], title: str) -> np
     """Rows = pairs, columns = images, with a header of labels; uint8 RGB."""
     cols = [to_uint8(c) for c in columns]
     n, h, w, _ = cols[0].shape
-    gap, head = 4, 28
+    gap, head = 4, 46
     grid = np.full((head + n * (h + gap), len(cols) * (w + gap), 3), 255, np.uint8)
+    # Labels shrink to fit their column (small panoramas); the title has a line of its own.
+    widest = max(cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)[0][0] for label in labels)
+    scale = min(0.5, (w - 8) / widest)
     for j, col in enumerate(cols):
         x = j * (w + gap)
-        cv2.putText(grid, labels[j], (x + 4, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(grid, labels[j], (x + 4, 17), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
         for i in range(n):
             y = head + i * (h + gap)
             grid[y : y + h, x : x + w] = col[i]
-    cv2.putText(grid, title, (grid.shape[1] - 8 - 9 * len(title), 19), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
-                (120, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(grid, title, (4, 38), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (120, 0, 0), 1, cv2.LINE_AA)
     return grid
 
 
