@@ -15,6 +15,8 @@ dreamer:
   # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
   steps: 2000
   batch: 4
+  lambda_adv: 0.1   # see tiny.yaml: at 1.0 short CPU runs collapse to grey
+  lambda_dec: 0.1
   resolution: [128, 256]
   ablation_steps: 300
 dream:

@@ -29,11 +29,16 @@ speaker:
   warmup: 20
   save_every: 50
 dreamer:
-  steps: 60
-  batch: 2
+  # With eq. 8's lambdas all 1, short CPU runs collapse to grey output; at 0.1 for the two
+  # adversarial terms and lr 1e-3, reconstruction leads and I_C shows A's layout by step 200.
+  steps: 200
+  batch: 4
+  lr: 0.001
+  lambda_adv: 0.1
+  lambda_dec: 0.1
   resolution: [64, 128]
-  image_every: 30
-  checkpoint_every: 30
+  image_every: 100
+  checkpoint_every: 100
   ablation_steps: 20
   channels: [16, 32, 32]
   tex_branch: [8, 16, 32]
