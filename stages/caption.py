@@ -22,11 +22,11 @@ from stages.clip.data import load_house, pano_path
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path
 from stages.speaker.data import house_trajectory_features
+from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.speaker.model import load_speaker
+from stages.speaker.train import CHECKPOINT as SPEAKER_CHECKPOINT
 
 MERGED = "annotations/R2R_generated.json"
-CLIP_CHECKPOINT = "checkpoints/clip.pt"
-SPEAKER_CHECKPOINT = "checkpoints/speaker.pt"
 
 
 class CaptionConfig(BaseModel):

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import SUFFIX, load_connectivity
 from schemas.errors import DataError, read_json
+from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 
 TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
 VFOV_DEG = 60  # DESIGN.md: every view keeps the 60 degree vertical field of view
@@ -28,7 +29,7 @@ class FeaturesConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     encoder: str = Field("clip", description="Name of the feature set: features/<encoder>.hdf5 and .tsv.")
-    checkpoint: str = Field("checkpoints/clip.pt", description="Image encoder checkpoint, relative to the dataset root.")
+    checkpoint: str = Field(CLIP_CHECKPOINT, description="Image encoder checkpoint, relative to the dataset root.")
     batch_viewpoints: int = Field(32, ge=1, description="Viewpoints per encoder batch (36 views each).")
     dtype: Literal["float16", "float32"] = Field("float32", description="Storage type in the HDF5 file (the TSV is float32, as trainers expect).")
 

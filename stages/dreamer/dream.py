@@ -25,6 +25,7 @@ from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource, h
 from schemas.rooms import RoomsFile, dump_rooms, load_rooms
 from stages.dreamer.data import House, load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
+from stages.dreamer.train import CHECKPOINT as DREAMER_CHECKPOINT
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
@@ -35,7 +36,7 @@ class DreamConfig(BaseModel):
 
     num_houses: int = Field(270, ge=0, description="Generated houses (KED: 270).")
     prefix: str = Field("dream", pattern=r"^[A-Za-z][A-Za-z0-9-]*$", description="Scan ids are <prefix><4 digits>.")
-    checkpoint: str = Field("checkpoints/dreamer.pt", description="The trained dreamer, relative to the dataset.")
+    checkpoint: str = Field(DREAMER_CHECKPOINT, description="The trained dreamer, relative to the dataset.")
     batch: int = Field(8, ge=1, description="Panoramas per forward pass.")
     jpeg_quality: int = Field(95, ge=1, le=100, description="JPEG quality of the dreamt panoramas.")
 

@@ -27,10 +27,12 @@ from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.house import houses_in_splits
 from schemas.r2r import load_r2r
+from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.dreamer.data import load_house, pano_path, read_pano, to_tensor, to_uint8
 from stages.dreamer.losses import (HORIZON_VIEWS, Frozen, LossSettings, Trajectory, discriminator_step,
                                    generator_step)
 from stages.dreamer.model import Dreamer, DreamerNetConfig, check_resolution, checkpoint_dict
+from stages.speaker.train import CHECKPOINT as SPEAKER_CHECKPOINT
 
 CHECKPOINT = "checkpoints/dreamer.pt"
 ABLATION_CHECKPOINT = "checkpoints/dreamer_noreg.pt"
@@ -69,8 +71,8 @@ class DreamerConfig(BaseModel):
     dec_blocks: int = Field(1, ge=0, description="Residual blocks of G at stride 8.")
     tex_dim: int = Field(128, ge=2, description="Size of M's global texture vector.")
     disc_channels: tuple[int, int, int] = Field((32, 64, 128), description="Channels of D's three stride-2 stages.")
-    clip_checkpoint: str = Field("checkpoints/clip.pt", description="The frozen CLIP-like encoder, relative to the dataset.")
-    speaker_checkpoint: str = Field("checkpoints/speaker.pt", description="The frozen speaker, relative to the dataset.")
+    clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
+    speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
 
     def net(self) -> DreamerNetConfig:
         return DreamerNetConfig(

@@ -24,6 +24,7 @@ from schemas.house import houses_in_splits
 from schemas.r2r import load_r2r
 from stages.clip import checkpoint as ck
 from stages.clip.model import load_clip
+from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
 from stages.text import Tokenizer, corpus_bleu, pad_batch
@@ -33,7 +34,6 @@ CURVE = "checkpoints/speaker_loss.png"
 METRICS = "checkpoints/speaker_metrics.json"
 SOURCE = "annotations/R2R_source.json"
 """Seed episodes of every source house (the world stage's file); house splits pick train and eval."""
-CLIP_CHECKPOINT = "checkpoints/clip.pt"
 
 
 class SpeakerConfig(BaseModel):
