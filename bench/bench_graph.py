@@ -50,6 +50,7 @@ def run() -> list[dict]:
     graphs = [g for _, g in houses]
     note = f"{len(graphs)} graphs, {sum(g.n for g in graphs)} nodes, min of {REPEATS}"
     weighted = _best(lambda gs: betweenness_centrality(gs, weighted=True), graphs)
+    one_thread = _best(lambda gs: betweenness_centrality(gs, weighted=True, threads=1), graphs)
     weighted_cpu = _best(lambda gs: betweenness_centrality(gs, weighted=True), graphs, time.process_time)
     apsp = _best(lambda gs: _apsp(gs, True), graphs)
     unweighted = _best(lambda gs: betweenness_centrality(gs, weighted=False), graphs)
@@ -58,6 +59,8 @@ def run() -> list[dict]:
     rows = [
         {"name": "betweenness weighted, 90 MP3D graphs, batched", "value": weighted, "unit": "s",
          "target": TARGET_S, "note": note + ", all-pairs shortest paths included"},
+        {"name": "betweenness weighted, 90 MP3D graphs, batched, 1 thread", "value": one_thread,
+         "unit": "s", "target": None, "note": "the same on one core"},
         {"name": "betweenness weighted, 90 MP3D graphs, batched, CPU time", "value": weighted_cpu,
          "unit": "s", "target": None, "note": "process time: less sensitive to other users of the cores"},
         {"name": "  of which all-pairs shortest paths (Floyd-Warshall)", "value": apsp, "unit": "s",

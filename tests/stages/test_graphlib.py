@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from schemas.errors import DataError
+from stages import graphlib
 from stages.graphlib import (Graph, NoPathError, _dag_dependencies, _Tight, _tree_dependencies,
                              betweenness_centrality, read_graph)
 
@@ -145,13 +146,18 @@ def test_betweenness_small_and_degenerate_graphs():
     np.testing.assert_allclose(g.betweenness(), [0, 1 / 15, 0, 0, 1 / 15, 0, 0], atol=1e-15)
 
 
-def test_batch_gives_the_same_bits_as_one_graph_at_a_time():
+def test_batch_gives_the_same_bits_as_one_graph_at_a_time(monkeypatch):
     graphs = [Graph.from_edges(*random_graph(seed, kind)) for seed, kind in CASES[::7]]
     graphs.append(path_graph(30, 0.7))
-    for weighted in (True, False):
-        batch = betweenness_centrality(graphs, weighted)
-        for g, b in zip(graphs, batch):
-            assert np.array_equal(b, g.betweenness(weighted))
+    singles = {w: [g.betweenness(w) for g in graphs] for w in (True, False)}
+    # One batch on one thread, then many small batches (tree and DAG graphs mixed) on threads.
+    for chunk, threads in ((10**9, 1), (200, 2), (200, 3)):
+        monkeypatch.setattr(graphlib, "CHUNK_PAIRS", chunk)
+        for weighted in (True, False):
+            batch = betweenness_centrality(graphs, weighted, threads=threads)
+            assert len(batch) == len(graphs)
+            for single, b in zip(singles[weighted], batch):
+                assert np.array_equal(b, single)
 
 
 # -- shortest paths and components ---------------------------------------------------------
