@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from stages.world import shapes
 from stages.world.layout import EPS, Door, Room
@@ -18,6 +19,9 @@ from stages.world.layout import EPS, Door, Room
 WALL_T = 0.06  # each room's wall slab; two rooms back to back make a 12 cm wall
 DOOR_H = 2.1
 CLEARANCE = 0.35  # free floor kept around floor objects, for walking and viewpoints
+PASSAGE = 0.3  # half the width of floor a person (and a navigation edge) needs to pass
+PASSAGE_CELL = 0.1  # grid of the passage check
+PASSAGE_SHARE = 0.75  # the doors' part of the free floor must hold at least this share of it
 
 RULES: dict[str, list[tuple[str, int, int, str]]] = {
     "living room": [("rug", 0, 1, "center"), ("sofa", 1, 1, "wall"), ("tv_stand", 1, 1, "wall"), ("tv", 1, 1, "on:tv_stand"),
@@ -108,6 +112,8 @@ class RoomFurnisher:
             lo, hi = (np.array([c0, a, 0]), np.array([c1, b, 3])) if ax == "x" else (np.array([a, c0, 0]), np.array([b, c1, 3]))
             self.floor.append((lo, hi, -1))
         self.placed: list[Placed] = []
+        self.blockers: list[tuple[np.ndarray, np.ndarray]] = []  # footprints of floor objects
+        self._passable = self.passable(self.blockers)
 
     def side_of(self, d: Door) -> int:
         for k, s in enumerate(self.sides):
@@ -131,12 +137,46 @@ class RoomFurnisher:
         return all(not (s0 < b and a < s1 and z0 < d and c < z1) for a, b, c, d in self.wall[k])
 
     # -- placing
+    def passable(self, blockers) -> bool:
+        """The room's doors are joined by floor at least 2 * PASSAGE wide, which holds most of
+        the room's free floor: no object cuts the room in two (a bed across a narrow bedroom
+        would leave half of it, and the rooms beyond it, unreachable)."""
+        r, t, c = self.room, WALL_T, PASSAGE_CELL
+        xs = np.arange(r.x0 + t + PASSAGE, r.x1 - t - PASSAGE + EPS, c)
+        ys = np.arange(r.y0 + t + PASSAGE, r.y1 - t - PASSAGE + EPS, c)
+        if not len(xs) or not len(ys) or not self.doors:
+            return True
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        free = np.ones(gx.shape, dtype=bool)
+        for lo, hi in blockers:
+            dx = np.maximum(np.maximum(lo[0] - gx, gx - hi[0]), 0.0)
+            dy = np.maximum(np.maximum(lo[1] - gy, gy - hi[1]), 0.0)
+            free &= dx * dx + dy * dy >= PASSAGE * PASSAGE
+        labels, _ = ndimage.label(free)
+        at_doors = set()
+        for d in self.doors:  # the free cell nearest a spot a step inside each door
+            ax, coord, _, _, n, _ = self.sides[self.side_of(d)]
+            mid, step = (d.s0 + d.s1) / 2, coord + n[0 if ax == "x" else 1] * (PASSAGE + 0.15)
+            px, py = (step, mid) if ax == "x" else (mid, step)
+            near = np.hypot(gx - px, gy - py) <= PASSAGE + c
+            at_doors.add(int(labels[near].max()) if near.any() else 0)
+        if len(at_doors) != 1 or 0 in at_doors:
+            return False
+        return (labels == at_doors.pop()).sum() >= PASSAGE_SHARE * free.sum()
+
     def _commit(self, obj_id, category, parts, x, y, z, yaw, side=-1, floor=True, ignore=(), length=0.0):
         lo, hi = world_aabb(parts, x, y, z, yaw)
         if floor:
             pad = np.array([CLEARANCE * 0.3, CLEARANCE * 0.3, 0])
             if not self.floor_free(lo, hi, ignore) :
                 return None
+            # Refuse an object that makes a passable room impassable (one that already was not,
+            # a cramped closet, stays furnishable).
+            after = self.passable(self.blockers + [(lo, hi)])
+            if self._passable and not after:
+                return None
+            self._passable = after
+            self.blockers.append((lo, hi))
             self.floor.append((lo - pad, hi + pad, obj_id))
         p = Placed(obj_id, category, self.room.id, parts, x, y, z, yaw, side, lo, hi, length)
         if side >= 0:

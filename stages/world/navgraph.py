@@ -1,7 +1,8 @@
 """Viewpoints in free space and the navigation graph between them.
 
 Viewpoints sit on a jittered grid in each room (about ``spacing`` apart, nudged off furniture)
-plus one in every doorway, at camera height. Two viewpoints are joined when the straight
+plus one in every doorway, at camera height; where furniture splits the graph, stepping stones
+are added in front of doors and then between the parts. Two viewpoints are joined when the straight
 segment between them is clear at several heights (so an agent could walk it) and no shorter
 detour through a third viewpoint makes the edge redundant; pruning longest-first keeps the
 graph connected. Matterport3D graphs are sparse in the same way: mean degree about 4.
@@ -15,7 +16,7 @@ import open3d as o3d
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from stages.world.furnish import WALL_T
+from stages.world.furnish import PASSAGE, WALL_T
 from stages.world.house import House
 
 CAMERA_HEIGHT = 1.5
@@ -93,21 +94,26 @@ def sample_viewpoints(house: House, rng: np.random.Generator, spacing: float, ma
     return pos, rooms, doorways
 
 
+def clear_segments(renderer, a: np.ndarray, b: np.ndarray, heights=CLEAR_HEIGHTS) -> np.ndarray:
+    """(K,) bool: the floor-parallel segment a[k] -> b[k] is clear at every one of ``heights``."""
+    delta = b[:, :2] - a[:, :2]
+    dist = np.linalg.norm(delta, axis=1)
+    dirs = np.c_[delta / np.maximum(dist, 1e-9)[:, None], np.zeros(len(a))]
+    clear = np.ones(len(a), dtype=bool)
+    for h in heights:
+        rays = np.concatenate([np.c_[a[:, :2], np.full(len(a), h)], dirs], axis=1).astype(np.float32)
+        t = renderer.scene.cast_rays(o3d.core.Tensor(rays), nthreads=renderer.nthreads)["t_hit"].numpy()
+        clear &= t >= dist - 1e-3
+    return clear
+
+
 def line_of_sight(renderer, pos: np.ndarray, max_dist: float, heights=CLEAR_HEIGHTS) -> np.ndarray:
     """(N, N) bool: the segment between two viewpoints is clear at every one of ``heights``."""
     n = len(pos)
     ii, jj = np.triu_indices(n, 1)
-    delta = pos[jj, :2] - pos[ii, :2]
-    dist = np.linalg.norm(delta, axis=1)
-    near = dist <= max_dist
-    ii, jj, delta, dist = ii[near], jj[near], delta[near], dist[near]
-    clear = np.ones(len(ii), dtype=bool)
-    for h in heights:
-        origins = np.c_[pos[ii, :2], np.full(len(ii), h)]
-        dirs = np.c_[delta / dist[:, None], np.zeros(len(ii))]
-        rays = np.concatenate([origins, dirs], axis=1).astype(np.float32)
-        t = renderer.scene.cast_rays(o3d.core.Tensor(rays), nthreads=renderer.nthreads)["t_hit"].numpy()
-        clear &= t >= dist - 1e-3
+    near = np.linalg.norm(pos[jj, :2] - pos[ii, :2], axis=1) <= max_dist
+    ii, jj = ii[near], jj[near]
+    clear = clear_segments(renderer, pos[ii], pos[jj], heights)
     adj = np.zeros((n, n), dtype=bool)
     adj[ii[clear], jj[clear]] = True
     return adj | adj.T
@@ -148,26 +154,67 @@ def _approach_points(house: House, door_id: int, obstacles) -> list[tuple[float,
     return out
 
 
+BRIDGE_GRID = 0.25  # metres between candidate stepping stones
+BRIDGE_MARGIN = PASSAGE  # their clearance from walls and furniture
+
+
+def _bridge(house: House, renderer, pos: np.ndarray, labels: np.ndarray, obstacles, max_dist: float):
+    """A free spot joined by clear segments to the largest component and to another one.
+
+    Furniture can cut a room in two (a bed across a narrow bedroom) so that the grid's viewpoints
+    cannot see each other; a stepping stone between the parts joins them. Of the candidates on a
+    fine grid, the one with the shortest pair of links wins. Returns (x, y, room) or None.
+    """
+    main = np.argmax(np.bincount(labels))
+    cands = []
+    for room in house.rooms:
+        xs = np.arange(room.x0 + BRIDGE_MARGIN, room.x1 - BRIDGE_MARGIN, BRIDGE_GRID)
+        ys = np.arange(room.y0 + BRIDGE_MARGIN, room.y1 - BRIDGE_MARGIN, BRIDGE_GRID)
+        cands += [(float(x), float(y), room.id) for x in xs for y in ys
+                  if _free(x, y, room, obstacles, BRIDGE_MARGIN)]
+    if not cands:
+        return None
+    c = np.array([(x, y, CAMERA_HEIGHT) for x, y, _ in cands])
+    dist = np.linalg.norm(c[:, None, :2] - pos[None, :, :2], axis=-1)
+    ci, vi = np.nonzero(dist <= max_dist)
+    ok = clear_segments(renderer, c[ci], pos[vi])
+    ci, vi = ci[ok], vi[ok]
+    to_main = np.full(len(c), np.inf)
+    to_other = np.full(len(c), np.inf)
+    is_main = labels[vi] == main
+    np.minimum.at(to_main, ci[is_main], dist[ci[is_main], vi[is_main]])
+    np.minimum.at(to_other, ci[~is_main], dist[ci[~is_main], vi[~is_main]])
+    score = to_main + to_other
+    best = int(np.argmin(score))
+    return cands[best] if np.isfinite(score[best]) else None
+
+
 def build_graph(house: House, renderer, rng: np.random.Generator, spacing: float, max_dist: float, beta: float) -> NavGraph:
     pos, rooms, doorways = sample_viewpoints(house, rng, spacing)
     obstacles = _obstacles(house)
-    for attempt in range(2):
+    tried_doors = False
+    while True:
         adj = prune(line_of_sight(renderer, pos, max_dist), pos, beta)
         n_comp, labels = connected_components(csr_matrix(adj), directed=False)
         if n_comp == 1:
             break
         main = np.argmax(np.bincount(labels))
-        if attempt == 0:
+        extra = []
+        if not tried_doors:
             # a doorway cut off by furniture: add stepping stones just in front of it
+            tried_doors = True
             cut = sorted({doorways[i] for i in range(len(pos)) if labels[i] != main and doorways[i] >= 0})
             extra = [q for d in cut for q in _approach_points(house, d, obstacles)]
-            if not extra:
-                continue
-            pos = np.concatenate([pos, [(x, y, CAMERA_HEIGHT) for x, y, _ in extra]])
-            rooms = rooms + [r for _, _, r in extra]
-            doorways = doorways + [-1] * len(extra)
+        if not extra:
+            stone = _bridge(house, renderer, pos, labels, obstacles, max_dist)
+            if stone is None:
+                break
+            extra = [stone]
+        pos = np.concatenate([pos, [(x, y, CAMERA_HEIGHT) for x, y, _ in extra]])
+        rooms = rooms + [r for _, _, r in extra]
+        doorways = doorways + [-1] * len(extra)
     if n_comp > 1:
-        # viewpoints no walkable segment reaches (boxed in by furniture) are dropped
+        # viewpoints nothing can reach (boxed in by furniture) are dropped
         keep = labels == np.argmax(np.bincount(labels))
         pos, adj = pos[keep], adj[np.ix_(keep, keep)]
         rooms = [r for r, k in zip(rooms, keep) if k]

@@ -38,6 +38,34 @@ def test_graph_statistics_match_matterport():
     assert cats <= set(CATEGORIES) and types <= set(ROOM_TYPES)
 
 
+# Seeds of houses whose furniture once cut the graph in two, so that a room lost its viewpoints:
+# a bed across a two-door bedroom (the kitchen beyond it was dropped), and a bathroom whose grid
+# viewpoints could not see the doorway.
+SPLIT_BY_FURNITURE = (1821348441, 2700613425, 428777030)
+
+
+@pytest.mark.parametrize("seed", SPLIT_BY_FURNITURE)
+def test_furniture_never_cuts_a_house_in_two(seed):
+    rng = np.random.default_rng(seed)
+    house = generate_house(rng, 4, 12)
+    graph = build_graph(house, Renderer(house, nthreads=1), rng, 2.0, 4.0, 0.6)
+    assert connected_components(graph.adjacency, directed=False)[0] == 1
+    assert set(graph.rooms) == {r.id for r in house.rooms}, "every room has a viewpoint"
+
+
+def test_passage_check_refuses_an_object_that_blocks_a_room():
+    from stages.world.furnish import RoomFurnisher
+    from stages.world.layout import Door, Room
+
+    room = Room(0, "bedroom", 0.0, 0.0, 5.0, 2.6)
+    doors = [Door(0, (0, 1), "y", 0.0, 0.6, 1.5, "door"), Door(1, (0, 2), "y", 0.0, 3.5, 4.4, "door")]
+    f = RoomFurnisher(room, doors, 2.6, 10.0, 10.0, np.random.default_rng(0))
+    assert f.passable([])
+    wall_to_wall = (np.array([2.0, 0.06, 0.0]), np.array([3.0, 2.3, 1.0]))  # leaves a 24 cm gap
+    assert not f.passable([wall_to_wall])
+    assert f.passable([(np.array([2.0, 0.06, 0.0]), np.array([3.0, 1.5, 1.0]))])  # 1 m to pass
+
+
 def test_houses_differ_in_layout_and_appearance():
     a, b = (generate_house(np.random.default_rng(s), 4, 8) for s in (1, 2))
     assert [(r.x0, r.y0, r.x1, r.y1) for r in a.rooms] != [(r.x0, r.y0, r.x1, r.y1) for r in b.rooms]
