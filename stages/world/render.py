@@ -21,9 +21,9 @@ import open3d as o3d
 from stages.world.house import House
 
 AMBIENT = 0.42
-# Fast zlib with the filter that suits each map: smooth depth predicts well from its left
-# neighbour; label maps are long runs.
-PNG_DEPTH = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+# Fast zlib with the filter that suits each map: smooth depth predicts well from the row above
+# (smaller and faster than from the left); label maps are long runs.
+PNG_DEPTH = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
 PNG_LABELS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
 
@@ -82,8 +82,8 @@ class Renderer:
                      for a in (val[:, 0], val[:, 1] - val[:, 0], val[:, 2] - val[:, 0])]
         self.row_shift = int(np.log2(ts))
         self.mat_base = np.append(soup.material.astype(np.int32) * ts * ts, 0).astype(np.int32)
-        self.sem = np.append(soup.sem, 0).astype(np.uint16)
-        self.inst = np.append(soup.inst, 0).astype(np.uint16)
+        # class | instance << 16, so one gather per ray fetches both labels
+        self.labels = (np.append(soup.sem, 0).astype(np.uint32) | (np.append(soup.inst, 0).astype(np.uint32) << 16))
         self.n_tri = n_tri
         self._rays: dict = {}
         self._pool: ThreadPoolExecutor | None = None
@@ -162,8 +162,9 @@ class Renderer:
         d = depth[s]
         np.minimum(t[s] * 1000.0 + 0.5, 65535.0, out=d, casting="unsafe")
         d[p == self.n_tri] = 0
-        np.take(self.sem, p, out=sem[s], mode="wrap")
-        np.take(self.inst, p, out=inst[s], mode="wrap")
+        labels = np.take(self.labels, p, mode="wrap")
+        np.copyto(sem[s], labels, casting="unsafe")  # the low 16 bits
+        np.right_shift(labels, 16, out=inst[s], casting="unsafe")
 
     def encode(self, frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
         """``encode_frame`` with the four images encoded concurrently on the renderer's threads."""
