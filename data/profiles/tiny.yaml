@@ -15,7 +15,7 @@ clip:
   steps: 100
   batch_size: 64
   widths: [8, 16, 32, 64]
-  views_per_house: 300
+  views_per_house: 800
   eval_views: 200
   warmup: 20
   save_every: 50

@@ -14,7 +14,7 @@ from pipeline.runner import run_pipeline
 
 WORLD = ["world.num_train_houses=4", "world.num_heldout_houses=1", "world.min_rooms=4", "world.max_rooms=5",
          "world.pano_width=128", "world.pano_height=64", "world.episodes_per_house=40", "world.write_mesh=false"]
-MODELS = ["clip.steps=200", "clip.batch_size=64", "clip.widths=[8,16,32,64]", "clip.views_per_house=500",
+MODELS = ["clip.steps=200", "clip.batch_size=64", "clip.widths=[8,16,32,64]", "clip.views_per_house=1000",
           "clip.eval_views=300", "clip.warmup=20", "clip.save_every=50",
           "speaker.steps=400", "speaker.batch_size=32", "speaker.hidden=96", "speaker.word_dim=48",
           "speaker.lr=0.005", "speaker.dropout=0.1", "speaker.warmup=20", "speaker.save_every=100"]
