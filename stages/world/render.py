@@ -10,21 +10,20 @@ Depth is the distance along the ray in millimetres (0 = nothing hit).
 from __future__ import annotations
 
 import os
+import struct
+import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
+import numba
 import numpy as np
 import open3d as o3d
 
 from stages.world.house import House
 
 AMBIENT = 0.42
-# Fast zlib with the filter that suits each map: smooth depth predicts well from the row above
-# (smaller and faster than from the left); label maps are long runs.
-PNG_DEPTH = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
-PNG_LABELS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
 
 @lru_cache(maxsize=8)
@@ -73,13 +72,13 @@ class Renderer:
         n_tri = len(soup.tris)
         # Shade capped at 1 so texel * shade never overflows a byte (no clamp per pixel).
         shade = np.minimum(vertex_shading(soup.tris, house.lights[np.maximum(soup.room, 0)]), 1.0)
-        # Per triangle, channels first: (u, v, shade) at vertex 0 and the differences to vertices 1
-        # and 2. u, v are in texels, v negated so that floor(v) & (ts - 1) is the image row
-        # (rows run down, v runs up). Column n_tri is the sentinel a missed ray reads (black).
+        # Per triangle, one contiguous row (a ray reads one cache line): (u, v, shade) at vertex 0
+        # and the differences to vertices 1 and 2. u, v are in texels, v negated so that
+        # floor(v) & (ts - 1) is the image row (rows run down, v runs up). Row n_tri is the
+        # sentinel a missed ray reads (black).
         val = np.concatenate([soup.uvs * np.array([ts, -ts], np.float32), shade[..., None]], axis=-1)  # (T, 3, 3)
-        pad = np.zeros((3, 1), np.float32)
-        self.attr = [np.ascontiguousarray(np.concatenate([a.T, pad], axis=1), dtype=np.float32)
-                     for a in (val[:, 0], val[:, 1] - val[:, 0], val[:, 2] - val[:, 0])]
+        attr = np.stack([val[:, 0], val[:, 1] - val[:, 0], val[:, 2] - val[:, 0]], axis=1)
+        self.attr = np.concatenate([attr, np.zeros((1, 3, 3))]).astype(np.float32)  # (T + 1, 3, 3)
         self.row_shift = int(np.log2(ts))
         self.mat_base = np.append(soup.material.astype(np.int32) * ts * ts, 0).astype(np.int32)
         # class | instance << 16, so one gather per ray fetches both labels
@@ -141,30 +140,8 @@ class Renderer:
 
     def _shade(self, s: slice, t, prim, bary, rgb, depth, sem, inst) -> None:
         """Shades rays s of one cast into the output arrays (per ray, so chunks are independent)."""
-        p = np.minimum(prim[s], self.n_tri)
-        # np.take is several times faster than fancy indexing for row gathers; every index here is
-        # in range, and mode="wrap" measures fastest (no bounds error path, no buffered out=).
-        val, d1, d2 = (np.take(a, p, axis=1, mode="wrap") for a in self.attr)
-        b = np.ascontiguousarray(bary[s].T)
-        d1 *= b[0]
-        d2 *= b[1]
-        val += d1
-        val += d2
-        mask = self.tex_size - 1
-        index = np.take(self.mat_base, p, mode="wrap")
-        index += (np.floor(val[1]).astype(np.int32) & mask) << self.row_shift
-        index += np.floor(val[0]).astype(np.int32) & mask
-        colour = np.take(self.texels, index, mode="wrap").view(np.uint8).reshape(-1, 4)
-        out = rgb[s]
-        for c in range(3):  # one contiguous-shade loop per channel beats an (N, 3) broadcast
-            # float32 product truncated to a byte, exactly as astype(uint8) would
-            np.multiply(colour[:, c], val[2], out=out[:, c], casting="unsafe")
-        d = depth[s]
-        np.minimum(t[s] * 1000.0 + 0.5, 65535.0, out=d, casting="unsafe")
-        d[p == self.n_tri] = 0
-        labels = np.take(self.labels, p, mode="wrap")
-        np.copyto(sem[s], labels, casting="unsafe")  # the low 16 bits
-        np.right_shift(labels, 16, out=inst[s], casting="unsafe")
+        _shade_rays(s.start, s.stop, t, prim, bary, self.attr, self.mat_base,
+                    self.texels, self.labels, self.n_tri, self.tex_size - 1, self.row_shift, rgb, depth, sem, inst)
 
     def encode(self, frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
         """``encode_frame`` with the four images encoded concurrently on the renderer's threads."""
@@ -172,6 +149,31 @@ class Renderer:
 
     def pano(self, position, width: int, height: int) -> Frame:
         return self.render_rays(np.asarray(position, dtype=np.float32), equirect_directions(width, height))
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _shade_rays(start, stop, t, prim, bary, attr, mat_base, texels, labels, n_tri, mask, row_shift,
+                rgb, depth, sem, inst):
+    """Everything a ray needs after the cast, in one pass (numpy took nine gathers and a dozen
+    array passes for the same): (u, v, shade) interpolated with the hit's barycentrics, the
+    texel, the shaded colour, depth in millimetres and the two labels. Float32 throughout, in the
+    order the arrays would compute it. No GIL, so the renderer's threads shade chunks at once."""
+    thousand, half, top = np.float32(1000.0), np.float32(0.5), np.float32(65535.0)
+    for i in range(start, stop):
+        p = min(np.int64(prim[i]), n_tri)  # a miss (0xFFFFFFFF) reads the black sentinel column
+        b0, b1 = bary[i, 0], bary[i, 1]
+        a = attr[p]
+        u = a[0, 0] + a[1, 0] * b0 + a[2, 0] * b1
+        v = a[0, 1] + a[1, 1] * b0 + a[2, 1] * b1
+        shade = a[0, 2] + a[1, 2] * b0 + a[2, 2] * b1
+        index = mat_base[p] + ((np.int32(np.floor(v)) & mask) << row_shift) + (np.int32(np.floor(u)) & mask)
+        texel = texels[index]
+        for c in range(3):  # truncated to a byte; shade <= 1 so it never overflows
+            rgb[i, c] = np.uint8(np.float32((texel >> (8 * c)) & 0xFF) * shade)
+        depth[i] = 0 if p == n_tri else np.uint16(min(t[i] * thousand + half, top))
+        label = labels[p]
+        sem[i] = label & 0xFFFF
+        inst[i] = label >> 16
 
 
 def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
@@ -192,20 +194,49 @@ def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
 def encode_frame(frame: Frame, jpeg_quality: int, pool: ThreadPoolExecutor | None = None) -> dict[str, bytes]:
     """The four panorama files: RGB JPEG, 16-bit depth, class and instance PNGs.
 
-    With a pool the four encodes run concurrently (cv2 releases the GIL); the bytes are the same.
+    With a pool the four encodes run concurrently (cv2 and zlib release the GIL); the bytes are
+    the same.
     """
-    jobs = {"rgb.jpg": (".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]),
-            "depth.png": (".png", frame.depth, PNG_DEPTH),
-            "sem.png": (".png", frame.sem, PNG_LABELS),
-            "inst.png": (".png", frame.inst, PNG_LABELS)}
+    jobs = {"rgb.jpg": (_jpeg, frame.rgb, jpeg_quality),
+            "depth.png": (png16, frame.depth, True),
+            "sem.png": (png16, frame.sem, False),
+            "inst.png": (png16, frame.inst, False)}
     if pool is None:
-        results = {name: cv2.imencode(*job) for name, job in jobs.items()}
+        return {name: fn(img, arg) for name, (fn, img, arg) in jobs.items()}
+    futures = {name: pool.submit(fn, img, arg) for name, (fn, img, arg) in jobs.items()}
+    return {name: f.result() for name, f in futures.items()}
+
+
+def _jpeg(rgb: np.ndarray, quality: int) -> bytes:
+    ok, buf = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise RuntimeError("could not encode the RGB panorama as JPEG")
+    return buf.tobytes()
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(data, zlib.crc32(kind)))
+
+
+def png16(img: np.ndarray, up_filter: bool) -> bytes:
+    """A 16-bit greyscale PNG of ``img`` (H, W) uint16, deflated at zlib level 1.
+
+    Written here rather than by cv2 because zlib called directly is 15-25% faster on these maps
+    (the PNG format itself is simple). Smooth depth compresses best with the "up" filter (each
+    byte minus the one above it); label maps, long runs of one value, with none.
+    """
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ValueError(f"png16 takes an (H, W) uint16 image, not {img.dtype} {img.shape}")
+    h, w = img.shape
+    raw = img.astype(">u2").view(np.uint8).reshape(h, 2 * w)
+    rows = np.empty((h, 2 * w + 1), np.uint8)  # each row: its filter type byte, then the bytes
+    rows[:, 0] = 2 if up_filter else 0
+    if up_filter:
+        rows[0, 1:] = raw[0]
+        np.subtract(raw[1:], raw[:-1], out=rows[1:, 1:])  # modulo 256, as PNG defines it
     else:
-        futures = {name: pool.submit(cv2.imencode, *job) for name, job in jobs.items()}
-        results = {name: f.result() for name, f in futures.items()}
-    out = {}
-    for name, (ok, buf) in results.items():
-        if not ok:
-            raise RuntimeError(f"could not encode {name}")
-        out[name] = buf.tobytes()
-    return out
+        rows[:, 1:] = raw
+    z = zlib.compressobj(1, zlib.DEFLATED, 15, 8)
+    data = z.compress(rows) + z.flush()
+    header = struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0)  # depth 16, greyscale, no interlace
+    return b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", header) + _chunk(b"IDAT", data) + _chunk(b"IEND", b"")

@@ -51,6 +51,31 @@ def test_depth_matches_walls_floor_and_ceiling(scene):
         assert np.mean(ok) > 0.995, walls[~ok][:5]
 
 
+def test_shading_kernel_matches_its_array_formulation(scene):
+    """The per-ray kernel against the same arithmetic written as plain numpy array operations
+    (an independent reference): barycentric (u, v, shade), texel lookup, depth, labels."""
+    house, renderer, graph = scene
+    origin = graph.positions[1].astype(np.float32)
+    dirs = equirect_directions(128, 64)
+    frame = renderer.render_rays(origin, dirs)
+    out = renderer.cast(origin, dirs)
+    t = out["t_hit"].numpy().reshape(-1)
+    p = np.minimum(out["primitive_ids"].numpy().reshape(-1).astype(np.int64), renderer.n_tri)
+    b = out["primitive_uvs"].numpy().reshape(-1, 2)
+    a = renderer.attr[p]  # (N, 3, 3): vertex 0's (u, v, shade), then the differences to 1 and 2
+    u, v, shade = (a[:, 0] + a[:, 1] * b[:, :1] + a[:, 2] * b[:, 1:]).T
+    mask = renderer.tex_size - 1
+    index = renderer.mat_base[p] + ((np.floor(v).astype(np.int32) & mask) << renderer.row_shift) + (np.floor(u).astype(np.int32) & mask)
+    texel = renderer.texels[index].view(np.uint8).reshape(-1, 4)[:, :3]
+    rgb = (texel.astype(np.float32) * shade[:, None]).astype(np.uint8)
+    depth = np.where(p == renderer.n_tri, 0, np.minimum(t * np.float32(1000) + np.float32(0.5), 65535)).astype(np.uint16)
+    np.testing.assert_array_equal(frame.rgb.reshape(-1, 3), rgb)
+    np.testing.assert_array_equal(frame.depth.reshape(-1), depth)
+    np.testing.assert_array_equal(frame.sem.reshape(-1), renderer.labels[p] & 0xFFFF)
+    np.testing.assert_array_equal(frame.inst.reshape(-1), renderer.labels[p] >> 16)
+    assert len(np.unique(frame.inst)) > 5 and frame.rgb.std() > 10
+
+
 def test_object_appears_where_geometry_says(scene):
     house, renderer, graph = scene
     w, h = 512, 256
@@ -124,3 +149,26 @@ def test_pano_to_views_batched_differentiable_and_labels(scene):
     from_pano = pano_to_views(sem, (30, 40), mode="nearest")[0, :, 0].numpy()
     direct = renderer.render_rays(origin, view_rays((30, 40))).sem
     assert from_pano.dtype == np.int32 and np.mean(from_pano == direct) > 0.9
+
+
+def test_png16_round_trips_through_cv2_and_pillow():
+    import io
+
+    import cv2
+    from PIL import Image
+
+    from stages.world.render import png16
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 65536, (33, 47)).astype(np.uint16),  # every byte value, odd sizes
+              (np.arange(64)[:, None] * 1000 + np.arange(128)).astype(np.uint16),  # smooth, like depth
+              np.zeros((1, 1), np.uint16)]
+    for img in images:
+        for up in (True, False):
+            data = png16(img, up)
+            np.testing.assert_array_equal(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), img)
+            decoded = Image.open(io.BytesIO(data))
+            assert decoded.mode.startswith("I;16")
+            np.testing.assert_array_equal(np.array(decoded), img)
+    with pytest.raises(ValueError, match="uint16"):
+        png16(np.zeros((2, 2), np.uint8), True)
