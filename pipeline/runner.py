@@ -122,7 +122,8 @@ def execute_task(spec: TaskSpec) -> TaskResult:
     scratch.mkdir(parents=True, exist_ok=True)
     ctx = TaskContext(
         stage=spec.stage, task=spec.task, root=root, staging=staging,
-        seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=spec.device, log=logger,
+        seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=spec.device,
+        threads=spec.threads, log=logger,
     )
     start = time.perf_counter()
     try:

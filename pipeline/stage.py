@@ -33,6 +33,8 @@ class TaskContext:
     inputs and config: a task whose key changed starts with an empty one, and it is deleted once
     the task's outputs are committed."""
     device: str = "cpu"
+    threads: int = 0
+    """Threads this task may use (the executor splits the cores among its workers); 0: all."""
     log: logging.Logger = field(default_factory=lambda: logging.getLogger("envdream"))
 
     def output(self, rel: str | Path) -> Path:

@@ -94,7 +94,7 @@ class WorldStage(Stage):
         split = dict(self.scans())[scan]
         rng = np.random.default_rng(ctx.seed)
         house = generate_house(rng, p.min_rooms, p.max_rooms)
-        renderer = Renderer(house)
+        renderer = Renderer(house, nthreads=ctx.threads)  # one core per worker when workers = cores
         graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
         visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
         ctx.write_json(f"connectivity/{scan}_connectivity.json", connectivity(graph, visible))
