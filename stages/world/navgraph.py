@@ -156,6 +156,8 @@ def _approach_points(house: House, door_id: int, obstacles) -> list[tuple[float,
 
 BRIDGE_GRID = 0.25  # metres between candidate stepping stones
 BRIDGE_MARGIN = PASSAGE  # their clearance from walls and furniture
+BRIDGE_MIN_GAP = 0.5  # and from other viewpoints (an edge needs a length)
+MAX_BRIDGES = 10  # each joins two components; more would mean a house nothing can repair
 
 
 def _bridge(house: House, renderer, pos: np.ndarray, labels: np.ndarray, obstacles, max_dist: float):
@@ -176,6 +178,7 @@ def _bridge(house: House, renderer, pos: np.ndarray, labels: np.ndarray, obstacl
         return None
     c = np.array([(x, y, CAMERA_HEIGHT) for x, y, _ in cands])
     dist = np.linalg.norm(c[:, None, :2] - pos[None, :, :2], axis=-1)
+    dist[dist.min(axis=1) < BRIDGE_MIN_GAP] = np.inf
     ci, vi = np.nonzero(dist <= max_dist)
     ok = clear_segments(renderer, c[ci], pos[vi])
     ci, vi = ci[ok], vi[ok]
@@ -193,10 +196,10 @@ def build_graph(house: House, renderer, rng: np.random.Generator, spacing: float
     pos, rooms, doorways = sample_viewpoints(house, rng, spacing)
     obstacles = _obstacles(house)
     tried_doors = False
-    while True:
+    for attempt in range(MAX_BRIDGES + 2):  # the door stones, the bridges, then a last look
         adj = prune(line_of_sight(renderer, pos, max_dist), pos, beta)
         n_comp, labels = connected_components(csr_matrix(adj), directed=False)
-        if n_comp == 1:
+        if n_comp == 1 or attempt == MAX_BRIDGES + 1:
             break
         main = np.argmax(np.bincount(labels))
         extra = []
