@@ -108,8 +108,8 @@ class Renderer:
         return self.nthreads or os.cpu_count() or 1
 
     def _executor(self) -> ThreadPoolExecutor | None:
-        # numpy's take/ufuncs and cv2's encoders release the GIL, so plain threads scale; with one
-        # thread everything stays on the caller's thread, like the single-threaded cast.
+        # The shading kernel (numba, nogil), zlib and cv2's JPEG encoder release the GIL, so plain
+        # threads scale; with one thread everything stays on the caller's thread, like the cast.
         if self.workers <= 1:
             return None
         if self._pool is None:
@@ -160,7 +160,7 @@ def _shade_rays(start, stop, t, prim, bary, attr, mat_base, texels, labels, n_tr
     order the arrays would compute it. No GIL, so the renderer's threads shade chunks at once."""
     thousand, half, top = np.float32(1000.0), np.float32(0.5), np.float32(65535.0)
     for i in range(start, stop):
-        p = min(np.int64(prim[i]), n_tri)  # a miss (0xFFFFFFFF) reads the black sentinel column
+        p = min(np.int64(prim[i]), n_tri)  # a miss (0xFFFFFFFF) reads the black sentinel row
         b0, b1 = bary[i, 0], bary[i, 1]
         a = attr[p]
         u = a[0, 0] + a[1, 0] * b0 + a[2, 0] * b1
