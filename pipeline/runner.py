@@ -2,7 +2,8 @@
 
 State lives under ``<root>/.state``:
   staging/<stage>/<task>/   outputs of a running task, moved into place when it succeeds
-  scratch/<stage>/<task>/<key>/  what a task keeps across a kill (resume checkpoints)
+  scratch/<stage>/<task>/<key>/  what a task keeps across a kill (resume checkpoints); this key
+                                 leaves out the stage's ``resume_across`` fields
   done/<stage>/<task>.json  completion marker: input key, output hashes, stats
   logs/<stage>/<task>.log   per-task log
 A task is redone when its marker is missing, its key (stage fingerprint + input hashes)
@@ -44,8 +45,10 @@ def task_seed(seed: int, stage: str, task: str) -> int:
     return int(digest[:8], 16)
 
 
-def task_key(stage: Stage, root: Path, task: str) -> str:
-    h = hashlib.sha256(stage.fingerprint().encode())
+def task_key(stage: Stage, root: Path, task: str, resuming: bool = False) -> str:
+    """The fingerprint of a task's config and inputs; with ``resuming``, the key of its scratch
+    folder, which leaves out the fields a run may resume across."""
+    h = hashlib.sha256(stage.fingerprint(stage.resume_across if resuming else frozenset()).encode())
     for path in sorted(stage.inputs(root, task)):
         rel = os.path.relpath(path, root)
         digest = sha256_file(path) if Path(path).is_file() else "missing"
@@ -79,6 +82,8 @@ class TaskSpec:
     config: dict
     device: str
     entries: tuple = ()
+    scratch_key: str = ""
+    """Names the scratch folder (``key`` when empty)."""
     """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
     threads: int = 0
     step_bars: bool = False
@@ -115,7 +120,7 @@ def execute_task(spec: TaskSpec) -> TaskResult:
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     logger.addHandler(handler)
     scratch_root = state_dir(root) / "scratch" / spec.stage / spec.task
-    scratch = scratch_root / spec.key[:16]
+    scratch = scratch_root / (spec.scratch_key or spec.key)[:16]
     for old in scratch_root.glob("*"):
         if old != scratch:  # left by a run with other inputs or config: never resume from it
             shutil.rmtree(old, ignore_errors=True)
@@ -229,8 +234,9 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executo
     conf = config.model_dump(mode="json")
     plain = tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in entries)
     keys = {t: task_key(stage, root, t) for t in tasks}
-    todo = [TaskSpec(stage.name, t, keys[t], str(root), conf, device, plain) for t in tasks
-            if not is_done(root, stage.name, t, keys[t])]
+    todo = [TaskSpec(stage.name, t, keys[t], str(root), conf, device, plain,
+                     scratch_key=task_key(stage, root, t, resuming=True))
+            for t in tasks if not is_done(root, stage.name, t, keys[t])]
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
     if executor is not None and len(todo) > 1:
         results = executor.map(execute_task, todo)

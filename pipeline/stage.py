@@ -68,6 +68,9 @@ class Stage:
     writes: ClassVar[str] = ""
     parallel: ClassVar[bool] = True
     """False for stages whose tasks must run in the main process (training uses all cores)."""
+    resume_across: ClassVar[frozenset[str]] = frozenset()
+    """Config fields that decide where a task stops, not what it computes up to there (a trainer's
+    step count): a task whose key changed only in these keeps its scratch folder and resumes."""
 
     def __init__(self, config: "BaseModel"):
         self.config = config
@@ -89,11 +92,8 @@ class Stage:
         """Optional gather step run once after all tasks (e.g. a list of every scan)."""
         return {}
 
-    def fingerprint(self) -> str:
-        """Hash of what, besides the inputs, decides this stage's outputs."""
-        blob = json.dumps(
-            {"stage": self.name, "params": self.params.model_dump(mode="json"),
-             "seed": self.config.seed},
-            sort_keys=True,
-        )
+    def fingerprint(self, leave_out: frozenset[str] = frozenset()) -> str:
+        """Hash of what, besides the inputs, decides this stage's outputs (less ``leave_out``)."""
+        params = {k: v for k, v in self.params.model_dump(mode="json").items() if k not in leave_out}
+        blob = json.dumps({"stage": self.name, "params": params, "seed": self.config.seed}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()

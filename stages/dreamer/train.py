@@ -2,10 +2,11 @@
 
 One task, "dreamer", trains the full model (eq. 8) and then, when ``ablation_steps`` > 0, the
 same model without L_reg for the ablation of the QA report. Training resumes from the last
-periodic checkpoint after a kill: scratch state lives under ``.state/resume/train-dreamer/``
-(the runner wipes a task's staging directory when the task starts again), and each step's
-sample is drawn from (seed, step) alone, so a resumed run ends byte-identical to an
-uninterrupted one.
+periodic checkpoint after a kill: the state lives in the task's scratch folder (the runner wipes
+a task's staging directory when the task starts again, but keeps its scratch folder while the
+inputs and the config outside ``resume_across`` are unchanged), and each step's sample is drawn
+from (seed, step) alone, so a resumed run ends byte-identical to an uninterrupted one. So a run
+killed part-way may also be restarted with more ``steps``: it goes on from its last checkpoint.
 """
 from __future__ import annotations
 
@@ -90,7 +91,7 @@ class DreamerConfig(BaseModel):
 
 
 # Fields that change neither the model nor the sample sequence: a run may resume across them.
-_SCHEDULE_ONLY = {"steps", "image_every", "checkpoint_every", "ablation_steps", "grid_pairs"}
+SCHEDULE_ONLY = frozenset({"steps", "image_every", "checkpoint_every", "ablation_steps", "grid_pairs"})
 
 
 class PanoSampler:
@@ -208,9 +209,15 @@ def _save_atomic(obj, path: Path) -> None:
 
 
 def _resumable(ckpt: dict, params: DreamerConfig, run: Run) -> bool:
-    mine = {k: v for k, v in params.model_dump(mode="json").items() if k not in _SCHEDULE_ONLY}
-    theirs = {k: v for k, v in ckpt.get("config", {}).items() if k not in _SCHEDULE_ONLY}
-    return mine == theirs and ckpt.get("tag") == run.tag and ckpt.get("step", 0) <= run.steps
+    mine = {k: v for k, v in params.model_dump(mode="json").items() if k not in SCHEDULE_ONLY}
+    theirs = {k: v for k, v in ckpt.get("config", {}).items() if k not in SCHEDULE_ONLY}
+    step = ckpt.get("step", 0)
+    # The snapshot for the ablation must be the one at this run's snapshot step, or still to come.
+    if ckpt.get("snapshot") is not None:
+        snapshot_ok = ckpt.get("snapshot_at") == run.snapshot_at
+    else:
+        snapshot_ok = run.snapshot_at == 0 or step < run.snapshot_at
+    return mine == theirs and ckpt.get("tag") == run.tag and step <= run.steps and snapshot_ok
 
 
 def fit(params: DreamerConfig, run: Run, sampler: PanoSampler, frozen: Frozen, seed: int,
@@ -292,7 +299,7 @@ def _checkpoint(model, opt_g, opt_d, params: DreamerConfig, run: Run, step: int,
         model, tag=run.tag, step=step, config=params.model_dump(mode="json"),
         settings={k: list(v) if isinstance(v, tuple) else v for k, v in asdict(run.settings).items()},
         resolution=list(params.resolution), opt_g=opt_g.state_dict(), opt_d=opt_d.state_dict(),
-        history=history, snapshot=snapshot,
+        history=history, snapshot=snapshot, snapshot_at=run.snapshot_at if snapshot is not None else 0,
     )
 
 
@@ -369,6 +376,7 @@ class TrainDreamerStage(Stage):
     reads = "houses, connectivity and panoramas of train houses, seed episodes, clip.pt, speaker.pt"
     writes = "checkpoints/dreamer.pt, checkpoints/dreamer_noreg.pt, checkpoints/dreamer/*.png"
     parallel = False
+    resume_across = SCHEDULE_ONLY
     params: DreamerConfig
 
     def tasks(self, root: Path) -> list[str]:

@@ -10,7 +10,7 @@ import pytest
 
 from tests.pipeline import toy_stages
 from pipeline.files import TMP_SUFFIX
-from pipeline.runner import read_marker
+from pipeline.runner import read_marker, task_key
 from schemas.errors import DataError
 
 
@@ -130,3 +130,19 @@ def test_scratch_belongs_to_one_key_and_goes_when_the_task_is_done(tmp_path):
     stale.mkdir(parents=True)
     toy_stages.run(tmp_path, workers=1)  # MakeStage asserts that it never sees the stale folder
     assert not any((tmp_path / ".state" / "scratch").rglob("*.txt"))
+
+
+def test_scratch_survives_a_change_of_the_fields_a_task_resumes_across(tmp_path):
+    def keys(**overrides):
+        stage = toy_stages.MakeStage(toy_stages.config(**overrides))
+        return task_key(stage, tmp_path, "house01"), task_key(stage, tmp_path, "house01", resuming=True)
+
+    (before, scratch_before), (after, scratch_after) = keys(make__sleep=0.5), keys()
+    assert before != after and scratch_before == scratch_after  # redone, but from its scratch
+    assert keys(make__values=999)[1] != scratch_after  # other output: a fresh scratch folder
+    state = tmp_path / ".state" / "scratch" / "make" / "house01" / scratch_before[:16] / "state.txt"
+    state.parent.mkdir(parents=True)
+    state.write_text("half done")  # as a run with sleep 0.5 leaves it when killed
+    make = toy_stages.run(tmp_path, workers=1)[0]
+    assert make.stats["resumed"] == 1  # house01 found its state; the other five started afresh
+    assert read_marker(tmp_path, "make", "house01")["stats"]["resumed"] == 1

@@ -30,6 +30,7 @@ class MakeStage(Stage):
     config_key = "make"
     reads = "nothing"
     writes = "toy/<house>.json, toy/<house>.npy"
+    resume_across = frozenset({"sleep"})  # when a task finishes, not what it writes
 
     def tasks(self, root: Path) -> list[str]:
         return [f"house{i:02d}" for i in range(self.params.houses)]
@@ -37,6 +38,7 @@ class MakeStage(Stage):
     def run(self, ctx: TaskContext) -> dict:
         stale = sorted(p.name for p in ctx.scratch.parent.iterdir() if p != ctx.scratch)
         assert not stale, f"scratch of another key survived: {stale}"
+        resumed = (ctx.scratch / "state.txt").is_file()
         (ctx.scratch / "state.txt").write_text("half done")  # what a trainer would resume from
         rng = np.random.default_rng(ctx.seed)
         values = rng.normal(size=self.params.values)
@@ -44,7 +46,7 @@ class MakeStage(Stage):
         time.sleep(self.params.sleep)
         if len(values):
             np.save(ctx.output(f"toy/{ctx.task}.npy"), values)
-        return {"values": len(values)}
+        return {"values": len(values), "resumed": int(resumed)}
 
     def finish(self, ctx: TaskContext) -> dict:
         ctx.write_text("toy/houses.txt", "\n".join(self.tasks(ctx.root)) + "\n")

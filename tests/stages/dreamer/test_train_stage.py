@@ -81,6 +81,37 @@ def test_resumed_run_equals_uninterrupted(root):
     assert figs.keys() == figs2.keys() and all(figs[k] == figs2[k] for k in figs)
 
 
+def test_a_killed_run_goes_on_with_more_steps_and_keeps_its_snapshot_step(root):
+    params = DreamerConfig(steps=6, image_every=3, checkpoint_every=2, ablation_steps=0, use_ins=False, **SMALL)
+    frozen = load_frozen(root, params, "cpu")
+    sampler = PanoSampler(root, params.resolution)
+    log = logging.getLogger("test")
+    whole, _ = fit(params, Run("full", 6, params.settings(), "x.pt", "full", snapshot_at=1), sampler, frozen,
+                   1, "cpu", root / "a", log)
+    short = params.model_copy(update={"steps": 4})
+    with pytest.raises(Killed):  # killed at step 3 of 4: its checkpoint is at step 2, after the snapshot
+        fit(short, Run("full", 4, short.settings(), "x.pt", "full", snapshot_at=1), DiesAt(sampler, 3), frozen,
+            1, "cpu", root / "b", log)
+    assert torch.load(root / "b" / "full.pt", weights_only=True)["snapshot_at"] == 1
+    other = DiesAt(sampler, 99)
+    fit(params, Run("full", 6, params.settings(), "x.pt", "full", snapshot_at=3), other, frozen,
+        1, "cpu", root / "b", log)
+    assert other.calls == 1 + 6  # the preview grid's pairs, then all 6 steps: a snapshot from step 1
+    # cannot stand for step 3, so it started again
+    longer = DiesAt(sampler, 99)
+    with pytest.raises(Killed):
+        fit(short, Run("full", 4, short.settings(), "x.pt", "full", snapshot_at=1), DiesAt(sampler, 3), frozen,
+            1, "cpu", root / "c", log)
+    resumed, _ = fit(params, Run("full", 6, params.settings(), "x.pt", "full", snapshot_at=1), longer, frozen,
+                     1, "cpu", root / "c", log)
+    assert longer.calls == 1 + 4  # the preview, then steps 3-6 only
+    assert resumed["history"] == whole["history"]
+    for k, v in whole["model"].items():
+        assert torch.equal(v, resumed["model"][k]), k
+    for k, v in whole["snapshot"].items():
+        assert torch.equal(v, resumed["snapshot"][k]), k
+
+
 def test_pairs_come_from_different_train_houses(root):
     fakes.make_dataset(root, houses=3, heldout=1, size=(32, 64))
     sampler = PanoSampler(root, (32, 64))
