@@ -22,12 +22,13 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import SUFFIX
 from schemas.errors import DataError, read_json
+from schemas.house import HouseFile, house_split
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
+from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
     CANDIDATES, GENERATED_ANNOTATIONS, SCANS_TXT, SOURCE_ANNOTATIONS, annotation_file, candidates, check_paths,
     load_graph,
 )
-from schemas.house import house_split
 from stages.features import connectivity_scans
 
 TRAINER = "trainer"
@@ -238,10 +239,12 @@ class ExportStage(Stage):
 
         root = ctx.root
         _, entries = load_connectivity(root / "connectivity" / f"{scan}{SUFFIX}")
-        optional = lambda p: read_json(p) if p.is_file() else None  # noqa: E731
-        inp = SceneInputs(
-            scan=scan, entries=entries, house=optional(root / "houses" / f"{scan}.json"),
-            rooms=optional(root / "rooms" / f"{scan}.json"), mesh=root / "meshes" / f"{scan}.glb",
+        house, rooms = root / "houses" / f"{scan}.json", root / "rooms" / f"{scan}.json"
+        inp = SceneInputs(  # both optional (real connectivity has neither), validated when there
+            scan=scan, entries=entries,
+            house=HouseFile.load(house).model_dump(mode="json") if house.is_file() else None,
+            rooms=load_rooms(rooms).model_dump(mode="json") if rooms.is_file() else None,
+            mesh=root / "meshes" / f"{scan}.glb",
             panos_dir=root / "panos" / scan, grid_width=self.params.usd_grid_width,
         )
         stats = write_scene(ctx.output(f"scenes/{scan}.usdc"), inp,

@@ -102,8 +102,5 @@ def annotation_file(split: str) -> str:
 
 
 def viewpoint_rooms(house: dict | None) -> dict[str, int]:
-    """Viewpoint id -> ground-truth room id of a houses/<scan>.json record (schemas/house.py)."""
-    vps = (house or {}).get("viewpoints") or []
-    if isinstance(vps, dict):  # keyed by id, as some earlier files were
-        vps = [{"id": k, **v} for k, v in vps.items() if isinstance(v, dict)]
-    return {v["id"]: v["room"] for v in vps if isinstance(v, dict) and "id" in v and "room" in v}
+    """Viewpoint id -> ground-truth room id of a validated houses/<scan>.json record (HouseFile)."""
+    return {v["id"]: v["room"] for v in (house or {}).get("viewpoints", [])}

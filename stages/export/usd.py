@@ -256,7 +256,7 @@ def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
 
     UsdGeom.Scope.Define(stage, "/World/Viewpoints")
     truth = viewpoint_rooms(inp.house)
-    room_type = {str(r.get("id")): r.get("type") for r in (inp.house or {}).get("rooms", []) if isinstance(r, dict)}
+    room_type = {str(r["id"]): r["type"] for r in (inp.house or {}).get("rooms", [])}
     part_room = {vp: k for k, room in enumerate((inp.rooms or {}).get("rooms", [])) for vp in room}
     prims = {}
     for e in inp.entries:

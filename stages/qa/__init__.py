@@ -15,7 +15,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import read_json
+from schemas.house import HouseFile
 from schemas.r2r import load_r2r
+from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
     GENERATED_ANNOTATIONS, SOURCE_ANNOTATIONS, annotation_file, load_graph, viewpoint_rooms,
 )
@@ -115,11 +117,17 @@ class ReportBuilder:
     def _load(self) -> None:
         root = self.root
         self.scans = connectivity_scans(root)
-        self.split = {}
+        # Read once, through their schemas, so a bad file stops with its name, record and field.
+        # Either may be absent (a folder of real connectivity files has neither).
+        self.houses: dict[str, dict] = {}
+        self.rooms: dict[str, dict] = {}
         for s in self.scans:
-            house = root / "houses" / f"{s}.json"
-            rec = read_json(house) if house.is_file() else {}
-            self.split[s] = rec.get("split", "unknown") if isinstance(rec, dict) else "unknown"
+            house, rooms = root / "houses" / f"{s}.json", root / "rooms" / f"{s}.json"
+            if house.is_file():
+                self.houses[s] = HouseFile.load(house).model_dump(mode="json")
+            if rooms.is_file():
+                self.rooms[s] = load_rooms(rooms).model_dump(mode="json")
+        self.split = {s: self.houses.get(s, {}).get("split", "unknown") for s in self.scans}
         self.graphs = {s: load_graph(root, s) for s in self.scans}
         self.exported = {}
         for split in EXPORTED_SPLITS:
@@ -208,8 +216,7 @@ class ReportBuilder:
         for g in GROUPS:
             first = next((s for s in self.scans if _group(self.split[s]) == g), None)
             if first is not None:
-                rooms = self.root / "rooms" / f"{first}.json"
-                images.append(self.plot(f"map_{g}", report.graph_map(self.graphs[first], read_json(rooms) if rooms.is_file() else None,
+                images.append(self.plot(f"map_{g}", report.graph_map(self.graphs[first], self.rooms.get(first),
                                         f"{first} ({g})"), f"{first}: the graph seen from above, viewpoints coloured by partition room, key nodes starred."))
         return _section("graph", "Navigation graphs",
                         notes=["Edges: unobstructed pairs of included viewpoints, Euclidean length (as trainers load them)."],
@@ -218,13 +225,9 @@ class ReportBuilder:
     def partition(self) -> dict:
         per_group: dict[str, list] = {g: [] for g in GROUPS}
         for s in self.scans:
-            rooms = self.root / "rooms" / f"{s}.json"
-            house = self.root / "houses" / f"{s}.json"
-            if not rooms.is_file():
-                continue
-            rec = read_json(house) if house.is_file() else {}
-            truth = viewpoint_rooms(rec if isinstance(rec, dict) else {})
-            per_group[_group(self.split[s])].append((read_json(rooms), truth))
+            if s in self.rooms:
+                truth = viewpoint_rooms(self.houses.get(s, {}))
+                per_group[_group(self.split[s])].append((self.rooms[s], truth))
         stats = {g: m.partition_statistics(per_group[g]) for g in GROUPS}
         self.metrics["partition"] = stats
         if not any(per_group.values()):
@@ -245,8 +248,7 @@ class ReportBuilder:
         cell = lambda scan, vp: {"uri": self._thumb(scan, vp, width), "caption": f"{scan} / {vp}"}  # noqa: E731
         gens = [s for s in self.scans if self.split[s] == "generated"][: self.p.panorama_houses]
         for g in gens:
-            house = read_json(self.root / "houses" / f"{g}.json")
-            dream = house.get("dream") or {}
+            dream = self.houses[g].get("dream") or {}
             vp_map = dream.get("vp_mapping") or {}
             vp = self._shown_viewpoint(g)
             a, b = dream.get("house_a"), dream.get("house_b")
@@ -269,11 +271,9 @@ class ReportBuilder:
         return report.data_uri(png) if png else None
 
     def _shown_viewpoint(self, scan: str) -> str | None:
-        rooms = self.root / "rooms" / f"{scan}.json"
-        if rooms.is_file():
-            keys = read_json(rooms).get("key_nodes") or []
-            if keys:
-                return keys[0]
+        keys = self.rooms.get(scan, {}).get("key_nodes") or []
+        if keys:
+            return keys[0]
         g = self.graphs.get(scan)
         return g.ids[0] if g is not None and g.n else None
 
@@ -281,9 +281,8 @@ class ReportBuilder:
         for k in dream.get("key_node_mapping") or []:
             if k.get("viewpoint") == a_vp:
                 return k.get("source_viewpoint")
-        rooms = self.root / "rooms" / f"{a}.json" if a else None
-        if rooms is not None and rooms.is_file():
-            for idx, members in enumerate(read_json(rooms).get("rooms", [])):
+        if a in self.rooms:
+            for idx, members in enumerate(self.rooms[a]["rooms"]):
                 if a_vp in members:
                     for r in dream.get("room_mapping") or []:
                         if r.get("room") == idx:

@@ -85,8 +85,12 @@ def shortest_episodes(scan: str, start_id: int, instructions: int, rng) -> list[
 def house_record(scan: str, split: str) -> dict:
     vps = [{"id": vp_id(scan, k), "room": 0 if x < 3.5 else 1, "doorway": -1, "position": [x, y, CAMERA_Z],
             "views": [[] for _ in range(36)]} for k, (x, y) in enumerate(GRID + [(5.5, 3.5)])]
-    rec = {"scan": scan, "split": split, "rooms": [{"id": 0, "type": "kitchen"}, {"id": 1, "type": "bedroom"}],
-           "objects": [], "viewpoints": vps}
+    x0, y0, z0, x1, y1, z1 = ROOM
+    rooms = [{"id": k, "type": kind, "bbox": [a, y0, b, y1], "polygon": [[a, y0], [b, y0], [b, y1], [a, y1]]}
+             for k, (kind, a, b) in enumerate([("kitchen", x0, 3.5), ("bedroom", 3.5, x1)])]
+    rec = {"scan": scan, "split": split, "source": "fixture", "seed": 0, "ceiling_height": z1 - z0,
+           "camera_height": CAMERA_Z - z0, "rooms": rooms, "doors": [], "objects": [], "viewpoints": vps,
+           "pano": {"width": PANO_W, "height": PANO_H}}
     if split == "generated":
         rec["dream"] = {"house_a": "srcA", "house_b": "srcB", "checkpoint_step": 1,
                         "room_mapping": [{"room": 0, "source_room": 1, "source_viewpoint": vp_id("srcB", 4)}],
@@ -95,10 +99,10 @@ def house_record(scan: str, split: str) -> dict:
 
 
 def rooms_record(scan: str) -> dict:
+    """A valid partition (schemas/rooms.py) that puts one viewpoint, (5, 1), with the wrong room."""
     ids = [vp_id(scan, k) for k in range(len(GRID))]
-    # The partition puts the middle column with the right room: one viewpoint off the truth.
-    return {"scan": scan, "betweenness": {vp: 0.1 * k for k, vp in enumerate(ids)}, "key_nodes": [ids[1]],
-            "rooms": [[ids[0], ids[3]], [ids[1], ids[2], ids[4], ids[5]]], "key_node_fraction": 0.1}
+    return {"scan": scan, "betweenness": {vp: 0.1 * k for k, vp in enumerate(ids)}, "key_nodes": [ids[5]],
+            "rooms": [[ids[0], ids[1], ids[2], ids[3]], [ids[4]]], "key_node_fraction": 0.1}
 
 
 def box_glb() -> bytes:

@@ -45,7 +45,7 @@ def test_scene_structure(exported):
     assert len(curves.GetCurveVertexCountsAttr().Get()) == 7  # the 3 x 2 grid has 7 edges
     rooms = [p for p in stage.GetPrimAtPath("/World/Rooms").GetChildren()]
     assert [r.GetAttribute("envdream:roomId").Get() for r in rooms] == [0, 1]
-    assert len(rooms[1].GetRelationship("envdream:members").GetTargets()) == 4
+    assert len(rooms[0].GetRelationship("envdream:members").GetTargets()) == 4  # rooms_record's first room
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Geometry/walls"))
     mat = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()[0]
     tex = stage.GetPrimAtPath(mat.GetPath().AppendChild("DiffuseTexture"))

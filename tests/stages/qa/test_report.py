@@ -16,7 +16,7 @@ def test_every_export_check_passes(exported):
     status = {c["name"]: c["status"] for c in metrics["checks"]}
     assert set(status.values()) == {"passed"}, status
     assert len(status) == 9
-    assert metrics["partition"]["source"]["purity"] == pytest.approx(4 / 6)  # one viewpoint of six is off
+    assert metrics["partition"]["source"]["purity"] == pytest.approx(4 / 5)  # one viewpoint of five is off
     assert metrics["graph"]["generated"]["mean_edge_m"] == pytest.approx(2.0)
     assert metrics["instructions"]["generated"]["instructions"] == 8
     html = (exported / "qa" / "report.html").read_text()
@@ -38,6 +38,20 @@ def test_broken_exports_fail_their_checks(exported, tmp_path):
     assert status["MCAP readable"] == "failed"
     assert status["distance matches"] == "failed"
     assert status["paths shortest"] == "passed"
+
+
+def test_a_malformed_rooms_file_is_named_with_its_record_and_field(exported, tmp_path):
+    from schemas.errors import DataError
+
+    root = tmp_path / "ds"
+    shutil.copytree(exported, root)
+    path = next((root / "rooms").glob("*.json"))
+    rec = json.loads(path.read_text())
+    rec["key_nodes"] = "all of them"
+    path.write_text(json.dumps(rec))
+    with pytest.raises(DataError) as err:
+        fx.run_stages(root, ["qa"])
+    assert err.value.file == str(path) and err.value.record == rec["scan"] and err.value.field == "key_nodes"
 
 
 def test_a_dataset_with_only_graphs_gets_a_report_that_says_what_is_absent(tmp_path):
