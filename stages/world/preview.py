@@ -1,12 +1,12 @@
 """Contact sheets: a house's floor plan from above with its graph, and a few of its panoramas."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from schemas.connectivity import load_connectivity
 from schemas.house import HouseFile
 from stages.world.catalog import MPCAT40
 
@@ -30,7 +30,7 @@ def write_previews(root: Path, out: Path, panoramas: int = 3) -> list[Path]:
     written = []
     for house_path in sorted((root / "houses").glob("*.json")):
         house = HouseFile.load(house_path)
-        conn = json.loads((root / "connectivity" / f"{house.scan}_connectivity.json").read_text())
+        _, conn = load_connectivity(root / "connectivity" / f"{house.scan}_connectivity.json")
         fig = plt.figure(figsize=(14, 6 + 1.8 * panoramas), dpi=90)
         grid = fig.add_gridspec(2 + panoramas, 2, height_ratios=[3, 3] + [1.4] * panoramas)
         ax = fig.add_subplot(grid[:2, :])
@@ -48,9 +48,9 @@ def write_previews(root: Path, out: Path, panoramas: int = 3) -> list[Path]:
                                    facecolor=colour, edgecolor="#555555", lw=0.5, alpha=0.85))
             if o.size[0] * o.size[1] > 0.5:
                 ax.text(o.center[0], o.center[1], o.category.replace("_", " "), fontsize=6, ha="center", va="center")
-        pos = np.array([e["pose"][3::4][:3] for e in conn])
+        pos = np.array([e.pose[3::4][:3] for e in conn])
         for i, e in enumerate(conn):
-            for j, u in enumerate(e["unobstructed"]):
+            for j, u in enumerate(e.unobstructed):
                 if u and j > i:
                     ax.plot(pos[[i, j], 0], pos[[i, j], 1], color="#cc2222", lw=0.8, alpha=0.8)
         ax.scatter(pos[:, 0], pos[:, 1], s=14, color="#cc2222", zorder=3)
@@ -59,7 +59,7 @@ def write_previews(root: Path, out: Path, panoramas: int = 3) -> list[Path]:
         ax.set_xlim(-0.3, xmax + 0.3)
         ax.set_ylim(-0.3, ymax + 0.3)
         ax.set_aspect("equal")
-        n_edges = sum(sum(e["unobstructed"]) for e in conn) // 2
+        n_edges = sum(sum(e.unobstructed) for e in conn) // 2
         ax.set_title(f"{house.scan} ({house.split}): {len(house.rooms)} rooms, {len(house.objects)} objects, "
                      f"{len(conn)} viewpoints, {n_edges} edges  (x right, y up = heading 0)")
         picks = _spread(house, panoramas)
