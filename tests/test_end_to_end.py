@@ -64,3 +64,7 @@ def test_exports_agree_with_each_other(tiny):
     metrics = json.loads((tiny / "qa" / "metrics.json").read_text())
     checks = {c["name"]: c["status"] for c in metrics["checks"]}
     assert checks and all(status == "passed" for status in checks.values()), checks
+    # The report shows the dreamer's last grid and losses of both runs, as files and in the page.
+    shown = {"dreamer_full_grid", "dreamer_full_losses", "dreamer_noreg_grid", "dreamer_noreg_losses"}
+    assert shown <= {p.stem for p in (tiny / "qa").glob("*.png")}
+    assert "full model, step 200" in (tiny / "qa" / "report.html").read_text()

@@ -37,6 +37,7 @@ class QAConfig(BaseModel):
 
     panorama_houses: int = Field(4, ge=0, description="Generated houses shown in the panorama grid.")
     thumbnail_width: int = Field(256, ge=32, description="Width of the panorama thumbnails, pixels.")
+    grid_width: int = Field(960, ge=64, description="Width of the dreamer's image grids in the report, pixels.")
     bleu_hypotheses: int = Field(2000, ge=1, description="Generated instructions scored by BLEU against the source pool (a seeded sample).")
     usd_validate: int = Field(0, ge=0, description="Scenes run through pxr's validators (0 = every scene).")
     mcap_full_reads: int = Field(1, ge=0, description="Shards read back message by message (every shard's summary is checked).")
@@ -291,21 +292,39 @@ class ReportBuilder:
         return mapping[0].get("source_viewpoint") if mapping else None
 
     def dreamer(self) -> dict:
+        images = self._dreamer_figures()
         try:
             from stages.dreamer.metrics import compute_dreamer_metrics
         except ImportError:
             self.metrics["dreamer"] = None
-            return _section("dreamer", "Dreamer consistency", absent="The dreamer's metrics module is not built.")
+            return _section("dreamer", "Dreamer", absent="The dreamer's metrics module is not built.", images=images)
         try:
             values = compute_dreamer_metrics(self.root)
         except Exception as exc:  # noqa: BLE001 - the report states why the section is empty
             self.metrics["dreamer"] = None
-            return _section("dreamer", "Dreamer consistency", absent=f"Could not compute: {type(exc).__name__}: {exc}")
+            return _section("dreamer", "Dreamer", absent=f"Could not compute: {type(exc).__name__}: {exc}", images=images)
         flat = _flatten(values or {})
         self.metrics["dreamer"] = values
         if not flat:
-            return _section("dreamer", "Dreamer consistency", absent="No generated houses to measure.")
-        return _section("dreamer", "Dreamer consistency", tables=[_table(["metric", "value"], flat)])
+            return _section("dreamer", "Dreamer", absent="No generated houses to measure.", images=images)
+        return _section("dreamer", "Dreamer", tables=[_table(["metric", "value"], flat)], images=images)
+
+    def _dreamer_figures(self) -> list[dict]:
+        """Per training run (the full model, the ablation): its last image grid and its losses."""
+        figures = self.root / "checkpoints" / "dreamer"  # train-dreamer's FIGURES
+        images = []
+        for tag, label in (("full", "full model"), ("noreg", "without L_reg")):
+            grids = sorted(figures.glob(f"{tag}_grid_*.png"))
+            png = report.thumbnail(grids[-1], self.p.grid_width) if grids else None
+            if png:
+                step = int(grids[-1].stem.rsplit("_", 1)[1])
+                images.append(self.plot(f"dreamer_{tag}_grid", png,
+                                        f"{label}, step {step}: each row I_A, I_B, I_C = G([f_B^T, f_A^S]) "
+                                        "(B's texture on A's semantics), I_D = G([f_A^T, f_B^S])."))
+            losses = figures / f"{tag}_losses.png"
+            if losses.is_file():
+                images.append(self.plot(f"dreamer_{tag}_losses", losses.read_bytes(), f"{label}: training losses."))
+        return images
 
     def models(self) -> dict:
         files = sorted((self.root / "checkpoints").glob("*_metrics.json"))

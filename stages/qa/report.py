@@ -90,7 +90,7 @@ def graph_map(graph, rooms: dict | None, title: str) -> bytes:
 
 
 def thumbnail(path: Path, width: int) -> bytes | None:
-    """A panorama scaled to ``width`` as PNG bytes, or None when it cannot be read."""
+    """An image (a panorama, a grid) scaled to ``width`` as PNG bytes, or None when it cannot be read."""
     from PIL import Image, UnidentifiedImageError
 
     try:
