@@ -5,7 +5,10 @@ same few house pairs afresh with Algorithm 1 and the same seeded choices, so the
 compare models rather than samples:
 
 - texture consistency: mean cosine of M(E(I_C)^T) between views of the same generated room,
-  against views of different rooms (KED's claim is that the first is high, the gap positive);
+  against views of different rooms (KED's claim is that the first is high, the gap positive).
+  E and M are the final full model's for every model measured: the ablation never trains its M
+  (L_tex is off) nor moves its batch-norm statistics, so its own M would score a different
+  embedding rather than different images;
 - semantic consistency: CLIP-like feature distance between A's views and C's (eq. 5's MAE, and
   1 - cosine);
 - realism: Frechet distance between CLIP-like features of generated and source views.
@@ -72,6 +75,9 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
     pairs = house_pairs(scans, houses, seed)
     loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
     out: dict = {"houses": len(pairs)}
+    if not (root / CHECKPOINT).is_file():
+        return {}
+    judge, _ = load_dreamer(root / CHECKPOINT, device)  # the one texture embedding, see above
     for name, rel in MODELS.items():
         if not (root / rel).is_file():
             continue
@@ -85,7 +91,7 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
             vps = list(dreamt)
             pano_c = to_tensor([read_pano_array(dreamt[vp], size) for vp in vps], device)
             labels = room_labels(a)
-            tex.append(texture_consistency(model, pano_c, [labels.get(vp, vp) for vp in vps]))
+            tex.append(texture_consistency(judge, pano_c, [labels.get(vp, vp) for vp in vps]))
             if frozen.clip is not None:
                 pano_a = to_tensor([read_pano(pano_path(root, a_scan, vp), size) for vp in vps], device)
                 fa = frozen.clip.encode_image(frozen.pano_views(pano_a, HORIZON_VIEWS).flatten(0, 1))

@@ -34,7 +34,7 @@ def trained(tmp_path_factory):
     untrained = fit(params.model_copy(update={"steps": 1, "lr": 1e-12}), Run("u", 1, params.settings(), "u.pt", "u"),
                     sampler, Frozen(), 0, "cpu", root / "scratch", logging.getLogger("test"))[0]
     pano_a, pano_b, picks = sampler.pairs(np.random.default_rng(123), 12, "cpu")
-    return dreamer_from_checkpoint(final).eval(), dreamer_from_checkpoint(untrained).eval(), final, pano_a, pano_b
+    return dreamer_from_checkpoint(final).eval(), dreamer_from_checkpoint(untrained).eval(), final, pano_a, pano_b, root
 
 
 def colour_histograms(x: torch.Tensor, bins: int = 4) -> torch.Tensor:
@@ -58,7 +58,7 @@ def edge_correlation(x, y) -> torch.Tensor:
 
 
 def test_reconstruction_loss_falls(trained):
-    model, untrained, final, pano_a, _ = trained
+    model, untrained, final, pano_a, _, _ = trained
     rec = final["history"]["rec"]
     assert np.mean(rec[-10:]) < 0.6 * np.mean(rec[:10])
     with torch.no_grad():
@@ -68,10 +68,36 @@ def test_reconstruction_loss_falls(trained):
 
 
 def test_swap_takes_texture_from_b_and_structure_from_a(trained):
-    model, _, _, pano_a, pano_b = trained
+    model, _, _, pano_a, pano_b, _ = trained
     with torch.no_grad():
         pano_c = model.swap(pano_b, pano_a)  # G([f_B^T, f_A^S])
     to_b, to_a = histogram_distance(pano_c, pano_b).mean(), histogram_distance(pano_c, pano_a).mean()
     assert to_b < to_a, f"C's colours are nearer A's ({to_a:.3f}) than B's ({to_b:.3f})"
     like_a, like_b = edge_correlation(pano_c, pano_a).mean(), edge_correlation(pano_c, pano_b).mean()
     assert like_a > like_b + 0.1, f"C's edges follow A ({like_a:.3f}) no better than B ({like_b:.3f})"
+
+
+def test_texture_metric_scores_the_images_with_one_embedding(trained):
+    """QA's texture consistency encodes every model's dreamt views with the full model's E and M:
+    an ablation that dreams the same panoramas scores the same, whatever its own M (L_tex off
+    leaves it untrained, its batch-norm statistics at their start)."""
+    from stages.dreamer.metrics import compute_dreamer_metrics
+    from stages.dreamer.model import Dreamer, checkpoint_dict
+    from stages.dreamer.train import ABLATION_CHECKPOINT, CHECKPOINT
+
+    _, _, final, pano_a, _, root = trained
+    run_pipeline(load_config("tiny", overrides=WORLD), root, ["partition"], RunOptions(progress=False, workers=1),
+                 echo=lambda *_: None)
+    full = dreamer_from_checkpoint(final)
+    full.M.norm.momentum = None  # statistics as L_tex's training would leave them: of real views
+    with torch.no_grad():
+        full.M.train()(full.E.texture(pano_a))
+    ablation = Dreamer(full.cfg)
+    ablation.load_state_dict({**full.state_dict(), **{f"M.{k}": v for k, v in ablation.M.state_dict().items()}})
+    for model, rel in ((full, CHECKPOINT), (ablation, ABLATION_CHECKPOINT)):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        torch.save(checkpoint_dict(model, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])), root / rel)
+    metrics = compute_dreamer_metrics(root, houses=1)
+    assert metrics["full"]["texture_other_room"] < 0.99  # the embedding tells the rooms apart
+    for key in ("texture_same_room", "texture_other_room", "texture_gap"):
+        assert metrics["noreg"][key] == pytest.approx(metrics["full"][key], abs=1e-6), key
