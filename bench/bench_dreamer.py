@@ -12,7 +12,7 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from stages.dreamer.model import Dreamer, DreamerNetConfig
+from stages.dreamer.model import Dreamer, for_generation
 from stages.dreamer.train import DreamerConfig
 
 BATCH = 8
@@ -32,7 +32,7 @@ def run() -> list[dict]:
     cfg = DreamerConfig()
     h, w = cfg.resolution
     torch.manual_seed(0)
-    model = Dreamer(cfg.net()).eval()
+    model = for_generation(Dreamer(cfg.net()))  # as load_dreamer gives it to the dream stage
     panos = torch.rand(BATCH, 3, h, w)
     f_tex = model.E.texture(panos[:1]).detach().expand(BATCH, -1, -1, -1)
 

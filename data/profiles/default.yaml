@@ -12,7 +12,7 @@ partition:
   key_node_fraction: 0.1   # KED: the top 10% by betweenness are key nodes
 dreamer:
   # Sized for a 2-core CPU (about 2.3 s a step, 80 min): trains and dreams at 256x128. At 512x256
-  # the same CPU takes about 5.8 s a step. With a GPU,
+  # the same CPU takes about 4.7 s a step. With a GPU,
   # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
   steps: 2000
   batch: 4

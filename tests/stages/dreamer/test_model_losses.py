@@ -1,10 +1,12 @@
 """The dreamer's networks and KED's losses, on small random inputs."""
 from __future__ import annotations
 
+import pytest
 import torch
+import torch.nn.functional as F
 
 from stages.dreamer.losses import LossSettings, reweighting, total_loss
-from stages.dreamer.model import Dreamer, DreamerNetConfig, checkpoint_dict, load_dreamer
+from stages.dreamer.model import Dreamer, DreamerNetConfig, PanoConv, checkpoint_dict, load_dreamer
 
 SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,
                          disc_channels=(8, 8, 16))
@@ -70,3 +72,21 @@ def test_checkpoint_loads_weights_only(tmp_path):
     loaded, ckpt = load_dreamer(tmp_path / "d.pt")
     assert ckpt["step"] == 3 and loaded.cfg == SMALL
     assert not any(p.requires_grad for p in loaded.parameters())
+
+
+@pytest.mark.parametrize("stride", [1, 2])
+@pytest.mark.parametrize("width", [8, 9, 16, 17])
+def test_pano_conv_equals_circular_padding(stride, width):
+    """PanoConv's edge-column correction is the convolution of the circularly padded input."""
+    torch.manual_seed(width)
+    conv = PanoConv(3, 5, stride=stride)
+    x = torch.randn(2, 3, 7, width, requires_grad=True)
+    ref = F.conv2d(F.pad(x, (1, 1, 0, 0), mode="circular"), conv.weight, conv.bias, conv.stride, (1, 0))
+    out = conv(x)
+    assert out.shape == ref.shape and torch.allclose(out, ref, atol=1e-5)
+    grads = [torch.autograd.grad(y.square().sum(), (x, conv.weight)) for y in (conv(x), ref)]
+    for a, b in zip(*grads):
+        assert torch.allclose(a, b, atol=1e-4)
+    # The wrapped neighbour matters: rolling the input along the width rolls the output.
+    if stride == 1:
+        assert torch.allclose(conv(x.roll(3, -1)), out.roll(3, -1), atol=1e-5)
