@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from dataclasses import replace
 from typing import Callable, Iterable, Iterator
@@ -10,6 +12,18 @@ from typing import Callable, Iterable, Iterator
 
 def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: when the run is killed, its workers go too (each holds hundreds of MB,
+    and a worker left behind would hold them until it is found and killed by hand)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)  # the parent is gone: the task's staging folder is wiped when it reruns
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
 class LocalExecutor:
@@ -26,7 +40,8 @@ class LocalExecutor:
             return
         if self._pool is None:
             # spawn: torch and open3d keep threads that do not survive fork.
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_exit_with_parent, initargs=(os.getpid(),))
         # Each worker gets its share of cores so torch does not oversubscribe them.
         threads = max(1, default_workers() // self.workers)
         futures = [self._pool.submit(fn, replace(s, threads=threads)) for s in specs]

@@ -82,9 +82,9 @@ class TaskSpec:
     config: dict
     device: str
     entries: tuple = ()
+    """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
     scratch_key: str = ""
     """Names the scratch folder (``key`` when empty)."""
-    """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
     threads: int = 0
     step_bars: bool = False
     """Draw bars over a task's own steps (only for tasks run in the main process)."""

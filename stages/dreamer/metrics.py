@@ -65,6 +65,8 @@ def texture_consistency(model, panos: torch.Tensor, labels: list[str]) -> dict[s
 def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu") -> dict:
     """Metrics of every dreamer checkpoint found under ``root``; {} when none was trained."""
     root = Path(root)
+    if not (root / CHECKPOINT).is_file():
+        return {}
     frozen = Frozen()
     clip_path = root / "checkpoints" / "clip.pt"
     if clip_path.is_file():
@@ -75,8 +77,6 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
     pairs = house_pairs(scans, houses, seed)
     loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
     out: dict = {"houses": len(pairs)}
-    if not (root / CHECKPOINT).is_file():
-        return {}
     judge, _ = load_dreamer(root / CHECKPOINT, device)  # the one texture embedding, see above
     for name, rel in MODELS.items():
         if not (root / rel).is_file():

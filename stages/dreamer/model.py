@@ -244,7 +244,7 @@ def for_generation(model: Dreamer, device="cpu") -> Dreamer:
     """``model`` for generation: eval mode, no gradients, weights in channels-last layout.
 
     With channels-last weights every convolution runs channels-last (its input is converted
-    once, its output stays so): oneDNN's CPU convolutions are about 1.5x faster so at 512x256.
+    once, its output stays so): oneDNN's CPU convolutions run about 1.5x faster in it at 512x256.
     """
     model = model.to(device, memory_format=torch.channels_last).eval()
     model.requires_grad_(False)

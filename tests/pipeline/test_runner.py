@@ -92,6 +92,39 @@ def test_kill_mid_stage_then_resume_matches_uninterrupted(tmp_path):
     assert not any((killed / ".state" / "staging").rglob("*"))
 
 
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads worker processes from Linux's /proc")
+def test_killing_a_run_takes_its_worker_processes_with_it(tmp_path):
+    repo = Path(toy_stages.__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    cmd = [sys.executable, "-m", "tests.pipeline.toy_stages", str(tmp_path / "run"), "30", "2"]
+    proc = subprocess.Popen(cmd, env=env)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    workers: list[int] = []
+    deadline = time.time() + 60
+    while time.time() < deadline and len(workers) < 2:  # the two pool workers (and a tracker)
+        time.sleep(0.1)
+        workers = [int(p) for p in children.read_text().split()]
+    while time.time() < deadline and not list((tmp_path / "run" / ".state" / "staging").rglob("*.json")):
+        time.sleep(0.1)  # the workers are inside their tasks
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(workers) >= 2, workers
+    deadline = time.time() + 15
+    while time.time() < deadline and any(map(_alive, workers)):
+        time.sleep(0.1)
+    left = [pid for pid in workers if _alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"worker processes outlived the killed run: {left}"
+
+
 def test_bad_input_names_file_record_field_and_keeps_earlier_outputs(tmp_path):
     toy_stages.run(tmp_path, workers=1)
     before = dataset_files(tmp_path)

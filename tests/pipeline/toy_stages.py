@@ -102,5 +102,5 @@ def run(root: Path, executor: str = "local", workers: int = 2, **overrides):
 if __name__ == "__main__":  # the kill test's subprocess
     import sys
 
-    run(Path(sys.argv[1]), workers=1, make__sleep=float(sys.argv[2]))
+    run(Path(sys.argv[1]), workers=int(sys.argv[3]) if len(sys.argv) > 3 else 1, make__sleep=float(sys.argv[2]))
     print(json.dumps({"ok": True}))
