@@ -77,11 +77,11 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
     pairs = house_pairs(scans, houses, seed)
     loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
     out: dict = {"houses": len(pairs)}
-    judge, _ = load_dreamer(root / CHECKPOINT, device)  # the one texture embedding, see above
+    judge, judge_ckpt = load_dreamer(root / CHECKPOINT, device)  # the one texture embedding, see above
     for name, rel in MODELS.items():
         if not (root / rel).is_file():
             continue
-        model, ckpt = load_dreamer(root / rel, device)
+        model, ckpt = (judge, judge_ckpt) if rel == CHECKPOINT else load_dreamer(root / rel, device)
         size = tuple(ckpt["resolution"])
         tex, sem_mae, sem_cos, gen_feats, src_feats = [], [], [], [], []
         for i, (a_scan, b_scan) in enumerate(pairs):

@@ -311,7 +311,9 @@ class ReportBuilder:
 
     def _dreamer_figures(self) -> list[dict]:
         """Per training run (the full model, the ablation): its last image grid and its losses."""
-        figures = self.root / "checkpoints" / "dreamer"  # train-dreamer's FIGURES
+        from stages.dreamer.train import FIGURES
+
+        figures = self.root / FIGURES
         images = []
         for tag, label in (("full", "full model"), ("noreg", "without L_reg")):
             grids = sorted(figures.glob(f"{tag}_grid_*.png"))
