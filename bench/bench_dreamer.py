@@ -13,7 +13,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from stages.dreamer.model import Dreamer, for_generation
-from stages.dreamer.train import DreamerConfig
+from stages.dreamer.config import DreamerConfig
 
 BATCH = 8
 

@@ -6,8 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from pipeline.config import ConfigError, RunOptions, config_from_dict, load_config
-from pipeline.registry import ENTRIES, StageNotBuilt, entry
+from pipeline.config import RunOptions, config_from_dict, load_config
+from pipeline.registry import ENTRIES, ConfigError, entry
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -59,11 +59,8 @@ def cmd_status(args) -> int:
 
 def cmd_stages(args) -> int:
     for e in ENTRIES:
-        try:
-            cls = e.stage_class()
-            print(f"{e.name:<15} reads: {cls.reads}\n{'':<15} writes: {cls.writes}")
-        except StageNotBuilt:
-            print(f"{e.name:<15} (not built yet)")
+        cls = e.stage_class()
+        print(f"{e.name:<15} reads: {cls.reads}\n{'':<15} writes: {cls.writes}")
     return 0
 
 
@@ -136,18 +133,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pipeline.stage import CheckFailed
     from schemas.errors import DataError
 
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (DataError, ConfigError, StageNotBuilt, KeyError, FileNotFoundError) as exc:
+    except (DataError, ConfigError) as exc:  # bad input: one line; anything else is a bug, with its traceback
         if args.debug:
             raise
         cause = getattr(exc, "cause", None)  # Ray wraps task errors
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(cause or exc).strip()
+        msg = str(cause or exc).strip()
         print(f"envdream: error: {msg}", file=sys.stderr)
         return 2
+    except CheckFailed as exc:
+        print(f"envdream: check failed: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("envdream: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -13,13 +13,9 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
-from pipeline.registry import ENTRIES, StageEntry, StageNotBuilt
+from pipeline.registry import ENTRIES, ConfigError, StageEntry
 
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "data" / "profiles"
-
-
-class ConfigError(Exception):
-    """A config file or override that does not fit the config model (names the key)."""
 
 
 class GlobalConfig(BaseModel):
@@ -32,19 +28,13 @@ class GlobalConfig(BaseModel):
 
 @functools.cache
 def built_sections(entries: tuple[StageEntry, ...] = tuple(ENTRIES)) -> dict[str, type[BaseModel]]:
-    """Config sections of the stages that exist, keyed by section name."""
-    sections: dict[str, type[BaseModel]] = {}
-    for e in entries:
-        try:
-            sections[e.section] = e.config_class()
-        except StageNotBuilt:
-            continue
-    return sections
+    """Config sections of the stages, keyed by section name."""
+    return {e.section: e.config_class() for e in entries}
 
 
 @functools.cache
 def pipeline_config_model(entries: tuple[StageEntry, ...] = tuple(ENTRIES)) -> type[BaseModel]:
-    """The whole config: global fields plus one section per built stage of ``entries``."""
+    """The whole config: global fields plus one section per stage of ``entries``."""
     fields: dict[str, Any] = {
         name: (cls, Field(default_factory=cls, description=f"Config of the {name} stage."))
         for name, cls in built_sections(entries).items()
@@ -91,10 +81,6 @@ def _explain(err: ValidationError, source: str, entries: tuple[StageEntry, ...])
     first = err.errors()[0]
     key = ".".join(str(p) for p in first["loc"])
     if first["type"] == "extra_forbidden":
-        section = key.split(".")[0]
-        known = {e.section for e in entries}
-        if section in known and section not in built_sections(entries):
-            return ConfigError(f"{source}: config key {key!r} belongs to a stage that is not built yet")
         return ConfigError(f"{source}: unknown config key {key!r}")
     return ConfigError(f"{source}: config key {key!r}: {first['msg']}")
 

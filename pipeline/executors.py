@@ -5,13 +5,18 @@ import multiprocessing
 import os
 import threading
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-from dataclasses import replace
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable, Iterable, Iterator
 
 
 def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def gpu_count() -> int:
+    import torch
+
+    return torch.cuda.device_count()
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -27,30 +32,43 @@ def _exit_with_parent(parent: int) -> None:
 
 
 class LocalExecutor:
-    """Runs tasks in worker processes; one worker means in this process (easy to debug)."""
+    """Runs tasks in worker processes; one worker means in this process (easy to debug).
+
+    At most ``workers`` tasks run at once, fewer when a stage's tasks declare more threads each
+    (cores / threads) or need the GPU (one at a time per GPU: each would load its own model)."""
 
     def __init__(self, workers: int = 0):
         self.workers = workers or default_workers()
         self._pool: ProcessPoolExecutor | None = None
 
+    def concurrency(self, spec) -> int:
+        cap = min(self.workers, max(1, default_workers() // max(1, spec.threads)))
+        if spec.gpus and gpu_count():
+            cap = min(cap, gpu_count())
+        return cap
+
     def map(self, fn: Callable, specs: Iterable) -> Iterator:
         specs = list(specs)
-        if self.workers <= 1:
+        if not specs:
+            return
+        cap = self.concurrency(specs[0])
+        if cap <= 1 or self.workers <= 1:
             yield from map(fn, specs)
             return
         if self._pool is None:
             # spawn: torch and open3d keep threads that do not survive fork.
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_exit_with_parent, initargs=(os.getpid(),))
-        # Each worker gets its share of cores so torch does not oversubscribe them.
-        threads = max(1, default_workers() // self.workers)
-        futures = [self._pool.submit(fn, replace(s, threads=threads)) for s in specs]
-        pending = set(futures)
+        queue = iter(specs)
+        pending = {self._pool.submit(fn, s) for s, _ in zip(queue, range(cap))}
         try:
             while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
                     yield fut.result()  # re-raises a task's error here
+                    nxt = next(queue, None)
+                    if nxt is not None:
+                        pending.add(self._pool.submit(fn, nxt))
         finally:
             for fut in pending:
                 fut.cancel()

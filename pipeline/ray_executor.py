@@ -1,14 +1,25 @@
 """The Ray executor: all of the project's Ray code lives here.
 
-Joins a cluster at ``address`` or starts a local one. The dataset root must be on storage every
-node sees (a shared filesystem), since workers commit their outputs there.
+Joins a cluster at ``address`` or starts a local one. The project's code travels with the job
+(Ray's ``runtime_env`` working_dir: the repository without its data runs, venv and git folder),
+so worker nodes need only the pinned Python packages (``make setup``), not a copy of the
+project. The dataset root must be on storage every node sees (a shared filesystem), since
+workers commit their outputs there.
 """
 from __future__ import annotations
 
-import os
-import sys
-from dataclasses import replace
+from pathlib import Path
 from typing import Callable, Iterable, Iterator
+
+from pipeline.registry import ConfigError
+
+REPO = Path(__file__).resolve().parent.parent
+SHIPPED_EXCLUDES = [".git", ".venv", "data/runs", "**/__pycache__", "*.egg-info", ".pytest_cache"]
+
+
+def runtime_env() -> dict:
+    """What a job ships to every worker: the repository's code and small assets."""
+    return {"working_dir": str(REPO), "excludes": SHIPPED_EXCLUDES}
 
 
 class RayExecutor:
@@ -18,21 +29,28 @@ class RayExecutor:
         self._ray = ray
         self._started_here = not ray.is_initialized()
         if self._started_here:
-            kwargs = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            kwargs = dict(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                          runtime_env=runtime_env())
             if address:
                 ray.init(address=address, **kwargs)
             else:
-                # Workers of a local cluster import the same code as this driver.
-                path = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
-                ray.init(num_cpus=workers or None, runtime_env={"env_vars": {"PYTHONPATH": path}}, **kwargs)
+                ray.init(num_cpus=workers or None, **kwargs)
         self._remote_cache: dict[Callable, object] = {}
+
+    def options(self, spec) -> dict:
+        """Ray's resource request for a task: its stage's threads as CPUs, a GPU where it uses one
+        and the cluster has any (with device cuda and no GPU in the cluster, an error)."""
+        gpus = self._ray.cluster_resources().get("GPU", 0)
+        if spec.gpus and spec.device == "cuda" and not gpus:
+            raise ConfigError(f"device is cuda but the Ray cluster has no GPU (stage {spec.stage})")
+        return {"num_cpus": max(1, spec.threads), "num_gpus": 1 if spec.gpus and gpus else 0}
 
     def map(self, fn: Callable, specs: Iterable) -> Iterator:
         ray = self._ray
         if fn not in self._remote_cache:
-            self._remote_cache[fn] = ray.remote(num_cpus=1)(fn)
+            self._remote_cache[fn] = ray.remote(fn)
         remote = self._remote_cache[fn]
-        pending = [remote.remote(replace(s, threads=1)) for s in specs]
+        pending = [remote.options(**self.options(s)).remote(s) for s in specs]
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

@@ -1,4 +1,4 @@
-"""Lazy access to the stages listed in stages.REGISTRY."""
+"""Lazy access to the stages listed in stages.REGISTRY (imported only when a command needs them)."""
 from __future__ import annotations
 
 import importlib
@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from stages import REGISTRY
 
 
-class StageNotBuilt(Exception):
-    """A stage listed in the registry whose module is not written yet."""
+class ConfigError(Exception):
+    """A config file, override or stage name that does not fit the pipeline (names the key)."""
 
 
 @dataclass(frozen=True)
@@ -20,14 +20,7 @@ class StageEntry:
 
     def _load(self, ref: str):
         module, attr = ref.split(":")
-        try:
-            return getattr(importlib.import_module(module), attr)
-        except ModuleNotFoundError as exc:
-            if exc.name and module.startswith(exc.name):
-                raise StageNotBuilt(f"stage {self.name!r} is not built yet ({module} does not exist)") from None
-            raise
-        except AttributeError:
-            raise StageNotBuilt(f"stage {self.name!r} is not built yet ({ref} is missing)") from None
+        return getattr(importlib.import_module(module), attr)
 
     def stage_class(self):
         return self._load(self.stage_ref)
@@ -37,10 +30,10 @@ class StageEntry:
 
 
 ENTRIES = [StageEntry(*row) for row in REGISTRY]
-BY_NAME = {e.name: e for e in ENTRIES}
 
 
-def entry(name: str) -> StageEntry:
-    if name not in BY_NAME:
-        raise KeyError(f"unknown stage {name!r}; stages are: {', '.join(BY_NAME)}")
-    return BY_NAME[name]
+def entry(name: str, entries: tuple[StageEntry, ...] | list[StageEntry] = tuple(ENTRIES)) -> StageEntry:
+    for e in entries:
+        if e.name == name:
+            return e
+    raise ConfigError(f"unknown stage {name!r}; stages are: {', '.join(e.name for e in entries)}")

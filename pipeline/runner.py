@@ -26,8 +26,9 @@ from pydantic import BaseModel
 from pipeline import progress
 from pipeline.config import RunOptions, config_from_dict, resolve_device
 from pipeline.files import atomic_write_json, sha256_file, sweep_temporaries
-from pipeline.registry import ENTRIES, StageEntry
+from pipeline.registry import ENTRIES, StageEntry, entry
 from pipeline.stage import Stage, TaskContext
+from schemas.errors import DataError
 
 FINISH = "_finish"
 
@@ -81,11 +82,16 @@ class TaskSpec:
     root: str
     config: dict
     device: str
+    """The config's device (auto, cpu, cuda), resolved in the worker: on a cluster, the node
+    that runs the task is the one whose GPU counts. A stage that uses no GPU gets cpu."""
     entries: tuple = ()
     """The stage entries (plain 4-tuples) that make up the config model, this stage's among them."""
     scratch_key: str = ""
     """Names the scratch folder (``key`` when empty)."""
     threads: int = 0
+    """CPU threads the task may use (the stage's declaration; 0: all, in the main process)."""
+    gpus: int = 0
+    """GPUs the task asks for: 1 for a stage that uses one when the device allows it."""
     step_bars: bool = False
     """Draw bars over a task's own steps (only for tasks run in the main process)."""
 
@@ -100,15 +106,24 @@ class TaskResult:
 
 def execute_task(spec: TaskSpec) -> TaskResult:
     """Run one task and commit its outputs; the same function under every executor."""
-    if spec.threads:
-        import torch
+    if not spec.threads:
+        return _execute(spec)
+    import torch
 
-        torch.set_num_threads(spec.threads)
+    before = torch.get_num_threads()  # a task run in the main process must not leave it at one thread
+    torch.set_num_threads(spec.threads)
+    try:
+        return _execute(spec)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _execute(spec: TaskSpec) -> TaskResult:
     progress.set_step_bars(spec.step_bars)
     root = Path(spec.root)
     entries = tuple(StageEntry(*e) for e in spec.entries)
     config = config_from_dict(spec.config, entries)
-    stage: Stage = _by_name(entries, spec.stage).stage_class()(config)
+    stage: Stage = entry(spec.stage, entries).stage_class()(config)
     staging = state_dir(root) / "staging" / spec.stage / spec.task
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
@@ -127,7 +142,7 @@ def execute_task(spec: TaskSpec) -> TaskResult:
     scratch.mkdir(parents=True, exist_ok=True)
     ctx = TaskContext(
         stage=spec.stage, task=spec.task, root=root, staging=staging,
-        seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=spec.device,
+        seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=resolve_device(spec.device),
         threads=spec.threads, log=logger,
     )
     start = time.perf_counter()
@@ -193,33 +208,25 @@ def make_executor(options: RunOptions):
     raise ValueError(f"unknown executor {options.executor!r} (local or ray)")
 
 
-def _by_name(entries: tuple[StageEntry, ...], name: str) -> StageEntry:
-    for e in entries:
-        if e.name == name:
-            return e
-    raise KeyError(f"unknown stage {name!r}; stages are: {', '.join(e.name for e in entries)}")
-
-
 def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options: RunOptions,
                  entries: tuple[StageEntry, ...] = tuple(ENTRIES), echo=print) -> list[StageSummary]:
     """Run the named stages in order over the dataset at ``root``."""
     root.mkdir(parents=True, exist_ok=True)
     sweep_temporaries(root)
     shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
-    device = resolve_device(config.device)
-    # Fail before any work if a stage is not built.
-    stages = [_by_name(entries, name).stage_class()(config) for name in stage_names]
+    stages = [entry(name, entries).stage_class()(config) for name in stage_names]
     summaries: list[StageSummary] = []
     executor = None
     try:
         for stage in stages:
             if stage.parallel and executor is None:
                 executor = make_executor(options)
-            summary = _run_stage(stage, config, root, device, executor if stage.parallel else None,
+            summary = _run_stage(stage, config, root, executor if stage.parallel else None,
                                  options, entries)
             summaries.append(summary)
             echo(summary.line())
             _update_manifest(root, config, stage, summary)
+            stage.verify(root)
     finally:
         if executor is not None:
             executor.close()
@@ -227,21 +234,24 @@ def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options:
     return summaries
 
 
-def _run_stage(stage: Stage, config: BaseModel, root: Path, device: str, executor,
+def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
                options: RunOptions, entries: tuple[StageEntry, ...]) -> StageSummary:
     start = time.perf_counter()
     tasks = stage.tasks(root)
     conf = config.model_dump(mode="json")
     plain = tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in entries)
     keys = {t: task_key(stage, root, t) for t in tasks}
+    device = config.device if stage.uses_gpu else "cpu"
     todo = [TaskSpec(stage.name, t, keys[t], str(root), conf, device, plain,
-                     scratch_key=task_key(stage, root, t, resuming=True))
+                     scratch_key=task_key(stage, root, t, resuming=True),
+                     threads=stage.threads if stage.parallel else 0,
+                     gpus=int(stage.uses_gpu and config.device != "cpu"))
             for t in tasks if not is_done(root, stage.name, t, keys[t])]
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
     if executor is not None and len(todo) > 1:
         results = executor.map(execute_task, todo)
-    else:  # in this process: a long task may draw its own bar under the stage's
-        todo = [replace(spec, step_bars=options.progress) for spec in todo]
+    else:  # in this process, with all its cores: a long task may draw its own bar under the stage's
+        todo = [replace(spec, step_bars=options.progress, threads=0) for spec in todo]
         results = map(execute_task, todo)
     for _ in results:
         bar.update(1)
@@ -311,19 +321,13 @@ def _update_manifest(root: Path, config: BaseModel, stage: Stage, summary: Stage
 def stage_status(config: BaseModel, root: Path,
                  entries: tuple[StageEntry, ...] = tuple(ENTRIES)) -> list[tuple[str, int, int, str]]:
     """(stage, done, total, state) for ``envdream status``."""
-    from pipeline.registry import StageNotBuilt
-
     rows = []
     for e in entries:
         name = e.name
-        try:
-            stage = e.stage_class()(config)
-        except StageNotBuilt:
-            rows.append((name, 0, 0, "not built"))
-            continue
+        stage = e.stage_class()(config)
         try:
             tasks = stage.tasks(root)
-        except Exception:  # inputs of earlier stages are missing
+        except (DataError, OSError):  # inputs of earlier stages are missing
             rows.append((name, 0, 0, "waiting for inputs"))
             continue
         done = sum(is_done(root, name, t, task_key(stage, root, t)) for t in tasks)

@@ -15,6 +15,12 @@ from typing import Any, ClassVar
 
 from pydantic import BaseModel
 
+from schemas.layout import Dataset
+
+
+class CheckFailed(Exception):
+    """A stage's check of the dataset failed (names the check); the run exits non-zero."""
+
 
 @dataclass
 class TaskContext:
@@ -37,9 +43,22 @@ class TaskContext:
     """Threads this task may use (the executor splits the cores among its workers); 0: all."""
     log: logging.Logger = field(default_factory=lambda: logging.getLogger("envdream"))
 
+    @property
+    def data(self) -> Dataset:
+        """The dataset this task reads."""
+        return Dataset(self.root)
+
+    @property
+    def out(self) -> Dataset:
+        """The dataset layout rooted at this task's staging folder: outputs are named with it
+        (``ctx.write_json(ctx.out.rooms_path(scan), ...)``) or by their path relative to the root."""
+        return Dataset(self.staging)
+
     def output(self, rel: str | Path) -> Path:
-        """A path to write the output ``rel`` (relative to the dataset root) to."""
+        """A path to write the output ``rel`` to: relative to the dataset root, or a path of ``out``."""
         path = self.staging / rel
+        if not path.resolve().is_relative_to(self.staging.resolve()):
+            raise ValueError(f"{path} is outside the task's staging folder {self.staging}")
         path.parent.mkdir(parents=True, exist_ok=True)
         return path
 
@@ -68,6 +87,15 @@ class Stage:
     writes: ClassVar[str] = ""
     parallel: ClassVar[bool] = True
     """False for stages whose tasks must run in the main process (training uses all cores)."""
+    threads: ClassVar[int] = 1
+    """CPU threads one task of a parallel stage uses: executors run at most cores / threads
+    tasks at once (local) or request that many CPUs per task (Ray)."""
+    uses_gpu: ClassVar[bool] = False
+    """Whether a task runs a model that should use a GPU when the config's device allows it:
+    the local executor runs one such task at a time on a GPU machine, Ray requests a GPU for it."""
+    reads_config: ClassVar[tuple[str, ...]] = ()
+    """Fields of other stages' config sections this stage reads ("caption.instructions_per_path"):
+    they enter its fingerprint, so changing one redoes the stage. Read them with ``setting``."""
     resume_across: ClassVar[frozenset[str]] = frozenset()
     """Config fields that decide where a task stops, not what it computes up to there (a trainer's
     step count): a task whose key changed only in these keeps its scratch folder and resumes."""
@@ -92,8 +120,23 @@ class Stage:
         """Optional gather step run once after all tasks (e.g. a list of every scan)."""
         return {}
 
+    def verify(self, root: Path) -> None:
+        """Optional check of the stage's committed outputs, run after the stage on every run (also
+        when it was up to date); raises ``CheckFailed`` naming what failed."""
+
+    def setting(self, dotted: str) -> Any:
+        """The value of another section's field; it must be declared in ``reads_config``, so that
+        no stage depends on a setting its fingerprint does not cover."""
+        if dotted not in self.reads_config:
+            raise RuntimeError(f"stage {self.name!r} reads {dotted!r} but does not declare it in reads_config")
+        section, key = dotted.split(".", 1)
+        value = getattr(getattr(self.config, section), key)
+        return value.model_dump(mode="json") if isinstance(value, BaseModel) else value
+
     def fingerprint(self, leave_out: frozenset[str] = frozenset()) -> str:
         """Hash of what, besides the inputs, decides this stage's outputs (less ``leave_out``)."""
         params = {k: v for k, v in self.params.model_dump(mode="json").items() if k not in leave_out}
-        blob = json.dumps({"stage": self.name, "params": params, "seed": self.config.seed}, sort_keys=True)
+        foreign = {d: self.setting(d) for d in self.reads_config}
+        blob = json.dumps({"stage": self.name, "params": params, "reads_config": foreign, "seed": self.config.seed},
+                          sort_keys=True, default=list)
         return hashlib.sha256(blob.encode()).hexdigest()

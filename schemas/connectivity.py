@@ -19,7 +19,7 @@ SUFFIX = "_connectivity.json"
 
 
 class ConnectivityEntry(BaseModel):
-    model_config = ConfigDict(extra="allow")  # real files may carry extra keys; we keep them
+    model_config = ConfigDict(extra="allow", strict=True)  # real files may carry extra keys; we keep them
 
     image_id: str
     pose: list[float]
@@ -40,17 +40,15 @@ class ConnectivityEntry(BaseModel):
             raise ValueError(f"pose has {len(v)} numbers, expected 16")
         if not all(math.isfinite(x) for x in v):
             raise ValueError("pose has a NaN or infinite value")
-        rot = np.asarray(v, dtype=np.float64).reshape(4, 4)[:3, :3]
-        # Real files carry rotations estimated to ~1e-3; zeros or scaling are errors.
-        if not np.allclose(rot @ rot.T, np.eye(3), atol=2e-2) or np.linalg.det(rot) <= 0:
-            raise ValueError("pose rotation block is not a rotation")
+        # The rotation block is checked for the whole file at once (check_rotations): per entry,
+        # numpy's overhead made it most of the time of reading the 90 Matterport3D graphs.
         return v
 
     @field_validator("height")
     @classmethod
     def _height(cls, v: float) -> float:
-        if not math.isfinite(v):
-            raise ValueError("height is NaN or infinite")
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"height {v} is not a positive finite number (the camera's height above the floor)")
         return v
 
     @property
@@ -89,8 +87,19 @@ def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
         for field in ("visible", "unobstructed"):
             if len(getattr(e, field)) != n:
                 raise DataError(path, i, field, f"has {len(getattr(e, field))} values, expected {n}")
+    check_rotations(np.array([e.pose for e in entries], dtype=np.float64).reshape(n, 4, 4), path)
     check_unobstructed(np.array([e.unobstructed for e in entries], dtype=bool), path)
     return entries
+
+
+def check_rotations(poses: np.ndarray, path: str | Path) -> None:
+    """Every (4, 4) pose's upper-left block must be a rotation. Real files carry rotations
+    estimated to about 1e-3; zeros, scaling or a mirror are errors."""
+    rot = poses[:, :3, :3]
+    err = np.abs(rot @ rot.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+    bad = np.flatnonzero((err > 2e-2) | (np.linalg.det(rot) <= 0))
+    if len(bad):
+        raise DataError(path, int(bad[0]), "pose", "pose rotation block is not a rotation")
 
 
 def check_unobstructed(unob: np.ndarray, path: str | Path) -> None:

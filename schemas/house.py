@@ -1,7 +1,7 @@
 """House ground truth: ``houses/<scan>.json``, written by the world stage for QA and later stages.
 
 Rooms, doors, objects (instance ids as in ``panos/<scan>/<vp>.inst.png``), and per viewpoint its
-room and the object instances seen in each of the 36 views (DESIGN.md view order).
+room and the object instances seen in each of the 36 views (docs/design.md view order).
 
 Panorama convention (``pano.convention`` repeats it in every file): equirectangular W x H;
 column u has heading ``((u + 0.5) / W - 0.5) * 2 pi`` -- the centre column looks along world +y
@@ -41,7 +41,7 @@ def _finite(values: list[float], what: str) -> list[float]:
 
 
 class RoomRecord(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     id: int = Field(ge=0)
     type: str
     bbox: list[float] = Field(min_length=4, max_length=4, description="xmin, ymin, xmax, ymax (m)")
@@ -57,7 +57,7 @@ class RoomRecord(BaseModel):
 
 
 class DoorRecord(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     id: int = Field(ge=0)
     rooms: list[int] = Field(min_length=2, max_length=2, description="-1 = outside")
     center: list[float] = Field(min_length=2, max_length=2)
@@ -66,7 +66,7 @@ class DoorRecord(BaseModel):
 
 
 class ObjectRecord(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     id: int = Field(ge=1, le=65535, description="instance id in the inst maps")
     category: str
     mpcat40: str
@@ -83,7 +83,7 @@ class ObjectRecord(BaseModel):
 
 
 class ViewpointRecord(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     id: str
     room: int
     doorway: int = Field(ge=-1, description="door id when the viewpoint stands in a doorway")
@@ -109,7 +109,7 @@ class ViewpointRecord(BaseModel):
 
 
 class PanoInfo(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     width: int = Field(gt=0)
     height: int = Field(gt=0)
     convention: str = EQUIRECT_CONVENTION
@@ -117,7 +117,7 @@ class PanoInfo(BaseModel):
 
 # What a generated house records about its making (the dream stage writes it).
 class RoomSource(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     room: int = Field(description="Index of the room in A's rooms/<scan>.json (and the new house's).")
     source_room: int = Field(description="Index of the room of B it took its texture from.")
@@ -125,14 +125,14 @@ class RoomSource(BaseModel):
 
 
 class KeyNodeSource(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     viewpoint: str = Field(description="A key node of A (source id).")
     source_viewpoint: str = Field(description="The key node of B whose texture code dresses it.")
 
 
 class DreamMetadata(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     house_a: str = Field(description="Source of the semantics, graph, depth and semantic maps.")
     house_b: str = Field(description="Source of the textures.")
@@ -143,7 +143,7 @@ class DreamMetadata(BaseModel):
 
 
 class HouseFile(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     scan: str
     split: Literal["train", "heldout", "generated"]
     source: str

@@ -6,17 +6,17 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from schemas.errors import DataError, from_validation_error, read_json
+from schemas.errors import from_validation_error, read_json
 
 
 class TaskHashes(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     key: str = Field(description="Hash of the stage fingerprint and the task's input files.")
     outputs: dict[str, str] = Field(description="sha256 of every file the task wrote.")
 
 
 class StageStatus(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     state: str
     tasks: int
     ran: int
@@ -27,7 +27,7 @@ class StageStatus(BaseModel):
 
 
 class Manifest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
     config: dict
     versions: dict[str, str]
     seed: int

@@ -12,7 +12,7 @@ from schemas.ids import check_plain_id
 
 
 class R2REpisode(BaseModel):
-    model_config = ConfigDict(extra="allow")  # trainers' variants add fields (e.g. chunk_view)
+    model_config = ConfigDict(extra="allow", strict=True)  # trainers' variants add fields (e.g. chunk_view)
 
     path_id: int
     scan: str

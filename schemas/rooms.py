@@ -23,7 +23,7 @@ def key_node_count(fraction: float, n: int) -> int:
 
 
 class RoomsFile(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     scan: str = Field(description="Scan id of the house.")
     key_node_fraction: float = Field(ge=0.0, le=1.0, description="Fraction of nodes made key nodes.")

@@ -7,7 +7,6 @@ decoding have one answer per path. ``finish`` gathers the houses into one R2R fi
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -16,9 +15,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.house import houses_in_splits
+from schemas.layout import Dataset
 from schemas.r2r import load_r2r
-from stages.clip.data import load_house, pano_path
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path
 from stages.speaker.data import house_trajectory_features
@@ -67,19 +65,20 @@ def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p
 class CaptionStage(Stage):
     name = "caption"
     config_key = "caption"
+    uses_gpu = True
     reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, {CLIP_CHECKPOINT}, panos/"
     writes = f"annotations/generated/<scan>.json, {MERGED}"
+    reads_config = ("sample.splits",)
 
     def tasks(self, root: Path) -> list[str]:
-        sample = getattr(self.config, "sample", None)
-        return houses_in_splits(root, sample.splits if sample is not None else ["generated"])
+        return Dataset(root).houses(self.setting("sample.splits"))
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        root = Path(root)
-        panos = [pano_path(root, task, v["id"]) for v in load_house(root, task)["viewpoints"]]
+        ds = Dataset(root)
+        panos = [ds.pano_path(task, v.id) for v in ds.house(task).viewpoints]
         # Connectivity decides each step's view towards the next viewpoint.
-        return [root / trajectories_path(task), root / SPEAKER_CHECKPOINT, root / CLIP_CHECKPOINT,
-                root / "connectivity" / f"{task}_connectivity.json", *panos]
+        return [ds.root / trajectories_path(task), ds.root / SPEAKER_CHECKPOINT, ds.root / CLIP_CHECKPOINT,
+                ds.connectivity_path(task), *panos]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         root = Path(ctx.root)
@@ -98,7 +97,7 @@ class CaptionStage(Stage):
         root = Path(ctx.root)
         episodes = []
         for scan in self.tasks(root):
-            episodes += json.loads((root / house_annotations(scan)).read_text(encoding="utf-8"))
+            episodes += [e.model_dump(mode="json", exclude_none=True) for e in load_r2r(root / house_annotations(scan))]
         episodes.sort(key=lambda r: r["path_id"])
         ctx.write_json(MERGED, episodes)
         # Named apart from the per-house counts: the runner adds finish's stats to the tasks'.

@@ -22,7 +22,7 @@ from schemas.errors import DataError, read_json
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 
 TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
-VFOV_DEG = 60  # DESIGN.md: every view keeps the 60 degree vertical field of view
+VFOV_DEG = 60  # docs/design.md: every view keeps the 60 degree vertical field of view
 
 
 class FeaturesConfig(BaseModel):
@@ -112,6 +112,7 @@ def tsv_line(scan: str, vp: str, image_w: int, image_h: int, vfov: int, feats: n
 class FeaturesStage(Stage):
     name = "features"
     config_key = "features"
+    uses_gpu = True
     reads = "connectivity/*, panos/<scan>/<vp>.rgb.jpg, checkpoints/clip.pt"
     writes = "features/<encoder>/<scan>.npy|.json, features/<encoder>.hdf5, features/<encoder>.tsv"
 

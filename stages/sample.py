@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.house import houses_in_splits
+from schemas.layout import Dataset
 
 PATH_ID_STRIDE = 100_000
 """path_id = house index * stride + k: unique over the dataset without coordination."""
@@ -87,38 +87,28 @@ def sample_house(cands: list[tuple[list[str], float]], scan: str, house_index: i
     ]
 
 
-def load_graph(root: Path, scan: str):
-    from stages.graphlib import read_graph
-
-    return read_graph(Path(root) / "connectivity" / f"{scan}_connectivity.json")[1]
-
-
 class SampleStage(Stage):
     name = "sample"
     config_key = "sample"
     reads = "connectivity/<scan>_connectivity.json of the houses in the sampled splits"
     writes = "trajectories/<scan>.json"
+    reads_config = ("caption.instructions_per_path",)
 
     def _houses(self, root: Path) -> list[str]:
-        return houses_in_splits(root, self.params.splits)
+        return Dataset(root).houses(self.params.splits)
 
     def tasks(self, root: Path) -> list[str]:
         return ["all"] if self._houses(root) else []
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        root = Path(root)
-        return [f for s in self._houses(root)
-                for f in (root / "connectivity" / f"{s}_connectivity.json", root / "houses" / f"{s}.json")]
-
-    def _instructions_per_path(self) -> int:
-        caption = getattr(self.config, "caption", None)
-        return getattr(caption, "instructions_per_path", 1)
+        ds = Dataset(root)
+        return [f for s in self._houses(root) for f in (ds.connectivity_path(s), ds.house_path(s))]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: SampleConfig = self.params
         houses = self._houses(ctx.root)
-        target = math.ceil(p.target_pairs / max(1, self._instructions_per_path()))
-        cands = [candidate_paths(load_graph(ctx.root, scan), p) for scan in houses]
+        target = math.ceil(p.target_pairs / max(1, self.setting("caption.instructions_per_path")))
+        cands = [candidate_paths(Dataset(ctx.root).graph(scan), p) for scan in houses]
         quotas = water_fill([len(c) for c in cands], target)
         total = 0
         for k, (scan, cand, n) in enumerate(zip(houses, cands, quotas)):

@@ -68,3 +68,7 @@ def test_exports_agree_with_each_other(tiny):
     shown = {"dreamer_full_grid", "dreamer_full_losses", "dreamer_noreg_grid", "dreamer_noreg_losses"}
     assert shown <= {p.stem for p in (tiny / "qa").glob("*.png")}
     assert "full model, step 200" in (tiny / "qa" / "report.html").read_text()
+    # The dreamer's metrics were computed (an error there fails the run; it is not "could not compute").
+    dreamer = metrics["dreamer"]
+    assert dreamer["houses"] >= 1 and {"full", "noreg"} <= set(dreamer)
+    assert all(dreamer["full"][k] is not None for k in ("texture_gap", "semantic_mae", "frechet_clip"))

@@ -7,7 +7,7 @@ learns the words the speaker and the instructions use.
 """
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -16,21 +16,13 @@ import torch
 
 from schemas.errors import DataError
 from schemas.house import HouseFile
+from schemas.layout import Dataset
 
 MAX_OBJECTS = 3
 """Objects named in one description; views see many, a caption names the most visible few."""
 
 
 # ---------------------------------------------------------------- houses
-
-
-def house_path(root: Path, scan: str) -> Path:
-    return Path(root) / "houses" / f"{scan}.json"
-
-
-def load_house(root: Path, scan: str) -> dict:
-    """``houses/<scan>.json`` validated through its schema (errors name file, record, field)."""
-    return HouseFile.load(house_path(root, scan)).model_dump(mode="json")
 
 
 class HouseTruth:
@@ -41,17 +33,17 @@ class HouseTruth:
     count a sliver of two pixels as seen, which would make captions name what no one can see.
     """
 
-    def __init__(self, house: dict, path: Path | str = "house", root: Path | None = None):
-        self.path = path
+    def __init__(self, house: HouseFile, root: Path | None = None):
         self.root = root
-        self.scan = house.get("scan")
-        self.room_type = {int(r["id"]): r["type"] for r in house["rooms"]}
-        self.category = {int(o["id"]): o["category"] for o in house["objects"]}
-        self.viewpoints: dict[str, dict] = {v["id"]: v for v in house["viewpoints"]}
+        self.path = Dataset(root).house_path(house.scan) if root is not None else f"houses/{house.scan}.json"
+        self.scan = house.scan
+        self.room_type = {r.id: r.type for r in house.rooms}
+        self.category = {o.id: o.category for o in house.objects}
+        self.viewpoints = {v.id: v for v in house.viewpoints}
         self._ranked: dict[str, list[list[str]]] = {}
 
     def room_of(self, vp: str) -> str:
-        room = self.viewpoints[vp]["room"]
+        room = self.viewpoints[vp].room
         if room not in self.room_type:
             raise DataError(self.path, vp, "room", f"room {room!r} is not in rooms")
         return self.room_type[room]
@@ -65,10 +57,8 @@ class HouseTruth:
     def _rank(self, vp: str) -> list[list[str]]:
         from stages.world.catalog import spoken_name
 
-        views = self.viewpoints[vp]["views"]
-        if len(views) != 36:
-            raise DataError(self.path, vp, "views", f"has {len(views)} views, expected 36")
-        inst = None if self.root is None else inst_pano_path(self.root, self.scan, vp)
+        views = self.viewpoints[vp].views  # 36 of them: the house schema checked
+        inst = None if self.root is None else Dataset(self.root).pano_path(self.scan, vp, "inst")
         areas = view_instance_areas(inst) if inst is not None and inst.exists() else None
         out = []
         for ix, ids in enumerate(views):
@@ -90,10 +80,6 @@ class HouseTruth:
 
 MIN_AREA = 0.02
 """Share of a view an object must cover to be named in its description."""
-
-
-def inst_pano_path(root: Path, scan: str, vp: str) -> Path:
-    return Path(root) / "panos" / scan / f"{vp}.inst.png"
 
 
 def view_instance_areas(path: Path, size: tuple[int, int] = (24, 32)) -> list[list[tuple[int, float]]]:
@@ -151,13 +137,9 @@ def description_variants(room: str, objects: Sequence[str]) -> list[str]:
 # ---------------------------------------------------------------- panoramas and views
 
 
-def pano_path(root: Path, scan: str, vp: str) -> Path:
-    return Path(root) / "panos" / scan / f"{vp}.rgb.jpg"
-
-
 def load_pano(root: Path, scan: str, vp: str) -> np.ndarray:
     """[H, W, 3] uint8 RGB equirectangular panorama."""
-    path = pano_path(root, scan, vp)
+    path = Dataset(root).pano_path(scan, vp)
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise DataError(path, vp, None, "unreadable image")

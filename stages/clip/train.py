@@ -14,44 +14,35 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.house import houses_in_splits
-from stages.clip import checkpoint as ck
+from schemas.layout import Dataset
 from stages.clip.data import (
-    HouseTruth, canonical_description, description_variants, load_house,
-    pano_path, view_images,
+    HouseTruth, canonical_description, description_variants, view_images,
 )
 from stages.clip.model import ClipLike, ClipModelConfig, checkpoint_dict, load_clip
 from stages.text import Tokenizer, pad_batch
+from stages.training import TrainerConfig, fit, loss_curve_png, save_checkpoint, step_rng
 
 CHECKPOINT = "checkpoints/clip.pt"
 CURVE = "checkpoints/clip_loss.png"
 METRICS = "checkpoints/clip_metrics.json"
 
 
-class ClipConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    steps: int = Field(3000, description="Training steps (batches).")
-    batch_size: int = Field(128, description="Pairs per batch; the other pairs are each pair's negatives.")
-    lr: float = Field(2e-3, description="Peak AdamW learning rate (warm-up, then cosine decay).")
-    weight_decay: float = Field(0.05, description="AdamW weight decay.")
-    warmup: int = Field(100, description="Warm-up steps.")
+class ClipConfig(TrainerConfig):
+    steps: int = Field(3000, ge=0, description="Training steps (batches).")
+    batch_size: int = Field(128, ge=2, description="Pairs per batch; the other pairs are each pair's negatives.")
+    weight_decay: float = Field(0.05, ge=0, description="AdamW weight decay.")
     embed_dim: int = Field(128, description="Size of the joint image/text embedding.")
     image_h: int = Field(48, description="Height of the perspective views the image encoder takes.")
-    image_w: int = Field(64, description="Width of those views (4:3 with the height, DESIGN.md).")
+    image_w: int = Field(64, description="Width of those views (4:3 with the height, docs/design.md).")
     widths: list[int] = Field([16, 32, 64, 128], description="Channels of the conv stages (each halves the resolution).")
     text_width: int = Field(128, description="Width of the text transformer.")
     text_layers: int = Field(2, description="Layers of the text transformer.")
     views_per_house: int = Field(1000, description="Most (viewpoint, view) pairs drawn from one train house.")
     eval_views: int = Field(500, description="Held-out views used to measure retrieval.")
-    save_every: int = Field(200, description="Steps between resume checkpoints.")
-    train_splits: list[str] = Field(["train"], description="House splits trained on.")
-    eval_splits: list[str] = Field(["heldout"], description="House splits retrieval is measured on.")
     external_path: str | None = Field(None, description="Directory of real CLIP weights (transformers format); set: load instead of train.")
 
 
@@ -60,8 +51,8 @@ class ClipConfig(BaseModel):
 
 def sample_views(root: Path, scan: str, limit: int, rng: np.random.Generator) -> list[tuple[str, int]]:
     """Up to ``limit`` distinct (viewpoint, view index) pairs of one house, drawn at random."""
-    house = load_house(root, scan)
-    keys = [(vp, ix) for vp in sorted(v["id"] for v in house["viewpoints"]) for ix in range(36)]
+    house = Dataset(root).house(scan)
+    keys = [(vp, ix) for vp in sorted(v.id for v in house.viewpoints) for ix in range(36)]
     if len(keys) > limit:
         keys = [keys[i] for i in sorted(rng.choice(len(keys), limit, replace=False))]
     return keys
@@ -71,8 +62,8 @@ def gather_pairs(root: Path, scans: list[str], per_house: int, size: tuple[int, 
     """(images [N,3,h,w] uint8, variant lists, canonical descriptions) of views of ``scans``."""
     images, variants, canon = [], [], []
     for k, scan in enumerate(scans):
-        keys = sample_views(root, scan, per_house, ck.step_rng(seed, k))
-        truth = HouseTruth(load_house(root, scan), f"houses/{scan}.json", root)
+        keys = sample_views(root, scan, per_house, step_rng(seed, k))
+        truth = HouseTruth(Dataset(root).house(scan), root)
         vps = sorted({vp for vp, _ in keys})
         row = {vp: i for i, vp in enumerate(vps)}
         views = view_images(root, scan, vps, size)
@@ -82,17 +73,15 @@ def gather_pairs(root: Path, scans: list[str], per_house: int, size: tuple[int, 
             variants.append(description_variants(room, objs))
             canon.append(canonical_description(room, objs))
     if not images:
-        raise DataError(Path(root) / "houses", "-", "split", f"no views in houses {scans}")
+        raise DataError(Dataset(root).root / "houses", "-", "split", f"no views in houses {scans}")
     return torch.stack(images), variants, canon
 
 
 def source_instructions(root: Path, scans: list[str]) -> list[str]:
     """Seed instructions of ``scans``, so that the vocabulary holds the words they use."""
-    from schemas.r2r import load_r2r
-
-    path = Path(root) / "annotations" / "R2R_source.json"
+    ds = Dataset(root)
     keep = set(scans)
-    return [t for ep in load_r2r(path) if ep.scan in keep for t in ep.instructions] if path.exists() else []
+    return [t for ep in ds.episodes("source") if ep.scan in keep for t in ep.instructions] if ds.r2r_path("source").exists() else []
 
 
 # ---------------------------------------------------------------- retrieval
@@ -145,50 +134,21 @@ def model_config(p: ClipConfig, vocab_size: int) -> ClipModelConfig:
 def train_clip(p: ClipConfig, images: torch.Tensor, variants: list[list[str]], tok: Tokenizer, seed: int,
                device="cpu", resume_path: Path | None = None, stop_after: int | None = None,
                log=None) -> tuple[ClipLike, list[float]]:
-    """Train on ``images`` [N,3,h,w] uint8 and their description ``variants``; returns model, losses.
-
-    ``stop_after`` ends the run early (as a kill would) after that many steps: for tests.
-    """
+    """Train on ``images`` [N,3,h,w] uint8 and their description ``variants``; returns model, losses."""
     torch.manual_seed(seed)
     model = ClipLike(model_config(p, len(tok)), tok).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
-    run = ck.fingerprint(p.model_dump(mode="json"), seed, len(images), tok.words[:50], len(tok))
-    losses: list[float] = []
-    start = 0
-    state = ck.load_resume(resume_path, run) if resume_path else None
-    if state is not None:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optim"])
-        start, losses = state["step"], list(state["losses"])
-        if log:
-            log.info("train-clip: resuming at step %d", start)
     tokens = [tok.encode(v, model.cfg.max_text_len) for vs in variants for v in vs]
     first = np.cumsum([0] + [len(vs) for vs in variants])
-    model.train()
     batch = min(p.batch_size, len(images))
-    for step in step_range(start, p.steps, "train-clip"):
-        if stop_after is not None and step >= stop_after:
-            break
-        rng = ck.step_rng(seed, step)
+
+    def step_loss(step: int, rng: np.random.Generator) -> torch.Tensor:
         idx = np.sort(rng.choice(len(images), batch, replace=False))
-        pick = first[idx] + rng.integers(0, np.diff(first)[idx])
+        pick = first[idx] + rng.integers(0, np.diff(first)[idx])  # one description variant per view
         ids, _ = pad_batch([tokens[i] for i in pick])
-        for g in opt.param_groups:
-            g["lr"] = ck.lr_at(step, p.steps, p.lr, p.warmup)
         x = images[torch.from_numpy(idx)].to(device).float() / 255
-        loss = model.loss(x, torch.tensor(ids, device=device))
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
-        losses.append(loss.item())
-        done = step + 1
-        if resume_path and (done % p.save_every == 0 or done == p.steps):
-            ck.atomic_save({"run": run, "step": done, "model": model.state_dict(),
-                            "optim": opt.state_dict(), "losses": losses}, resume_path)
-        if log and done % 100 == 0:
-            log.info("train-clip: step %d/%d loss %.3f", done, p.steps, losses[-1])
-    model.eval()
+        return model.loss(x, torch.tensor(ids, device=device))
+
+    losses = fit(model, p, step_loss, seed, "train-clip", resume_path, stop_after, log)
     return model, losses
 
 
@@ -203,21 +163,23 @@ class TrainClipStage(Stage):
         return ["clip"]
 
     def _scans(self, root: Path) -> tuple[list[str], list[str]]:
-        return houses_in_splits(root, self.params.train_splits), houses_in_splits(root, self.params.eval_splits)
+        ds = Dataset(root)
+        return ds.houses(self.params.train_splits), ds.houses(self.params.eval_splits)
 
     def inputs(self, root: Path, task: str) -> list[Path]:
+        ds = Dataset(root)
         train, held = self._scans(root)
-        out = [Path(root) / "houses" / f"{s}.json" for s in train + held]
+        out = [ds.house_path(s) for s in train + held]
         for scan in train + held:
-            out += [pano_path(root, scan, vp) for vp in sorted(v["id"] for v in load_house(root, scan)["viewpoints"])]
-        src = Path(root) / "annotations" / "R2R_source.json"
+            out += [ds.pano_path(scan, vp.id) for vp in ds.house(scan).viewpoints]
+        src = ds.r2r_path("source")
         return out + ([src] if src.exists() else [])
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: ClipConfig = self.params
         train, held = self._scans(ctx.root)
         if not held:
-            raise DataError(Path(ctx.root) / "houses", "-", "split", f"no house in splits {p.eval_splits}")
+            raise DataError(Dataset(ctx.root).root / "houses", "-", "split", f"no house in splits {p.eval_splits}")
         size = (p.image_h, p.image_w)
         if p.external_path:
             if not (Path(p.external_path) / "config.json").is_file():
@@ -225,22 +187,22 @@ class TrainClipStage(Stage):
                                 "not a directory of CLIP weights (no config.json; see CLIPModel.save_pretrained)")
             clip_ckpt = {"kind": "external", "external_path": str(Path(p.external_path).resolve()),
                          "config": p.model_dump(mode="json"), "step": 0}
-            ck.atomic_save(clip_ckpt, ctx.output(CHECKPOINT))
+            save_checkpoint(clip_ckpt, ctx.output(CHECKPOINT))
             model, losses = load_clip(ctx.output(CHECKPOINT), ctx.device), []
             size = model.image_size
         else:
             if not train:
-                raise DataError(Path(ctx.root) / "houses", "-", "split", f"no house in splits {p.train_splits}")
+                raise DataError(Dataset(ctx.root).root / "houses", "-", "split", f"no house in splits {p.train_splits}")
             images, variants, _ = gather_pairs(ctx.root, train, p.views_per_house, size, ctx.seed)
             texts = [v for vs in variants for v in vs] + source_instructions(ctx.root, train)
             tok = Tokenizer.build(texts)
             resume = ctx.scratch / "resume.pt"
             model, losses = train_clip(p, images, variants, tok, ctx.seed, ctx.device, resume, log=ctx.log)
-            ck.atomic_save(checkpoint_dict(model, p.steps), ctx.output(CHECKPOINT))
-            ck.plot_curve(losses, ctx.output(CURVE), "CLIP-like encoder: symmetric InfoNCE")
+            save_checkpoint(checkpoint_dict(model, p.steps), ctx.output(CHECKPOINT))
+            ctx.write_bytes(CURVE, loss_curve_png(losses, "CLIP-like encoder: symmetric InfoNCE"))
         eval_images, _, canon = gather_pairs(ctx.root, held, math.ceil(p.eval_views / len(held)), size, ctx.seed + 1)
         metrics = retrieval_metrics(model, eval_images[: p.eval_views], canon[: p.eval_views], ctx.device)
         metrics.update(train_houses=len(train), eval_houses=len(held), steps=len(losses),
-                       first_loss=losses[0] if losses else None, last_loss=float(np.mean(losses[-20:])) if losses else None)
+                       first_loss=float(np.mean(losses[:20])) if losses else None, last_loss=float(np.mean(losses[-20:])) if losses else None)
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

@@ -8,12 +8,9 @@ import cv2
 import numpy as np
 import torch
 
-from schemas.connectivity import ConnectivityEntry, load_connectivity
-from schemas.errors import DataError, read_json
-
-
-def pano_path(root: Path, scan: str, vp: str, kind: str = "rgb") -> Path:
-    return root / "panos" / scan / f"{vp}.{kind}.{'jpg' if kind == 'rgb' else 'png'}"
+from schemas.connectivity import ConnectivityEntry
+from schemas.errors import DataError
+from schemas.layout import Dataset
 
 
 def read_pano(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
@@ -55,19 +52,15 @@ class House:
 
 
 def load_house(root: Path, scan: str, with_rooms: bool = True) -> House:
-    _, entries = load_connectivity(root / "connectivity" / f"{scan}_connectivity.json")
+    """A house's connectivity and (``with_rooms``) its partition, both validated on read."""
+    ds = Dataset(root)
+    entries = ds.connectivity(scan)
     house = House(scan, entries)
     if with_rooms:
-        path = root / "rooms" / f"{scan}.json"
-        raw = read_json(path)
-        try:
-            house.rooms = [list(map(str, r)) for r in raw["rooms"]]
-            house.key_nodes = list(map(str, raw["key_nodes"]))
-        except (KeyError, TypeError) as exc:
-            raise DataError(path, scan, "rooms" if "rooms" in str(exc) else "key_nodes",
-                            "expected lists 'rooms' [[vp]] and 'key_nodes' [vp]") from None
+        rooms = ds.rooms(scan)
+        house.rooms, house.key_nodes = rooms.rooms, rooms.key_nodes
         known = {e.image_id for e in entries}
-        for i, vp in enumerate([v for r in house.rooms for v in r] + house.key_nodes):
+        for vp in [v for r in house.rooms for v in r] + house.key_nodes:
             if vp not in known:
-                raise DataError(path, scan, "rooms", f"viewpoint {vp!r} is not in the connectivity file")
+                raise DataError(ds.rooms_path(scan), scan, "rooms", f"viewpoint {vp!r} is not in the connectivity file")
     return house

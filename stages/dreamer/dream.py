@@ -20,12 +20,13 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import dump_connectivity
-from schemas.errors import DataError, read_json
-from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource, houses_in_splits
-from schemas.rooms import RoomsFile, dump_rooms, load_rooms
-from stages.dreamer.data import House, load_house, pano_path, read_pano, to_tensor, to_uint8
+from schemas.errors import DataError
+from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource
+from schemas.layout import Dataset
+from schemas.rooms import RoomsFile, dump_rooms
+from stages.dreamer.data import House, load_house, read_pano, to_tensor, to_uint8
 from stages.dreamer.model import Dreamer, load_dreamer
-from stages.dreamer.train import CHECKPOINT as DREAMER_CHECKPOINT
+from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
@@ -83,10 +84,13 @@ def house_pairs(scans: list[str], n: int, seed: int) -> list[tuple[str, str]]:
 
 
 def new_image_ids(scan: str, old_ids: list[str]) -> dict[str, str]:
-    """Old id -> new id: 32 hex digits like Matterport's, stable for (new scan, source viewpoint).
+    """Old id -> new id: 32 hex digits like Matterport's, the same on every run for the same new
+    scan and the same set of A's ids.
 
-    The new ids sort in the same order as the old ones, so every sorted list of A (room members,
-    the rooms themselves) stays sorted under the mapping and room indices stay A's.
+    The hashes of (new scan, old id) are handed out in the old ids' sort order, so the new ids
+    sort as the old ones do and every sorted list of A (room members, the rooms themselves) stays
+    sorted under the mapping, room indices staying A's. So a new id depends on all of A's ids,
+    not only on its own viewpoint: a house with one viewpoint more maps the others differently.
     """
     fresh = sorted(hashlib.sha256(f"{scan}/{vp}".encode()).hexdigest()[:32] for vp in old_ids)
     return dict(zip(sorted(old_ids), fresh))
@@ -108,13 +112,13 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
     for i in range(0, len(sources), batch):
         chunk = sources[i : i + batch]
         with _autocast(dev):
-            f_tex = model.E.texture(to_tensor([read_pano(pano_path(root, b.scan, vp), size) for vp in chunk], dev))
+            f_tex = model.E.texture(to_tensor([read_pano(Dataset(root).pano_path(b.scan, vp), size) for vp in chunk], dev))
         codes.update(zip(chunk, f_tex.float()))
     vps = [vp for vp in a.viewpoints if vp in plan.texture_source]
     out = {}
     for i in range(0, len(vps), batch):
         chunk = vps[i : i + batch]
-        native = [read_pano(pano_path(root, a.scan, vp)) for vp in chunk]
+        native = [read_pano(Dataset(root).pano_path(a.scan, vp)) for vp in chunk]
         x = to_tensor([cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
                        if img.shape[:2] != tuple(size) else img for img in native], dev)
         f_tex = torch.stack([codes[plan.texture_source[vp]] for vp in chunk])
@@ -152,6 +156,7 @@ def generated_rooms_record(rooms_a: dict, scan: str, new_of: dict[str, str]) -> 
 class DreamStage(Stage):
     name = "dream"
     config_key = "dream"
+    uses_gpu = True
     reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt"
     writes = "generated houses: connectivity, panoramas (dreamt RGB, copied depth/semantics), houses/, rooms/"
     params: DreamConfig
@@ -161,26 +166,28 @@ class DreamStage(Stage):
 
     def pair(self, root: Path, task: str) -> tuple[str, str]:
         index = int(task[len(self.params.prefix):])
-        scans = houses_in_splits(root, ["train"])
+        scans = Dataset(root).houses(["train"])
         pairs = house_pairs(scans, self.params.num_houses, self.config.seed)
         if not pairs:
-            raise DataError(root / "houses", "-", "split", f"dreaming needs 2 or more train houses, found {len(scans)}")
+            raise DataError(Dataset(root).root / "houses", "-", "split",
+                            f"dreaming needs 2 or more train houses, found {len(scans)}")
         return pairs[index]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        if not (root / "houses").is_dir():
+        ds = Dataset(root)
+        if not (ds.root / "houses").is_dir():
             return []
         a, b = self.pair(root, task)
-        files = [root / self.params.checkpoint]
+        files = [ds.root / self.params.checkpoint]
         for scan in (a, b):
-            files += [root / "houses" / f"{scan}.json", root / "rooms" / f"{scan}.json",
-                      root / "connectivity" / f"{scan}_connectivity.json"]
-        files += sorted((root / "panos" / a).glob("*"))
-        files += sorted((root / "panos" / b).glob("*.rgb.jpg"))
+            files += [ds.house_path(scan), ds.rooms_path(scan), ds.connectivity_path(scan)]
+        vps_a, vps_b = ds.included_viewpoints(a), ds.included_viewpoints(b)
+        files += [ds.pano_path(a, vp, kind) for vp in vps_a for kind in ("rgb", *COPIED)]
+        files += [ds.pano_path(b, vp) for vp in vps_b]
         return files
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
-        root, scan = ctx.root, ctx.task
+        root, scan, ds, out = ctx.root, ctx.task, ctx.data, ctx.out
         a_scan, b_scan = self.pair(root, scan)
         a, b = load_house(root, a_scan), load_house(root, b_scan)
         plan = plan_dream(a, b, np.random.default_rng(ctx.seed))
@@ -191,26 +198,26 @@ class DreamStage(Stage):
         new_of = new_image_ids(scan, [e.image_id for e in a.entries])
         for old, img in images.items():
             ok, jpg = cv2.imencode(".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
-            ctx.write_bytes(f"panos/{scan}/{new_of[old]}.rgb.jpg", jpg.tobytes())
+            ctx.write_bytes(out.pano_path(scan, new_of[old]), jpg.tobytes())
             for kind in COPIED:
-                src = pano_path(root, a_scan, old, kind)
+                src = ds.pano_path(a_scan, old, kind)
                 if src.is_file():
-                    ctx.write_bytes(f"panos/{scan}/{new_of[old]}.{kind}.png", src.read_bytes())
+                    ctx.write_bytes(out.pano_path(scan, new_of[old], kind), src.read_bytes())
 
         entries = [e.model_copy(update={"image_id": new_of[e.image_id]}) for e in a.entries]
-        ctx.write_text(f"connectivity/{scan}_connectivity.json", dump_connectivity(entries))
+        ctx.write_text(out.connectivity_path(scan), dump_connectivity(entries))
         meta = DreamMetadata(
             house_a=a_scan, house_b=b_scan, checkpoint_step=int(ckpt.get("step", 0)),
             room_mapping=plan.rooms, key_node_mapping=plan.key_nodes,
             vp_mapping={new_of[e.image_id]: e.image_id for e in a.entries},
         )
         # Through the schemas both ways: A's files are checked on read, C's before they are written.
-        house_a = HouseFile.load(root / "houses" / f"{a_scan}.json").model_dump(mode="json")
+        house_a = ds.house(a_scan).model_dump(mode="json")
         house_c = generated_house_record(house_a, scan, meta.vp_mapping, meta)
-        ctx.write_text(f"houses/{scan}.json", HouseFile.model_validate(house_c).check(f"houses/{scan}.json").dumps())
-        rooms_a = load_rooms(root / "rooms" / f"{a_scan}.json").model_dump(mode="json")
+        ctx.write_text(out.house_path(scan), HouseFile.model_validate(house_c).check(f"houses/{scan}.json").dumps())
+        rooms_a = ds.rooms(a_scan).model_dump(mode="json")
         rooms_c = RoomsFile.model_validate(generated_rooms_record(rooms_a, scan, new_of),
                                            context={"file": f"rooms/{scan}.json"})
-        ctx.write_text(f"rooms/{scan}.json", dump_rooms(rooms_c))
+        ctx.write_text(out.rooms_path(scan), dump_rooms(rooms_c))
         return {"houses": 1, "panoramas": len(images), "rooms": len(plan.rooms),
                 "key_nodes": len(a.key_nodes), "uncovered": len(plan.uncovered)}

@@ -23,12 +23,12 @@ import scipy.linalg
 import torch
 import torch.nn.functional as F
 
-from schemas.house import houses_in_splits
-from stages.dreamer.data import load_house, pano_path, read_pano, to_tensor
+from schemas.layout import Dataset
+from stages.dreamer.data import load_house, read_pano, to_tensor
 from stages.dreamer.dream import dream_panoramas, house_pairs, plan_dream
 from stages.dreamer.losses import HORIZON_VIEWS, Frozen
 from stages.dreamer.model import load_dreamer
-from stages.dreamer.train import ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION
+from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION
 
 MODELS = {"full": CHECKPOINT, "full_at_ablation": FULL_AT_ABLATION, "noreg": ABLATION_CHECKPOINT}
 
@@ -73,7 +73,7 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
         from stages.clip.model import load_clip
 
         frozen.clip = load_clip(clip_path, device)
-    scans = houses_in_splits(root, ["train"])
+    scans = Dataset(root).houses(["train"])
     pairs = house_pairs(scans, houses, seed)
     loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
     out: dict = {"houses": len(pairs)}
@@ -93,7 +93,7 @@ def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: 
             labels = room_labels(a)
             tex.append(texture_consistency(judge, pano_c, [labels.get(vp, vp) for vp in vps]))
             if frozen.clip is not None:
-                pano_a = to_tensor([read_pano(pano_path(root, a_scan, vp), size) for vp in vps], device)
+                pano_a = to_tensor([read_pano(Dataset(root).pano_path(a_scan, vp), size) for vp in vps], device)
                 fa = frozen.clip.encode_image(frozen.pano_views(pano_a, HORIZON_VIEWS).flatten(0, 1))
                 fc = frozen.clip.encode_image(frozen.pano_views(pano_c, HORIZON_VIEWS).flatten(0, 1))
                 sem_mae.append(float((fa - fc).abs().mean()))

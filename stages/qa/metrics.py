@@ -5,14 +5,13 @@ so each metric can be tested on a hand-made case.
 """
 from __future__ import annotations
 
-import math
 import re
 from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
 
-# Matterport3D over its 90 scans (DESIGN.md), and Room-to-Room's instructions and paths.
+# Matterport3D over its 90 scans (docs/design.md), and Room-to-Room's instructions and paths.
 MP3D_REFERENCE = {"viewpoints_per_house": 117.0, "mean_edge_m": 2.27, "median_edge_m": 2.06, "mean_degree": 4.06}
 R2R_REFERENCE = {"mean_words_paper": 29.0, "mean_words_whitespace": 26.3, "path_viewpoints": (5, 7), "path_m": 10.0}
 
@@ -82,15 +81,17 @@ def purity(truth: Sequence, pred: Sequence) -> float:
 def partition_statistics(houses: Sequence[tuple[dict, dict]]) -> dict:
     """Over (rooms/<scan>.json, {viewpoint: true room}) pairs: key nodes, rooms, purity and ARI.
 
-    Purity and ARI are averaged over houses, on the viewpoints that both the partition and the
-    ground truth label.
+    The key-node fraction is over all of a house's viewpoints (key nodes and room members, which
+    together hold every node once). Purity and ARI are averaged over houses, on the viewpoints
+    that both the partition and the ground truth label.
     """
     if not houses:
         return {"houses": 0}
     key_frac, rooms, pur, ari, sizes = [], [], [], [], []
     for part, truth in houses:
         members = [vp for room in part.get("rooms", []) for vp in room]
-        key_frac.append(len(part.get("key_nodes", [])) / max(1, len(members)))
+        keys = part.get("key_nodes", [])
+        key_frac.append(len(keys) / max(1, len(keys) + len(members)))
         rooms.append(len(part.get("rooms", [])))
         sizes += [len(r) for r in part.get("rooms", [])]
         label = {vp: k for k, room in enumerate(part.get("rooms", [])) for vp in room}

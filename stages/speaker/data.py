@@ -1,6 +1,6 @@
 """What the speaker sees of a trajectory: per step, one of the 36 views and its relative angles.
 
-Conventions (DESIGN.md): heading 0 along world +y, clockwise from above, ``atan2(dx, dy)``;
+Conventions (docs/design.md): heading 0 along world +y, clockwise from above, ``atan2(dx, dy)``;
 elevation positive up; view ``ix = 12*e + h`` looks at heading ``h*30°`` and elevation
 ``(e-1)*30°`` in the world frame.
 
@@ -82,12 +82,9 @@ def trajectory_inputs(positions, path: Sequence[str], heading: float) -> tuple[n
 
 def positions_of(root, scan: str) -> dict[str, tuple[float, float, float]]:
     """Viewpoint positions of a house, from its connectivity file."""
-    from pathlib import Path
+    from schemas.layout import Dataset
 
-    from schemas.connectivity import load_connectivity
-
-    _, entries = load_connectivity(Path(root) / "connectivity" / f"{scan}_connectivity.json")
-    return {e.image_id: e.position for e in entries}
+    return {e.image_id: e.position for e in Dataset(root).connectivity(scan)}
 
 
 def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Sequence[str], float]],
@@ -96,17 +93,15 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
 
     Returns view features [N,T,D] float32, angle features [N,T,4] float32 and lengths [N].
     """
-    from stages.clip.data import encode_views
-
-    from pathlib import Path
-
     from schemas.errors import DataError
+    from schemas.layout import Dataset
+    from stages.clip.data import encode_views
 
     pos = positions_of(root, scan)
     for n, (path, _) in enumerate(episodes):
         missing = [vp for vp in path if vp not in pos]
         if missing:
-            raise DataError(Path(root) / "connectivity" / f"{scan}_connectivity.json", n, "path",
+            raise DataError(Dataset(root).connectivity_path(scan), n, "path",
                             f"viewpoint {missing[0]!r} of trajectory {n} is not in the house")
     inputs = [trajectory_inputs(pos, path, heading) for path, heading in episodes]
     wanted: dict[str, set[int]] = {}

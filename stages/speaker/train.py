@@ -15,45 +15,34 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from pipeline.progress import step_range
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.house import houses_in_splits
-from schemas.r2r import load_r2r
-from stages.clip import checkpoint as ck
+from schemas.layout import Dataset
 from stages.clip.model import load_clip
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
 from stages.text import Tokenizer, corpus_bleu, pad_batch
+from stages.training import TrainerConfig, fit, loss_curve_png, save_checkpoint
 
 CHECKPOINT = "checkpoints/speaker.pt"
 CURVE = "checkpoints/speaker_loss.png"
 METRICS = "checkpoints/speaker_metrics.json"
-SOURCE = "annotations/R2R_source.json"
-"""Seed episodes of every source house (the world stage's file); house splits pick train and eval."""
 
 
-class SpeakerConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    steps: int = Field(4000, description="Training steps (batches of instructions).")
-    batch_size: int = Field(64, description="Instructions per batch.")
-    lr: float = Field(2e-3, description="Peak AdamW learning rate (warm-up, then cosine decay).")
-    weight_decay: float = Field(0.0, description="AdamW weight decay.")
-    warmup: int = Field(100, description="Warm-up steps.")
+class SpeakerConfig(TrainerConfig):
+    steps: int = Field(4000, ge=0, description="Training steps (batches of instructions).")
+    batch_size: int = Field(64, ge=1, description="Instructions per batch.")
+    grad_clip: float = Field(5.0, gt=0, description="Largest gradient norm (clipped above it).")
     word_dim: int = Field(128, description="Word embedding size.")
     hidden: int = Field(256, description="LSTM hidden size of encoder and decoder.")
     dropout: float = Field(0.2, description="Dropout on features, embeddings and decoder outputs.")
     max_len: int = Field(60, description="Longest instruction, in tokens with bos and eos (longer ones are cut).")
     min_word_count: int = Field(1, description="Words seen fewer times in training become <unk>.")
-    save_every: int = Field(200, description="Steps between resume checkpoints.")
     eval_method: Literal["greedy", "sample", "beam"] = Field("greedy", description="Decoding for the held-out BLEU: greedy, sample or beam.")
     beam: int = Field(4, description="Beam width when eval_method is beam.")
-    train_splits: list[str] = Field(["train"], description="House splits trained on.")
-    eval_splits: list[str] = Field(["heldout"], description="House splits BLEU is measured on.")
 
 
 @dataclass
@@ -69,7 +58,7 @@ class EpisodeSet:
 def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSet:
     """Every seed episode of ``scans`` with its trajectory features."""
     by_scan: dict[str, list] = {}
-    for ep in load_r2r(Path(root) / SOURCE):
+    for ep in Dataset(root).episodes("source"):
         by_scan.setdefault(ep.scan, []).append(ep)
     feats, angles, steps, texts = [], [], [], []
     width = 0
@@ -82,7 +71,7 @@ def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSe
         texts += [list(e.instructions) for e in eps]
         width = max(width, f.shape[1])
     if not texts:
-        raise DataError(Path(root) / SOURCE, "-", "scan", f"no seed episode in houses {scans}")
+        raise DataError(Dataset(root).r2r_path("source"), "-", "scan", f"no seed episode in houses {scans}")
 
     def pad(xs):
         return torch.from_numpy(np.concatenate([np.pad(x, ((0, 0), (0, width - x.shape[1]), (0, 0))) for x in xs]))
@@ -102,43 +91,17 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
     cfg = SpeakerModelConfig(feat_dim=data.feats.shape[-1], vocab_size=len(tok), word_dim=p.word_dim,
                              hidden=p.hidden, dropout=p.dropout, max_len=p.max_len)
     model = Speaker(cfg, tok).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     pairs = [(i, tok.encode(t, p.max_len)) for i, ts in enumerate(data.instructions) for t in ts]
-    run = ck.fingerprint(p.model_dump(mode="json"), seed, len(pairs), tok.words[:50], len(tok))
-    start, losses = 0, []
-    state = ck.load_resume(resume_path, run) if resume_path else None
-    if state is not None:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optim"])
-        start, losses = state["step"], list(state["losses"])
-        if log:
-            log.info("train-speaker: resuming at step %d", start)
     feats, angles, steps = data.feats.to(device), data.angles.to(device), data.steps.to(device)
     batch = min(p.batch_size, len(pairs))
-    model.train()
-    for step in step_range(start, p.steps, "train-speaker"):
-        if stop_after is not None and step >= stop_after:
-            break
-        pick = np.sort(ck.step_rng(seed, step).choice(len(pairs), batch, replace=False))
+
+    def step_loss(step: int, rng: np.random.Generator) -> torch.Tensor:
+        pick = np.sort(rng.choice(len(pairs), batch, replace=False))
         rows = torch.tensor([pairs[k][0] for k in pick], device=device)
         ids, lengths = pad_batch([pairs[k][1] for k in pick])
-        ck.seed_torch(seed, step)
-        for g in opt.param_groups:
-            g["lr"] = ck.lr_at(step, p.steps, p.lr, p.warmup)
-        nll = model.nll(feats[rows], angles[rows], torch.tensor(ids, device=device), lengths, steps[rows])
-        loss = nll.mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        opt.step()
-        losses.append(loss.item())
-        done = step + 1
-        if resume_path and (done % p.save_every == 0 or done == p.steps):
-            ck.atomic_save({"run": run, "step": done, "model": model.state_dict(),
-                            "optim": opt.state_dict(), "losses": losses}, resume_path)
-        if log and done % 100 == 0:
-            log.info("train-speaker: step %d/%d loss %.3f", done, p.steps, losses[-1])
-    model.eval()
+        return model.nll(feats[rows], angles[rows], torch.tensor(ids, device=device), lengths, steps[rows]).mean()
+
+    losses = fit(model, p, step_loss, seed, "train-speaker", resume_path, stop_after, log)
     return model, losses
 
 
@@ -173,7 +136,7 @@ def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], met
 class TrainSpeakerStage(Stage):
     name = "train-speaker"
     config_key = "speaker"
-    reads = f"{SOURCE}, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
+    reads = f"annotations/R2R_source.json, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
     writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"
     parallel = False
 
@@ -181,28 +144,28 @@ class TrainSpeakerStage(Stage):
         return ["speaker"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        root = Path(root)
-        scans = houses_in_splits(root, self.params.train_splits + self.params.eval_splits)
+        ds = Dataset(root)
+        scans = ds.houses(self.params.train_splits + self.params.eval_splits)
         # The seed paths' views come from the panoramas, their view indices from connectivity.
-        files = [root / SOURCE, root / CLIP_CHECKPOINT]
+        files = [ds.r2r_path("source"), ds.root / CLIP_CHECKPOINT]
         for s in scans:
-            files += [root / "houses" / f"{s}.json", root / "connectivity" / f"{s}_connectivity.json"]
-            files += sorted((root / "panos" / s).glob("*.rgb.jpg"))
+            files += [ds.house_path(s), ds.connectivity_path(s)]
+            files += [ds.pano_path(s, vp) for vp in ds.included_viewpoints(s)]
         return files
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: SpeakerConfig = self.params
-        root = Path(ctx.root)
+        root, ds = Path(ctx.root), Dataset(ctx.root)
         clip = load_clip(root / CLIP_CHECKPOINT, ctx.device)
-        train = load_episodes(root, houses_in_splits(root, p.train_splits), clip, ctx.device)
-        held = load_episodes(root, houses_in_splits(root, p.eval_splits), clip, ctx.device)
+        train = load_episodes(root, ds.houses(p.train_splits), clip, ctx.device)
+        held = load_episodes(root, ds.houses(p.eval_splits), clip, ctx.device)
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
         resume = ctx.scratch / "resume.pt"
         model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)
         metrics = evaluate(model, held, train.instructions, p.eval_method, p.beam, ctx.seed)
-        metrics.update(train_paths=len(train.steps), steps=len(losses), first_loss=losses[0] if losses else None,
+        metrics.update(train_paths=len(train.steps), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
                        last_loss=float(np.mean(losses[-20:])) if losses else None, vocab=len(tok))
-        ck.atomic_save(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
-        ck.plot_curve(losses, ctx.output(CURVE), "speaker: teacher-forced cross-entropy")
+        save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
+        ctx.write_bytes(CURVE, loss_curve_png(losses, "speaker: teacher-forced cross-entropy"))
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
         return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

@@ -1,4 +1,4 @@
-"""The 36 discrete perspective views of DESIGN.md, sampled from equirectangular panoramas.
+"""The 36 discrete perspective views of docs/design.md, sampled from equirectangular panoramas.
 
 View ``ix = 12 * e + h`` looks at heading ``h * 30 deg`` and elevation ``(e - 1) * 30 deg``
 (views 0-11 look down), 4:3 aspect, vertical FOV 60 deg. Headings are world headings

@@ -65,3 +65,35 @@ def test_partition_then_status_table(tmp_path, capsys):
     rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines()[1:]}
     assert rows["partition"] == ["2/2", "done"]
     assert rows["world"] == ["0/3", "not", "run"]  # the tiny profile has 3 source houses, none made here
+
+
+def test_a_bug_in_a_command_is_a_traceback_not_a_user_error(monkeypatch, tmp_path):
+    """Only bad input (DataError, ConfigError) becomes a one-line error; a KeyError or a missing
+    file raised by the code itself is a bug and must show as one."""
+    import pytest
+
+    import stages.partition
+
+    for exc in (KeyError("a bug"), FileNotFoundError("a bug")):
+        def broken(*args, exc=exc, **kwargs):
+            raise exc
+
+        monkeypatch.setattr(stages.partition, "partition_folder", broken)
+        with pytest.raises(type(exc)):
+            main(["partition", str(tmp_path), "--out", str(tmp_path / "out")])
+
+
+def test_a_stage_module_that_fails_to_import_raises_its_own_error(tmp_path, monkeypatch):
+    import pytest
+
+    from pipeline.registry import StageEntry
+
+    (tmp_path / "broken_stage_module.py").write_text("raise AttributeError('a bug at import time')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(AttributeError, match="a bug at import time"):
+        StageEntry("x", "x", "broken_stage_module:Stage", "broken_stage_module:Config").stage_class()
+
+
+def test_unknown_stage_name_is_one_line_and_nonzero():
+    res = envdream("run", "--profile", "tiny", "--stages", "world,bogus", "--out", "/nonexistent/x")
+    assert res.returncode == 2 and "unknown stage 'bogus'" in res.stderr and "Traceback" not in res.stderr

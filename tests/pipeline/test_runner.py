@@ -54,7 +54,34 @@ def test_rerun_skips_done_and_redoes_changed(tmp_path):
     (tmp_path / "toy" / "house04.json").write_text(json.dumps({"house": "house04", "values": [1.0]}))
     again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0)
     assert again[1].ran == 1
-    assert json.loads((tmp_path / "sums" / "house04.json").read_text()) == {"sum": 2.0}
+    assert json.loads((tmp_path / "sums" / "house04.json").read_text()) == {"sum": 2.0, "label": "toy"}
+
+
+def test_a_field_read_from_another_section_redoes_the_stage_that_reads_it(tmp_path):
+    toy_stages.run(tmp_path, workers=1)
+    again = toy_stages.run(tmp_path, workers=1, make__label="renamed")
+    assert [s.ran for s in again] == [0, 6]  # make does not use it; sum does, and is redone
+    assert json.loads((tmp_path / "sums" / "house00.json").read_text())["label"] == "renamed"
+
+
+def test_reading_an_undeclared_field_of_another_section_is_a_bug():
+    stage = toy_stages.MakeStage(toy_stages.config())
+    with pytest.raises(RuntimeError, match="does not declare it in reads_config"):
+        stage.setting("sum.scale")
+
+
+@pytest.mark.parametrize("stage_ref,override", [
+    ("stages.sample:SampleStage", "caption.instructions_per_path=1"),
+    ("stages.caption:CaptionStage", "sample.splits=[train]"),
+    ("stages.qa:QAStage", "features.encoder=resnet"),
+])
+def test_pipeline_stages_fingerprint_the_fields_they_read_from_other_sections(stage_ref, override):
+    from pipeline.config import load_config
+    from pipeline.registry import StageEntry
+
+    cls = StageEntry("x", "x", stage_ref, stage_ref).stage_class()
+    base, changed = load_config("tiny"), load_config("tiny", overrides=[override])
+    assert cls(base).fingerprint() != cls(changed).fingerprint()
 
 
 def test_same_seed_same_bytes_and_pool_matches_inline(tmp_path):
@@ -70,6 +97,60 @@ def test_local_and_ray_give_identical_outputs(tmp_path):
     local, ray_files = dataset_files(tmp_path / "local"), dataset_files(tmp_path / "ray")
     assert len(local) == 6 * 2 + 1 + 6
     assert local == ray_files
+
+
+def _probes(root: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted((root / "probe").glob("*.json"))]
+
+
+def test_declared_resources_reach_ray_and_the_device_is_resolved_in_the_worker(tmp_path):
+    pytest.importorskip("ray")
+    toy_stages.run(tmp_path, executor="ray", workers=4, stages=["probe"])
+    probes = _probes(tmp_path)
+    assert len(probes) == 2
+    for p in probes:
+        assert p["ray"]["CPU"] == 2 and "GPU" not in p["ray"]  # threads = 2; no GPU in this cluster
+        assert p["threads"] == 2 and p["device"] == "cpu"  # "auto", resolved where the task ran
+
+
+def test_a_ray_cluster_started_apart_runs_the_project_code_it_is_sent(tmp_path):
+    """A head started with `ray start --head` (a real cluster of one machine): the job ships the
+    project with its runtime_env, and workers import that copy, not this checkout."""
+    pytest.importorskip("ray")
+    import socket
+    import shutil
+
+    ray_bin = Path(sys.executable).with_name("ray")
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    temp = Path("/tmp") / f"ray-{os.getpid()}"  # Ray's socket paths must stay short
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "RAY_ADDRESS")}
+    head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+                             "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}"],
+                            cwd="/", env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.5)
+        time.sleep(3)
+        toy_stages.run(tmp_path, executor="ray", stages=["make", "sum", "probe"],
+                       ray_address=f"127.0.0.1:{port}")
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        head.wait(timeout=60)
+        shutil.rmtree(temp, ignore_errors=True)
+    repo = Path(toy_stages.__file__).resolve().parents[2]
+    for p in _probes(tmp_path):
+        assert not Path(p["code"]).is_relative_to(repo), p["code"]  # the shipped copy
+        assert "runtime_resources" in p["code"] and p["ray"]["CPU"] == 2
+    toy_stages.run(tmp_path / "local", workers=1)
+    assert dataset_files(tmp_path / "local") == {k: v for k, v in dataset_files(tmp_path).items()
+                                                 if not k.startswith("probe/")}
 
 
 def test_kill_mid_stage_then_resume_matches_uninterrupted(tmp_path):

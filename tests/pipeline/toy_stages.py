@@ -18,6 +18,7 @@ class MakeConfig(BaseModel):
     houses: int = Field(6, description="Number of toy houses.")
     values: int = Field(1000, description="Random values per house.")
     sleep: float = Field(0.0, description="Seconds each task sleeps (to be killed mid-stage).")
+    label: str = Field("toy", description="Unused by make; the sum stage writes it beside each sum.")
 
 
 class SumConfig(BaseModel):
@@ -58,6 +59,7 @@ class SumStage(Stage):
     config_key = "sum"
     reads = "toy/<house>.json"
     writes = "sums/<house>.json"
+    reads_config = ("make.label",)
 
     def tasks(self, root: Path) -> list[str]:
         return sorted(p.stem for p in (root / "toy").glob("*.json"))
@@ -70,13 +72,42 @@ class SumStage(Stage):
         rec = read_json(path)
         if not isinstance(rec.get("values"), list) or not all(isinstance(v, float) for v in rec["values"]):
             raise DataError(path, ctx.task, "values", "expected a list of numbers")
-        ctx.write_json(f"sums/{ctx.task}.json", {"sum": sum(rec["values"]) * self.params.scale})
+        ctx.write_json(f"sums/{ctx.task}.json", {"sum": sum(rec["values"]) * self.params.scale,
+                                                 "label": self.setting("make.label")})
         return {"sums": 1}
+
+
+class ProbeConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    tasks: int = Field(2, description="Number of probe tasks.")
+
+
+class ProbeStage(Stage):
+    """Records where and with what each task ran: the resources its executor gave it, and the
+    file its own code was imported from (a Ray job ships the project; workers import that copy)."""
+
+    name = "probe"
+    config_key = "probe"
+    threads = 2
+    uses_gpu = True
+
+    def tasks(self, root: Path) -> list[str]:
+        return [f"probe{i}" for i in range(self.params.tasks)]
+
+    def run(self, ctx: TaskContext) -> dict:
+        import sys
+
+        record = {"threads": ctx.threads, "device": ctx.device, "code": str(Path(__file__).resolve())}
+        if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+            record["ray"] = sys.modules["ray"].get_runtime_context().get_assigned_resources()
+        ctx.write_json(f"probe/{ctx.task}.json", record)
+        return {}
 
 
 ENTRIES = (
     StageEntry("make", "make", "tests.pipeline.toy_stages:MakeStage", "tests.pipeline.toy_stages:MakeConfig"),
     StageEntry("sum", "sum", "tests.pipeline.toy_stages:SumStage", "tests.pipeline.toy_stages:SumConfig"),
+    StageEntry("probe", "probe", "tests.pipeline.toy_stages:ProbeStage", "tests.pipeline.toy_stages:ProbeConfig"),
 )
 
 
@@ -90,12 +121,13 @@ def config(**overrides):
     return config_from_dict(data, ENTRIES)
 
 
-def run(root: Path, executor: str = "local", workers: int = 2, **overrides):
+def run(root: Path, executor: str = "local", workers: int = 2, stages=("make", "sum"), ray_address=None,
+        **overrides):
     from pipeline.config import RunOptions
     from pipeline.runner import run_pipeline
 
-    return run_pipeline(config(**overrides), root, ["make", "sum"],
-                        RunOptions(executor=executor, workers=workers, progress=False),
+    return run_pipeline(config(**overrides), root, list(stages),
+                        RunOptions(executor=executor, workers=workers, progress=False, ray_address=ray_address),
                         entries=ENTRIES, echo=lambda line: None)
 
 

@@ -69,6 +69,8 @@ def _set(key, value):
     (lambda d: d.pop("rooms"), "house-7", "rooms", "required"),
     (_set("extra", 1), "house-7", "extra", "not permitted"),
     (lambda d: d["key_nodes"].__setitem__(0, 3), "house-7", "key_nodes.0", "string"),
+    (lambda d: d["betweenness"].__setitem__("c", "0.5"), "house-7", "betweenness.c", "number"),
+    (_set("key_node_fraction", "0.1"), "house-7", "key_node_fraction", "number"),
 ])
 def test_bad_rooms_files_name_file_record_field(tmp_path, mutate, record, field, match):
     data = good()

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from schemas.connectivity import ConnectivityEntry, dump_connectivity, load_connectivity
+from schemas.connectivity import dump_connectivity, load_connectivity
 from schemas.errors import DataError
 from schemas.manifest import dump_manifest, load_manifest
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
@@ -54,6 +54,13 @@ def test_connectivity_round_trip(good, tmp_path):
     (lambda r: r[1]["pose"].__setitem__(0, -1.0), 1, "pose"),  # a mirror is not a rotation
     (lambda r: r[0].pop("height"), 0, "height"),
     (lambda r: r[0].__setitem__("included", "maybe"), 0, "included"),
+    # Strict types: nothing is coerced from strings or numbers.
+    (lambda r: r[0].__setitem__("included", "yes"), 0, "included"),
+    (lambda r: r[1].__setitem__("included", 1), 1, "included"),
+    (lambda r: r[2].__setitem__("pose", [str(x) for x in r[2]["pose"]]), 2, "pose.0"),
+    (lambda r: r[1].__setitem__("height", -1.5), 1, "height"),
+    (lambda r: r[1].__setitem__("height", "1.5"), 1, "height"),
+    (lambda r: r[0]["visible"].__setitem__(1, 1), 0, "visible.1"),
 ])
 def test_connectivity_bad_input_names_file_record_field(good, mutate, record, field):
     records = json.loads(good.read_text())
@@ -133,3 +140,14 @@ def test_real_matterport_connectivity_validates(shared_data):
 def test_real_r2r_validates(shared_data, split, paths):
     episodes = load_r2r(shared_data / "r2r" / f"R2R_{split}.json")
     assert len(episodes) == paths
+
+
+@pytest.mark.parametrize("field, value", [("path_id", "7"), ("heading", "0.5"), ("instructions", "go"),
+                                          ("path", "vp000"), ("distance", True)])
+def test_r2r_refuses_coerced_types(tmp_path, field, value):
+    rec = {"path_id": 7, "scan": "house1", "path": ["vp000", "vp001"], "heading": 0.5, "distance": 2.0,
+           "instructions": ["go"]}
+    path = write(tmp_path / "R2R_x.json", [rec, {**rec, field: value}])
+    with pytest.raises(DataError) as err:
+        load_r2r(path)
+    assert err.value.record == 1 and err.value.field == field

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 from schemas.errors import DataError
-from stages import graphlib
-from stages.graphlib import (Graph, NoPathError, _dag_dependencies, _Tight, _tree_dependencies,
-                             betweenness_centrality, read_graph)
+from stages.graphlib import Graph, NoPathError, betweenness, betweenness_centrality, read_graph
+from stages.graphlib.betweenness import _dag_dependencies, _Tight, _tree_dependencies
 
 # -- brute force ---------------------------------------------------------------------------
 
@@ -152,7 +151,7 @@ def test_batch_gives_the_same_bits_as_one_graph_at_a_time(monkeypatch):
     singles = {w: [g.betweenness(w) for g in graphs] for w in (True, False)}
     # One batch on one thread, then many small batches (tree and DAG graphs mixed) on threads.
     for chunk, threads in ((10**9, 1), (200, 2), (200, 3)):
-        monkeypatch.setattr(graphlib, "CHUNK_PAIRS", chunk)
+        monkeypatch.setattr(betweenness, "CHUNK_PAIRS", chunk)
         for weighted in (True, False):
             batch = betweenness_centrality(graphs, weighted, threads=threads)
             assert len(batch) == len(graphs)

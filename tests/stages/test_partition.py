@@ -21,7 +21,7 @@ ROT = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
 
 def random_graph(seed: int) -> Graph:
     rng = random.Random(seed)
-    n = rng.randint(5, 40)
+    n = rng.randint(5, 40) if seed % 2 else rng.randint(5, 12)
     ids = [f"v{i:03d}" for i in range(n)]
     edges = [(a, b, rng.choice([1.0, 2.0, rng.uniform(0.5, 3)]))
              for a, b in itertools.combinations(ids, 2) if rng.random() < 3.0 / n]
@@ -29,9 +29,14 @@ def random_graph(seed: int) -> Graph:
 
 
 def check_partition(g: Graph, fraction: float) -> None:
+    from tests.stages.test_graphlib import brute_betweenness
+
     rooms = partition_graph("house", g, fraction)
-    bc = dict(zip(g.ids, g.betweenness()))
-    assert rooms.betweenness == bc
+    bc = rooms.betweenness
+    if g.n <= 12:  # the definition itself (all simple paths) is too slow beyond that
+        reference = brute_betweenness(list(g.ids), g.edges())
+        assert np.allclose([bc[v] for v in g.ids], reference, atol=1e-12)
+    assert list(bc) == list(g.ids)
     assert len(rooms.key_nodes) == math.ceil(round(fraction * g.n, 9))
     key = set(rooms.key_nodes)
     lowest_key = min((bc[v] for v in key), default=1.0)

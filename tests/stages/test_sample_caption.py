@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from schemas.r2r import load_r2r
-from schemas.house import houses_in_splits
+from schemas.layout import Dataset
 from stages.graphlib import read_graph
 from stages.sample import PATH_ID_STRIDE, SampleConfig, candidate_paths, sample_house, water_fill
 from tests.stages.conftest import run_stages
@@ -25,7 +25,7 @@ def _graph(root, scan):
 
 
 def test_sampled_paths_are_r2r_like_shortest_paths(captioned):
-    scans = houses_in_splits(captioned, ["train", "heldout"])
+    scans = Dataset(captioned).houses(["train", "heldout"])
     ids, total = set(), 0
     for scan in scans:
         graph = _graph(captioned, scan)
@@ -78,7 +78,7 @@ def test_water_filled_quotas_reach_the_target():
 def test_captions_cover_every_path_in_r2r_format(captioned):
     merged = load_r2r(captioned / "annotations" / "R2R_generated.json")
     per_house = []
-    for scan in houses_in_splits(captioned, ["train", "heldout"]):
+    for scan in Dataset(captioned).houses(["train", "heldout"]):
         traj = json.loads((captioned / "trajectories" / f"{scan}.json").read_text())
         got = json.loads((captioned / "annotations" / "generated" / f"{scan}.json").read_text())
         assert [(r["path_id"], r["path"], r["heading"]) for r in got] == [(r["path_id"], r["path"], r["heading"]) for r in traj]
@@ -97,7 +97,7 @@ def test_captioning_is_deterministic(captioned, tmp_path):
     from pipeline.stage import TaskContext
     from stages.caption import CaptionConfig, CaptionStage
 
-    scan = houses_in_splits(captioned, ["heldout"])[0]
+    scan = Dataset(captioned).houses(["heldout"])[0]
     cfg = SimpleNamespace(seed=0, sample=SampleConfig(splits=["heldout"]),
                           caption=CaptionConfig(instructions_per_path=2, batch_size=16))
     outs = []

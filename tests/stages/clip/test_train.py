@@ -4,17 +4,18 @@ import json
 import torch
 from scipy.stats import binom
 
-from schemas.house import houses_in_splits
+from schemas.layout import Dataset
 from stages.clip.data import view_images
 from stages.clip.model import load_clip
 from stages.clip.train import ClipConfig, gather_pairs, train_clip
 from stages.text import Tokenizer
+from tests.checks import assert_is_a_plot
 
 
 def test_loss_falls_on_rendered_views(models_root):
     m = json.loads((models_root / "checkpoints" / "clip_metrics.json").read_text())
     assert m["steps"] > 0 and m["last_loss"] < 0.85 * m["first_loss"]
-    assert (models_root / "checkpoints" / "clip_loss.png").stat().st_size > 1000
+    assert_is_a_plot(models_root / "checkpoints" / "clip_loss.png")
 
 
 def test_retrieval_on_heldout_houses_beats_chance(models_root):
@@ -36,7 +37,7 @@ def test_checkpoint_loads_frozen_and_encodes_rendered_views(models_root):
     ckpt = torch.load(path, weights_only=True)
     assert {"config", "model", "vocab", "step"} <= set(ckpt)
     clip = load_clip(path, "cpu")
-    scan = houses_in_splits(models_root, ["heldout"])[0]
+    scan = Dataset(models_root).houses(["heldout"])[0]
     vp = json.loads((models_root / "houses" / f"{scan}.json").read_text())["viewpoints"][0]["id"]
     views = view_images(models_root, scan, [vp], clip.image_size)[0].float() / 255
     x = views.clone().requires_grad_(True)
@@ -49,7 +50,7 @@ def test_checkpoint_loads_frozen_and_encodes_rendered_views(models_root):
 
 
 def test_training_resumes_after_interruption_to_the_same_weights(models_root, tmp_path):
-    scan = houses_in_splits(models_root, ["train"])[0]
+    scan = Dataset(models_root).houses(["train"])[0]
     p = ClipConfig(steps=6, batch_size=16, widths=[8, 8, 16, 16], text_width=32, text_layers=1, save_every=2, warmup=2)
     images, variants, _ = gather_pairs(models_root, [scan], 48, (p.image_h, p.image_w), seed=0)
     tok = Tokenizer.build([v for vs in variants for v in vs])

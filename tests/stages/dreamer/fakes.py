@@ -42,7 +42,7 @@ def render_pano(house: int, vp: int, size: tuple[int, int] = (64, 128)) -> np.nd
     img[rows >= floor_line[None]] = tex["floor"]
     img[rows < ceil_line[None]] = tex["ceiling"]
     for centre in rng.uniform(0, w, 2):
-        x0, x1 = int(centre) % w, (int(centre) + w // 16) % w
+        x0 = int(centre) % w
         cols = np.arange(x0, x0 + w // 16) % w
         img[int(0.35 * h) : int(0.72 * h), cols] = 0.3 * tex["wall"]
     return np.clip(img, 0, 255).astype(np.uint8)

@@ -12,7 +12,9 @@ from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
 from stages.dreamer.losses import Frozen
 from stages.dreamer.model import dreamer_from_checkpoint
-from stages.dreamer.train import DreamerConfig, PanoSampler, Run, fit
+from stages.dreamer.config import DreamerConfig
+from stages.dreamer.sampler import PanoSampler
+from stages.dreamer.train import Run, fit
 
 WORLD = ["world.num_train_houses=2", "world.num_heldout_houses=0", "world.min_rooms=4", "world.max_rooms=5",
          "world.pano_width=128", "world.pano_height=64", "world.episodes_per_house=4"]
@@ -83,7 +85,8 @@ def test_texture_metric_scores_the_images_with_one_embedding(trained):
     leaves it untrained, its batch-norm statistics at their start)."""
     from stages.dreamer.metrics import compute_dreamer_metrics
     from stages.dreamer.model import Dreamer, checkpoint_dict
-    from stages.dreamer.train import ABLATION_CHECKPOINT, CHECKPOINT
+    from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT
+    from stages.training import save_checkpoint
 
     _, _, final, pano_a, _, root = trained
     run_pipeline(load_config("tiny", overrides=WORLD), root, ["partition"], RunOptions(progress=False, workers=1),
@@ -96,8 +99,17 @@ def test_texture_metric_scores_the_images_with_one_embedding(trained):
     ablation.load_state_dict({**full.state_dict(), **{f"M.{k}": v for k, v in ablation.M.state_dict().items()}})
     for model, rel in ((full, CHECKPOINT), (ablation, ABLATION_CHECKPOINT)):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
-        torch.save(checkpoint_dict(model, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])), root / rel)
+        save_checkpoint(checkpoint_dict(model, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])), root / rel)
     metrics = compute_dreamer_metrics(root, houses=1)
     assert metrics["full"]["texture_other_room"] < 0.99  # the embedding tells the rooms apart
     for key in ("texture_same_room", "texture_other_room", "texture_gap"):
         assert metrics["noreg"][key] == pytest.approx(metrics["full"][key], abs=1e-6), key
+    # And it does score the ablation's own dreams: one whose G differs scores differently.
+    with torch.no_grad():
+        for p in ablation.G.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    save_checkpoint(checkpoint_dict(ablation, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])),
+                    root / ABLATION_CHECKPOINT)
+    changed = compute_dreamer_metrics(root, houses=1)
+    assert changed["full"] == metrics["full"]
+    assert abs(changed["noreg"]["texture_gap"] - metrics["full"]["texture_gap"]) > 1e-3

@@ -10,7 +10,10 @@ import torch
 
 import fakes
 from pipeline.stage import TaskContext
-from stages.dreamer.train import DreamerConfig, PanoSampler, Run, TrainDreamerStage, fit, load_frozen
+from stages.dreamer.config import DreamerConfig
+from stages.dreamer.sampler import PanoSampler
+from stages.dreamer.stage import TrainDreamerStage, load_frozen
+from stages.dreamer.train import Run, fit
 
 SMALL = dict(batch=2, resolution=(32, 64), channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16,
              disc_channels=(8, 8, 16), tex_dim=8, ins_trajectories=2, grid_pairs=2)

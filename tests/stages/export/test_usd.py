@@ -1,4 +1,4 @@
-"""USD scenes: pxr's validators pass, and the stage holds what DESIGN.md says it holds."""
+"""USD scenes: pxr's validators pass, and the stage holds what docs/design.md says it holds."""
 import shutil
 
 import numpy as np

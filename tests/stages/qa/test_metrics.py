@@ -15,11 +15,27 @@ def test_purity():
     assert m.purity(["a", "b", "c"], [0, 1, 2]) == 1.0
 
 
+def _valid(rooms: list[list[str]], key_nodes: list[str]) -> dict:
+    """A rooms record that passes the rooms schema (key nodes outrank every room member)."""
+    from schemas.rooms import RoomsFile
+
+    betweenness = {vp: 0.9 for vp in key_nodes} | {vp: 0.1 for room in rooms for vp in room}
+    n = len(betweenness)
+    return RoomsFile(scan="h", key_node_fraction=len(key_nodes) / n, betweenness=betweenness,
+                     key_nodes=key_nodes, rooms=rooms).model_dump(mode="json")
+
+
 def test_partition_statistics_against_truth():
-    part = {"rooms": [["v0", "v1"], ["v2", "v3"]], "key_nodes": ["v1"]}
-    truth = {"v0": 1, "v1": 1, "v2": 2, "v3": 1}
+    part = _valid([["v0", "v2"], ["v3", "v4"]], ["v1"])
+    truth = {"v0": 1, "v1": 1, "v2": 1, "v3": 2, "v4": 1}
     s = m.partition_statistics([(part, truth)])
-    assert s["purity"] == pytest.approx(0.75) and s["key_node_fraction"] == pytest.approx(0.25) and s["rooms_per_house"] == 2
+    assert s["purity"] == pytest.approx(0.75) and s["key_node_fraction"] == pytest.approx(0.2) and s["rooms_per_house"] == 2
+
+
+def test_key_node_fraction_counts_every_viewpoint():
+    """A valid 10% partition (1 key node of 10 viewpoints) reports 0.10, not 1/9."""
+    part = _valid([[f"v{i}" for i in range(1, 10)]], ["v0"])
+    assert m.partition_statistics([(part, {})])["key_node_fraction"] == pytest.approx(0.1)
 
 
 def test_instruction_measures():

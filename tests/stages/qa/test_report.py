@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.stage import CheckFailed
 from tests.stages.export import export_fixtures as fx
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -32,12 +33,21 @@ def test_broken_exports_fail_their_checks(exported, tmp_path):
     eps = json.loads((root / "annotations" / "R2R_heldout.json").read_text())
     eps[0]["distance"] += 1.0
     (root / "annotations" / "R2R_heldout.json").write_text(json.dumps(eps))
-    fx.run_stages(root, ["qa"])
+    with pytest.raises(CheckFailed, match="3 QA check") as err:
+        fx.run_stages(root, ["qa"])
+    for name in ("every scan in scans.txt", "MCAP readable", "distance matches"):
+        assert name in str(err.value)
+    # The report is written all the same, so the failures can be read.
     status = {c["name"]: c["status"] for c in json.loads((root / "qa" / "metrics.json").read_text())["checks"]}
     assert status["every scan in scans.txt"] == "failed"
     assert status["MCAP readable"] == "failed"
     assert status["distance matches"] == "failed"
     assert status["paths shortest"] == "passed"
+    # envdream qa says so and exits non-zero, also on a rerun that finds the report up to date.
+    from pipeline.cli import main
+
+    for _ in range(2):
+        assert main(["qa", "--out", str(root), "--no-progress"]) == 1
 
 
 def test_a_malformed_rooms_file_is_named_with_its_record_and_field(exported, tmp_path):

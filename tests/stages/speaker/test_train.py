@@ -3,11 +3,12 @@ import json
 
 import torch
 
-from schemas.house import houses_in_splits
+from schemas.layout import Dataset
 from stages.clip.model import load_clip
 from stages.speaker.model import load_speaker
 from stages.speaker.train import SpeakerConfig, load_episodes, train_speaker
 from stages.text import Tokenizer, pad_batch
+from tests.checks import assert_is_a_plot
 
 
 def test_loss_falls_and_bleu_beats_the_most_common_instruction(models_root):
@@ -15,7 +16,7 @@ def test_loss_falls_and_bleu_beats_the_most_common_instruction(models_root):
     assert m["steps"] > 0 and m["last_loss"] < 0.6 * m["first_loss"]
     assert m["eval_paths"] >= 10
     assert m["bleu4"] > m["bleu4_most_common_instruction"] > 0, m
-    assert (models_root / "checkpoints" / "speaker_loss.png").stat().st_size > 1000
+    assert_is_a_plot(models_root / "checkpoints" / "speaker_loss.png")
 
 
 def test_frozen_speaker_scores_heldout_instructions_from_real_features(models_root):
@@ -23,7 +24,7 @@ def test_frozen_speaker_scores_heldout_instructions_from_real_features(models_ro
     speaker = load_speaker(root / "checkpoints" / "speaker.pt", "cpu")
     assert torch.load(root / "checkpoints" / "speaker.pt", weights_only=True)["step"] > 0
     clip = load_clip(root / "checkpoints" / "clip.pt", "cpu")
-    held = load_episodes(root, houses_in_splits(root, ["heldout"]), clip)
+    held = load_episodes(root, Dataset(root).houses(["heldout"]), clip)
     ids, lengths = pad_batch([speaker.tokenizer.encode(ts[0]) for ts in held.instructions])
     feats = held.feats.clone().requires_grad_(True)
     nll = speaker.nll(feats, held.angles, torch.tensor(ids), lengths, held.steps)
@@ -43,7 +44,7 @@ def test_frozen_speaker_scores_heldout_instructions_from_real_features(models_ro
 
 def test_training_resumes_after_interruption_to_the_same_weights(models_root, tmp_path):
     clip = load_clip(models_root / "checkpoints" / "clip.pt", "cpu")
-    data = load_episodes(models_root, houses_in_splits(models_root, ["train"])[:1], clip)
+    data = load_episodes(models_root, Dataset(models_root).houses(["train"])[:1], clip)
     tok = Tokenizer.build([t for ts in data.instructions for t in ts])
     p = SpeakerConfig(steps=6, batch_size=8, hidden=16, word_dim=8, save_every=2, warmup=2)
     whole, losses = train_speaker(p, data, tok, seed=5)

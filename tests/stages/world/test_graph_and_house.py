@@ -101,7 +101,11 @@ def test_house_schema_round_trip_and_errors(tmp_path):
                           (lambda d: d["viewpoints"][0].update(id="a_b"), "id"),
                           (lambda d: d["viewpoints"][0]["views"].__setitem__(3, [9]), "views[3]"),
                           (lambda d: d["objects"].append(dict(d["objects"][0])), "id"),
-                          (lambda d: d.update(scan="bad/scan"), "scan")]:
+                          (lambda d: d.update(scan="bad/scan"), "scan"),
+                          # strict types: nothing is coerced
+                          (lambda d: d.update(camera_height="1.5"), "camera_height"),
+                          (lambda d: d["objects"][0].update(id="1"), "objects.0.id"),
+                          (lambda d: d["viewpoints"][0].update(position=["1", 2, 1.5]), "viewpoints.0.position.0")]:
         data = _minimal()
         mutate(data)
         path.write_text(json.dumps(data))

@@ -1,4 +1,4 @@
-"""Renderer and views against known geometry and the conventions of DESIGN.md."""
+"""Renderer and views against known geometry and the conventions of docs/design.md."""
 from __future__ import annotations
 
 import numpy as np

@@ -10,7 +10,6 @@ import numpy as np
 
 from schemas.connectivity import load_connectivity
 from schemas.house import HouseFile
-from schemas.ids import is_plain_id
 from schemas.r2r import load_r2r
 from stages.world.instructions import MAX_DIST, MAX_NODES, MIN_DIST, MIN_NODES
 from stages.world.preview import write_previews
