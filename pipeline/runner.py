@@ -16,7 +16,6 @@ import json
 import logging
 import os
 import shutil
-import time
 import traceback
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,6 +25,7 @@ from pydantic import BaseModel
 from pipeline import progress
 from pipeline.config import RunOptions, config_from_dict, resolve_device
 from pipeline.files import atomic_write_json, sha256_file, sweep_temporaries
+from pipeline.metering import Meter
 from pipeline.registry import ENTRIES, StageEntry, entry
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
@@ -145,7 +145,7 @@ def _execute(spec: TaskSpec) -> TaskResult:
         seed=task_seed(config.seed, spec.stage, spec.task), scratch=scratch, device=resolve_device(spec.device),
         threads=spec.threads, log=logger,
     )
-    start = time.perf_counter()
+    meter = Meter().start()
     try:
         stats = stage.finish(ctx) if spec.task == FINISH else stage.run(ctx)
         previous = (read_marker(root, spec.stage, spec.task) or {}).get("outputs", {})
@@ -160,12 +160,12 @@ def _execute(spec: TaskSpec) -> TaskResult:
     finally:
         logger.removeHandler(handler)
         handler.close()
-    seconds = time.perf_counter() - start
+    cost = meter.stop()
     atomic_write_json(
         marker_path(root, spec.stage, spec.task),
-        {"key": spec.key, "outputs": outputs, "stats": stats or {}, "seconds": round(seconds, 3)},
+        {"key": spec.key, "outputs": outputs, "stats": stats or {}, "cost": cost},
     )
-    return TaskResult(spec.task, seconds, dict(stats or {}), len(outputs))
+    return TaskResult(spec.task, cost["wall_s"], dict(stats or {}), len(outputs))
 
 
 def _commit(root: Path, staging: Path) -> dict[str, str]:
@@ -188,12 +188,16 @@ class StageSummary:
     ran: int
     seconds: float
     stats: dict
+    cost: dict = field(default_factory=dict)
+    """wall_s (this run), task_wall_s and task_cpu_s (over every task's marker: what the outputs
+    cost to make, across resumed runs too), peak_rss_mb."""
 
     def line(self) -> str:
         rate = self.ran / self.seconds if self.seconds > 0 else 0.0
         extra = ", ".join(f"{k} {v:g}" for k, v in sorted(self.stats.items()) if isinstance(v, (int, float)))
+        cost = f", peak {self.cost['peak_rss_mb']:.0f} MiB" if self.cost else ""
         return (f"{self.stage}: {self.tasks} tasks, {self.ran} run, {self.tasks - self.ran} up to date, "
-                f"{self.seconds:.1f} s, {rate:.2f} tasks/s" + (f"; {extra}" if extra else ""))
+                f"{self.seconds:.1f} s, {rate:.2f} tasks/s{cost}" + (f"; {extra}" if extra else ""))
 
 
 def make_executor(options: RunOptions):
@@ -236,7 +240,7 @@ def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options:
 
 def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
                options: RunOptions, entries: tuple[StageEntry, ...]) -> StageSummary:
-    start = time.perf_counter()
+    meter = Meter(tree=True).start()
     tasks = stage.tasks(root)
     conf = config.model_dump(mode="json")
     plain = tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in entries)
@@ -266,11 +270,20 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
     _remove_orphans(root, stage.name, set(tasks) | {FINISH})
     # Totals over every task's marker, so they describe the dataset, not the last (resumed) run.
     stats: dict[str, float] = {}
-    for task in tasks + [FINISH]:
-        for k, v in (read_marker(root, stage.name, task) or {}).get("stats", {}).items():
+    markers = [m for m in (read_marker(root, stage.name, t) for t in tasks + [FINISH]) if m is not None]
+    for marker in markers:
+        for k, v in marker.get("stats", {}).items():
             if isinstance(v, (int, float)):
                 stats[k] = stats.get(k, 0) + v
-    return StageSummary(stage.name, len(tasks), ran, time.perf_counter() - start, stats)
+    run = meter.stop()
+    costs = [m.get("cost", {}) for m in markers]
+    cost = {"wall_s": run["wall_s"],
+            "task_wall_s": round(sum(c.get("wall_s", 0.0) for c in costs), 3),
+            "task_cpu_s": round(sum(c.get("cpu_s", 0.0) for c in costs), 3),
+            # Tasks side by side add up (the driver's sample of itself and its workers); a task
+            # on another node is seen only through its own peak.
+            "peak_rss_mb": max([run["peak_rss_mb"]] + [c.get("peak_rss_mb", 0.0) for c in costs])}
+    return StageSummary(stage.name, len(tasks), ran, run["wall_s"], stats, cost)
 
 
 def _remove_orphans(root: Path, stage: str, tasks: set[str]) -> None:
@@ -310,9 +323,12 @@ def _update_manifest(root: Path, config: BaseModel, stage: Stage, summary: Stage
         marker = read_marker(root, summary.stage, task)
         if marker is not None:
             hashes[task] = {"key": marker["key"], "outputs": marker["outputs"]}
-    manifest.setdefault("stages", {})[summary.stage] = {
+    previous = manifest.setdefault("stages", {}).get(summary.stage, {})
+    # A run that found the stage up to date keeps the cost of the run that made its outputs.
+    cost = summary.cost if summary.ran or "cost" not in previous else previous["cost"]
+    manifest["stages"][summary.stage] = {
         "state": "done", "tasks": summary.tasks, "ran": summary.ran,
-        "seconds": round(summary.seconds, 3), "stats": summary.stats,
+        "stats": summary.stats, "cost": cost,
         "fingerprint": stage.fingerprint(), "tasks_hashes": hashes,
     }
     atomic_write_json(path, manifest)

@@ -15,13 +15,21 @@ class TaskHashes(BaseModel):
     outputs: dict[str, str] = Field(description="sha256 of every file the task wrote.")
 
 
+class StageCost(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+    wall_s: float = Field(description="Wall time of the run that last did work in the stage.")
+    task_wall_s: float = Field(description="Wall time of every task, summed over the markers (across resumed runs).")
+    task_cpu_s: float = Field(description="CPU time of every task, summed over the markers.")
+    peak_rss_mb: float = Field(description="Peak resident memory (MiB) of the driver and its workers together.")
+
+
 class StageStatus(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
     state: str
     tasks: int
     ran: int
-    seconds: float
     stats: dict[str, float]
+    cost: StageCost
     fingerprint: str
     tasks_hashes: dict[str, TaskHashes]
 

@@ -60,6 +60,25 @@ def histogram(series: dict[str, np.ndarray], xlabel: str, title: str, refs: dict
     return _png(fig)
 
 
+def bar_chart(values: dict[str, dict[str, float]], xlabel: str, title: str) -> bytes:
+    """Horizontal bars, one row per key of ``values``, one bar per series inside each row."""
+    rows = list(values)
+    series = sorted({k for v in values.values() for k in v})
+    fig, ax = _figure(6.4, 0.5 + 0.32 * len(rows) * max(1, len(series)))
+    height = 0.8 / max(1, len(series))
+    colors = [SOURCE_COLOR, GENERATED_COLOR, "#2ca02c", "#9467bd"]
+    for k, name in enumerate(series):
+        ys = np.arange(len(rows)) + k * height
+        ax.barh(ys, [values[r].get(name, 0.0) for r in rows], height=height, color=colors[k % 4], label=name)
+    ax.set_yticks(np.arange(len(rows)) + height * (len(series) - 1) / 2, rows, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel(xlabel)
+    ax.set_title(title)
+    if len(series) > 1:
+        ax.legend(fontsize=8)
+    return _png(fig)
+
+
 def graph_map(graph, rooms: dict | None, title: str) -> bytes:
     """Top-down view of a house's graph: edges, viewpoints coloured by partition room, key nodes."""
     fig, ax = _figure(5.0, 4.2)

@@ -39,6 +39,18 @@ def test_outputs_markers_and_manifest(tmp_path):
     assert (tmp_path / ".state" / "logs" / "make" / "house03.log").exists()
 
 
+def test_the_manifest_records_what_each_stage_cost(tmp_path):
+    from schemas.manifest import load_manifest
+
+    toy_stages.run(tmp_path, workers=2, make__sleep=0.2)
+    cost = load_manifest(tmp_path / "manifest.json").stages["make"].cost
+    assert cost.task_wall_s >= 6 * 0.2 and cost.wall_s > 0.2 and cost.task_cpu_s > 0
+    assert cost.peak_rss_mb > 100  # the driver and its two workers, each a Python with numpy
+    assert read_marker(tmp_path, "make", "house01")["cost"]["wall_s"] >= 0.2
+    toy_stages.run(tmp_path, workers=2, make__sleep=0.2)  # up to date: the cost of the making run stays
+    assert load_manifest(tmp_path / "manifest.json").stages["make"].cost == cost
+
+
 def test_rerun_skips_done_and_redoes_changed(tmp_path):
     toy_stages.run(tmp_path, workers=1)
     again = toy_stages.run(tmp_path, workers=1)
