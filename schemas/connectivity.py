@@ -17,6 +17,31 @@ from schemas.ids import check_plain_id
 
 SUFFIX = "_connectivity.json"
 
+# EnvDrop, Recurrent-VLN-BERT, HAMT and DUET compute their angle features by opening this one
+# Matterport3D viewpoint before anything else, so the export writes a one-viewpoint graph of it
+# (stages/export/trainer_files.py). It is no house of the dataset: ``dataset_scans`` leaves it out.
+PROBE_SCAN = "ZMojNkEp431"
+PROBE_VIEWPOINT = "2f4d90acd4024c269fb0efe49a8ac540"
+
+
+def is_probe_graph(path: Path) -> bool:
+    """Whether ``path`` is the export's one-viewpoint probe graph (a real ZMojNkEp431 is not)."""
+    path = Path(path)
+    if path.name != f"{PROBE_SCAN}{SUFFIX}" or not path.is_file():
+        return False
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(raw, list) and len(raw) == 1 and isinstance(raw[0], dict) \
+        and raw[0].get("image_id") == PROBE_VIEWPOINT
+
+
+def dataset_scans(connectivity_dir: Path) -> list[str]:
+    """The scans of a connectivity folder, sorted, without the export's probe graph."""
+    paths = sorted(Path(connectivity_dir).glob(f"*{SUFFIX}"))
+    return [p.name[: -len(SUFFIX)] for p in paths if not is_probe_graph(p)]
+
 
 class ConnectivityEntry(BaseModel):
     model_config = ConfigDict(extra="allow")  # real files may carry extra keys; we keep them

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from schemas.connectivity import SUFFIX, ConnectivityEntry, load_connectivity
+from schemas.connectivity import SUFFIX, ConnectivityEntry, dataset_scans, load_connectivity
 from schemas.errors import DataError, read_json
 from schemas.house import HouseFile
 from schemas.r2r import R2REpisode, load_r2r
@@ -91,8 +91,9 @@ class Dataset:
     # ------------------------------------------------------------------ listings
 
     def scans(self) -> list[str]:
-        """Every scan with a connectivity file, source and generated alike, sorted."""
-        return sorted(p.name[: -len(SUFFIX)] for p in self.connectivity_dir.glob(f"*{SUFFIX}"))
+        """Every scan with a connectivity file, source and generated alike, sorted (not the
+        export's probe graph, schemas.connectivity.PROBE_SCAN)."""
+        return dataset_scans(self.connectivity_dir)
 
     def split_of(self, scan: str) -> str:
         """The split ``houses/<scan>.json`` gives its house (read without the whole schema, so

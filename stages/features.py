@@ -1,9 +1,17 @@
-"""Per-view features: the frozen CLIP-like image encoder over the 36 views of every viewpoint.
+"""Per-view features: a frozen image encoder over the 36 views of every viewpoint.
 
-Each house is one task and writes its own shard (``features/<encoder>/<scan>.npy`` with a JSON
+Encoders (``features.encoder``), each written under the name trainers look for:
+  ``clip``          our CLIP-like encoder (checkpoints/clip.pt), ``features/clip.*``
+  ``resnet152``     torchvision's ImageNet ResNet-152, pooled 2,048-d (a local weights file),
+                    ``features/ResNet-152-imagenet.*``, the features EnvDrop and Recurrent-VLN-BERT
+                    (whose width is fixed at 2,048) were built on
+  ``clip-vit-b16``  CLIP ViT-B/16 image embeddings (a local transformers directory),
+                    ``features/CLIP-ViT-B-16-views.*``, as HAMT and DUET were released with
+
+Each house is one task and writes its own shard (``features/<name>/<scan>.npy`` with a JSON
 index), so a changed house recomputes only itself; ``finish`` merges the shards into the two
-forms trainers read: ``features/<encoder>.hdf5`` (one ``(36, D)`` dataset per
-``"<scan>_<vp>"``) and the EnvDrop / VLN-BERT TSV ``features/<encoder>.tsv``.
+forms trainers read: ``features/<name>.hdf5`` (one ``(36, D)`` dataset per ``"<scan>_<vp>"``)
+and the EnvDrop / VLN-BERT TSV ``features/<name>.tsv``.
 """
 from __future__ import annotations
 
@@ -17,26 +25,69 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import SUFFIX, load_connectivity
+from schemas.connectivity import SUFFIX, dataset_scans, load_connectivity
 from schemas.errors import DataError, read_json
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 
 TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
 VFOV_DEG = 60  # DESIGN.md: every view keeps the 60 degree vertical field of view
+VIEW_CHUNK = 72  # views per encoder call
 
 
 class FeaturesConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    encoder: str = Field("clip", description="Name of the feature set: features/<encoder>.hdf5 and .tsv.")
-    checkpoint: str = Field(CLIP_CHECKPOINT, description="Image encoder checkpoint, relative to the dataset root.")
+    encoder: Literal["clip", "resnet152", "clip-vit-b16"] = Field("clip", description="Image encoder: our CLIP-like one, torchvision's ImageNet ResNet-152 or CLIP ViT-B/16 (module docstring).")
+    checkpoint: str = Field(CLIP_CHECKPOINT, description="Our CLIP-like encoder's checkpoint, relative to the dataset root (encoder clip).")
+    weights: str | None = Field(None, description="resnet152: a torchvision ImageNet weights file (.pth); clip-vit-b16: a local transformers model directory.")
+    resnet_view_size: list[int] = Field([240, 320], min_length=2, max_length=2, description="View size (h, w) fed to ResNet-152 (4:3; R2R's own were 480x640).")
     batch_viewpoints: int = Field(32, ge=1, description="Viewpoints per encoder batch (36 views each).")
     dtype: Literal["float16", "float32"] = Field("float32", description="Storage type in the HDF5 file (the TSV is float32, as trainers expect).")
 
 
+FEATURE_NAMES = {"clip": "clip", "resnet152": "ResNet-152-imagenet", "clip-vit-b16": "CLIP-ViT-B-16-views"}
+
+
+def feature_name(encoder: str) -> str:
+    """The file name (features/<name>.hdf5, .tsv) trainers expect for an encoder's features."""
+    return FEATURE_NAMES.get(encoder, encoder)
+
+
+def load_encoder(params: FeaturesConfig, root: Path, device: str):
+    """The image encoder ``params`` names: ``image_size`` (h, w) of its views, ``encode_image``."""
+    if params.encoder == "clip":
+        from stages.clip.model import load_clip
+
+        ckpt = Path(root) / params.checkpoint
+        if not ckpt.is_file():
+            raise DataError(ckpt, "-", None, "the image encoder checkpoint is missing (run train-clip first)")
+        return load_clip(ckpt, device)
+    if not params.weights:
+        raise DataError(Path(root), "-", "features.weights",
+                        f"encoder {params.encoder!r} needs its weights: set features.weights to a local "
+                        + ("torchvision resnet152 .pth file" if params.encoder == "resnet152" else "CLIP ViT-B/16 directory"))
+    if params.encoder == "resnet152":
+        from stages.encoders.resnet import load_resnet152
+
+        return load_resnet152(params.weights, tuple(params.resnet_view_size), device)
+    from stages.encoders.clip_vit import load_clip_vit
+
+    return load_clip_vit(params.weights, device)
+
+
+def encoder_inputs(params: FeaturesConfig, root: Path) -> list[Path]:
+    """The files the encoder's outputs depend on (for the runner's fingerprints)."""
+    if params.encoder == "clip":
+        return [Path(root) / params.checkpoint]
+    if not params.weights:
+        return []
+    w = Path(params.weights)
+    return sorted(p for p in w.glob("*") if p.is_file()) if w.is_dir() else [w]
+
+
 def connectivity_scans(root: Path) -> list[str]:
-    """Every scan with a connectivity file, source and generated alike, sorted."""
-    return sorted(p.name[: -len(SUFFIX)] for p in (Path(root) / "connectivity").glob(f"*{SUFFIX}"))
+    """Every scan with a connectivity file, source and generated alike, sorted (not the probe)."""
+    return dataset_scans(Path(root) / "connectivity")
 
 
 def included_viewpoints(root: Path, scan: str) -> list[str]:
@@ -83,7 +134,9 @@ def encode_viewpoints(model, paths: list[Path], batch_viewpoints: int, device: s
             panos = torch.from_numpy(batch).to(device).permute(0, 3, 1, 2).float().div_(255)
             views = pano_to_views(panos, model.image_size)
             b, v = views.shape[:2]
-            feats = model.encode_image(views.reshape(b * v, *views.shape[2:]))
+            flat = views.reshape(b * v, *views.shape[2:])
+            # A ResNet-152 or ViT holds large activations per view: a few views at a time.
+            feats = torch.cat([model.encode_image(chunk) for chunk in flat.split(VIEW_CHUNK)])
             out.append(feats.reshape(b, v, -1).float().cpu().numpy())
     if not out:
         return np.zeros((0, 36, 0), dtype=np.float32)
@@ -112,15 +165,15 @@ def tsv_line(scan: str, vp: str, image_w: int, image_h: int, vfov: int, feats: n
 class FeaturesStage(Stage):
     name = "features"
     config_key = "features"
-    reads = "connectivity/*, panos/<scan>/<vp>.rgb.jpg, checkpoints/clip.pt"
-    writes = "features/<encoder>/<scan>.npy|.json, features/<encoder>.hdf5, features/<encoder>.tsv"
+    reads = "connectivity/*, panos/<scan>/<vp>.rgb.jpg, checkpoints/clip.pt or features.weights"
+    writes = "features/<name>/<scan>.npy|.json, features/<name>.hdf5, features/<name>.tsv"
 
     def tasks(self, root: Path) -> list[str]:
         return connectivity_scans(root)
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
-        paths = [root / "connectivity" / f"{task}{SUFFIX}", root / self.params.checkpoint]
+        paths = [root / "connectivity" / f"{task}{SUFFIX}", *encoder_inputs(self.params, root)]
         try:
             paths += [pano_path(root, task, vp) for vp in included_viewpoints(root, task)]
         except DataError:
@@ -128,17 +181,12 @@ class FeaturesStage(Stage):
         return paths
 
     def run(self, ctx: TaskContext) -> dict:
-        from stages.clip.model import load_clip
-
-        ckpt = ctx.root / self.params.checkpoint
-        if not ckpt.is_file():
-            raise DataError(ckpt, "-", None, "the image encoder checkpoint is missing (run train-clip first)")
+        model = load_encoder(self.params, ctx.root, ctx.device)
         vps = included_viewpoints(ctx.root, ctx.task)
-        model = load_clip(ckpt, ctx.device)
         feats = encode_viewpoints(model, [pano_path(ctx.root, ctx.task, vp) for vp in vps],
                                   self.params.batch_viewpoints, ctx.device)
         image_h, image_w = model.image_size
-        npy, index = shard_paths(self.params.encoder, ctx.task)
+        npy, index = shard_paths(feature_name(self.params.encoder), ctx.task)
         np.save(ctx.output(npy), feats)
         ctx.write_json(index, {"scan": ctx.task, "viewpoints": vps, "image_w": int(image_w),
                                "image_h": int(image_h), "vfov": VFOV_DEG, "dim": int(feats.shape[-1])})
@@ -148,7 +196,7 @@ class FeaturesStage(Stage):
     def finish(self, ctx: TaskContext) -> dict:
         import h5py
 
-        enc = self.params.encoder
+        enc = feature_name(self.params.encoder)
         rows = 0
         # Stream house by house so that memory holds one house's features, never the whole set.
         with h5py.File(ctx.output(f"features/{enc}.hdf5"), "w", libver="v110") as h5, \
@@ -164,7 +212,7 @@ class FeaturesStage(Stage):
                     ds.attrs["vfov"] = meta["vfov"]
                     tsv.write(tsv_line(scan, vp, meta["image_w"], meta["image_h"], meta["vfov"], f))
                     rows += 1
-        ctx.write_json(f"features/{enc}.json", {"encoder": enc, "rows": rows, "views": 36,
+        ctx.write_json(f"features/{enc}.json", {"encoder": self.params.encoder, "rows": rows, "views": 36,
                                                 "dtype": self.params.dtype, "view_order": "ix = 12*e + h"})
         return {"rows": rows}
 

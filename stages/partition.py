@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.files import atomic_write_bytes
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import SUFFIX
+from schemas.connectivity import SUFFIX, dataset_scans
 from schemas.errors import DataError
 from schemas.house import house_split
 from schemas.rooms import RoomsFile, dump_rooms, key_node_count
@@ -61,7 +61,7 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
     partial output; each output is written atomically. Returns one summary row per house.
     """
     connectivity_dir = Path(connectivity_dir)
-    paths = sorted(connectivity_dir.glob(f"*{SUFFIX}"))
+    paths = [connectivity_dir / f"{s}{SUFFIX}" for s in dataset_scans(connectivity_dir)]
     if not paths:
         raise DataError(connectivity_dir, "-", None, f"no *{SUFFIX} files in this folder")
     houses = [read_graph(p) for p in paths]
@@ -80,7 +80,7 @@ class PartitionStage(Stage):
     writes = "rooms/<scan>.json"
 
     def tasks(self, root: Path) -> list[str]:
-        scans = sorted(p.name[: -len(SUFFIX)] for p in (root / "connectivity").glob(f"*{SUFFIX}"))
+        scans = dataset_scans(root / "connectivity")
         # A generated house keeps its source house's rooms: the dream stage writes them, mapped
         # to the new viewpoint ids, since Algorithm 1 dresses exactly those rooms.
         return [s for s in scans

@@ -22,7 +22,8 @@ from pipeline.stage import Stage, TaskContext
 from schemas.house import houses_in_splits
 
 PATH_ID_STRIDE = 100_000
-"""path_id = house index * stride + k: unique over the dataset without coordination."""
+"""path_id = (house index + 1) * stride + k: unique over the dataset without coordination, and
+clear of the source houses' ids, 0 .. N-1 (the world stage's), which trainers key results by too."""
 
 
 class SampleConfig(BaseModel):
@@ -81,7 +82,7 @@ def sample_house(cands: list[tuple[list[str], float]], scan: str, house_index: i
     take = np.sort(rng.choice(len(cands), min(n_paths, len(cands)), replace=False)) if cands else []
     headings = rng.uniform(0.0, 2 * math.pi, size=len(take))
     return [
-        {"path_id": house_index * PATH_ID_STRIDE + k, "scan": scan, "path": cands[i][0],
+        {"path_id": (house_index + 1) * PATH_ID_STRIDE + k, "scan": scan, "path": cands[i][0],
          "heading": round(float(h), 6), "distance": round(float(cands[i][1]), 6), "instructions": []}
         for k, (i, h) in enumerate(zip(take, headings))
     ]

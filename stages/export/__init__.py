@@ -1,10 +1,14 @@
 """Stage ``export``: the dataset in the formats downstream trainers and tools read.
 
-Three kinds of task, so that the heavy parts run in parallel and each redoes only what changed:
+Four kinds of task, so that the heavy parts run in parallel and each redoes only what changed:
   ``trainer``       connectivity/scans.txt, annotations/R2R_{train,heldout}.json (the generated
                     split's R2R_generated.json is the caption stage's, checked here),
-                    annotations/scanvp_candview_relangles.json and shards/index.json
+                    annotations/scanvp_candview_relangles.json, shards/index.json, the probe
+                    graph, the vocabularies and, with a BERT tokenizer, R2R_<split>_enc.json
+                    (stages/export/trainer_files.py says which trainer reads which)
   ``scene.<scan>``  scenes/<scan>.usdc, with texture files under scenes/textures/<scan>/
+  ``skybox.<scan>`` sim/<scan>/matterport_skybox_images/<vp>_skybox_small.jpg and
+                    _skybox_depth_small.png, Matterport3DSimulator's cube faces (stages/world/skybox.py)
   ``shard.<k>``     shards/episodes-<k>.mcap: episodes k*S .. (k+1)*S-1 of the episode order
 The episode order is: source train, source held-out (file order of R2R_source.json), then the
 generated houses in scan order (file order of annotations/generated/<scan>.json); one episode
@@ -17,21 +21,24 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import SUFFIX
+from schemas.connectivity import PROBE_SCAN, SUFFIX
 from schemas.errors import DataError, read_json
 from schemas.house import HouseFile, house_split
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
 from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
-    CANDIDATES, GENERATED_ANNOTATIONS, SCANS_TXT, SOURCE_ANNOTATIONS, annotation_file, candidates, check_paths,
-    load_graph,
+    CANDIDATES, GENERATED_ANNOTATIONS, PROBE_GRAPH, SCANS_TXT, SOURCE_ANNOTATIONS, VOCABS, annotation_file,
+    build_vocab, candidates, check_paths, check_unique_path_ids, enc_file, encoded_record, load_bert_tokenizer,
+    load_graph, probe_graph,
 )
 from stages.features import connectivity_scans
 
 TRAINER = "trainer"
+SIM_DIR = "sim"  # the folder a user passes to Matterport3DSimulator's setDatasetPath
 SHARD_INDEX = "shards/index.json"
 GENERATED_DIR = "annotations/generated"
 SOURCE_ORDER = ("train", "heldout")
@@ -46,6 +53,10 @@ class ExportConfig(BaseModel):
     jpeg_quality: int = Field(85, ge=1, le=100, description="JPEG quality of the MCAP views.")
     usd_grid_width: int = Field(96, ge=8, description="Columns of the grid a panorama is lifted into for houses without a mesh.")
     scenes: bool = Field(True, description="Write USD scenes (scenes/<scan>.usdc).")
+    skyboxes: bool = Field(True, description="Write Matterport3DSimulator skyboxes (sim/<scan>/matterport_skybox_images/).")
+    skybox_size: int = Field(0, ge=0, description="Skybox face size in pixels; 0 = a quarter of the panorama width (its own resolution; Matterport3D's are 512).")
+    skybox_jpeg_quality: int = Field(95, ge=1, le=100, description="JPEG quality of the skybox images.")
+    bert_tokenizer: str | None = Field(None, description="Local directory of a BERT tokenizer (transformers, local files only): writes annotations/R2R_<split>_enc.json.")
 
 
 @dataclass(frozen=True)
@@ -151,11 +162,22 @@ def shard_ranges(root: Path, shard_episodes: int) -> list[tuple[int, int]]:
     return [(k * shard_episodes, min(total, (k + 1) * shard_episodes)) for k in range(n)]
 
 
+def read_depth(path: Path) -> np.ndarray:
+    """A 16-bit depth panorama (mm); DataError when it is unreadable or not 16-bit."""
+    import cv2
+
+    depth = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH)
+    if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
+        raise DataError(path, path.name.split(".")[0], None, "unreadable or not a 16-bit depth panorama")
+    return depth
+
+
 class ExportStage(Stage):
     name = "export"
     config_key = "export"
     reads = "connectivity/, houses/, rooms/, panos/, meshes/, annotations/"
-    writes = f"{SCANS_TXT}, annotations/R2R_<split>.json, {CANDIDATES}, scenes/<scan>.usdc, shards/*.mcap"
+    writes = (f"{SCANS_TXT}, {PROBE_GRAPH}, annotations/R2R_<split>[_enc].json, annotations/*_vocab.txt, "
+              f"{CANDIDATES}, scenes/<scan>.usdc, {SIM_DIR}/<scan>/matterport_skybox_images/, shards/*.mcap")
     params: ExportConfig
 
     def tasks(self, root: Path) -> list[str]:
@@ -164,6 +186,8 @@ class ExportStage(Stage):
         tasks = [TRAINER]
         if self.params.scenes:
             tasks += [f"scene.{s}" for s in scans]
+        if self.params.skyboxes:
+            tasks += [f"skybox.{s}" for s in scans]
         tasks += [f"shard.{k:05d}" for k in range(len(shard_ranges(root, self.params.shard_episodes)))]
         return tasks
 
@@ -172,10 +196,15 @@ class ExportStage(Stage):
         conn = lambda s: [root / "connectivity" / f"{s}{SUFFIX}", root / "houses" / f"{s}.json"]  # noqa: E731
         if task == TRAINER:
             files = [root / SOURCE_ANNOTATIONS, root / GENERATED_ANNOTATIONS]
+            if self.params.bert_tokenizer:  # its files decide the encodings
+                files += sorted(p for p in Path(self.params.bert_tokenizer).glob("*") if p.is_file())
             for s in connectivity_scans(root):
                 files += conn(s)
             return files
         kind, arg = task.split(".", 1)
+        if kind == "skybox":
+            return [root / "connectivity" / f"{arg}{SUFFIX}", *sorted((root / "panos" / arg).glob("*.rgb.jpg")),
+                    *sorted((root / "panos" / arg).glob("*.depth.png"))]
         if kind == "scene":
             files = conn(arg) + [root / "rooms" / f"{arg}.json", root / "meshes" / f"{arg}.glb"]
             files += sorted((root / "panos" / arg).glob("*.rgb.jpg")) + sorted((root / "panos" / arg).glob("*.depth.png"))
@@ -197,6 +226,8 @@ class ExportStage(Stage):
         kind, arg = ctx.task.split(".", 1)
         if kind == "scene":
             return self._scene(ctx, arg)
+        if kind == "skybox":
+            return self._skyboxes(ctx, arg)
         return self._shard(ctx, int(arg))
 
     # ------------------------------------------------------------ trainer files
@@ -205,21 +236,41 @@ class ExportStage(Stage):
         root = ctx.root
         scans = connectivity_scans(root)
         graphs = {s: load_graph(root, s) for s in scans}
-        ctx.write_text(SCANS_TXT, "".join(f"{s}\n" for s in scans))
+        listed = scans
         stats = {"scans": len(scans)}
+        if PROBE_SCAN not in scans:  # a real Matterport3D ZMojNkEp431 already holds the probe
+            ctx.write_json(PROBE_GRAPH, probe_graph())
+            listed = sorted([*scans, PROBE_SCAN])  # the current simulator loads every listed scan
+            stats["probe_graph"] = 1
+        ctx.write_text(SCANS_TXT, "".join(f"{s}\n" for s in listed))
+        by_split: dict[str, list[R2REpisode]] = {}
         splits = source_house_splits(root)
         if splits:
             source = load_r2r(root / SOURCE_ANNOTATIONS)
             check_paths(source, graphs, root / SOURCE_ANNOTATIONS)
             for split in SOURCE_ORDER:
-                eps = [e for e in source if splits[e.scan] == split]
-                ctx.write_text(annotation_file(split), dump_r2r(eps))
-                stats[f"{split}_paths"] = len(eps)
+                by_split[split] = [e for e in source if splits[e.scan] == split]
+                ctx.write_text(annotation_file(split), dump_r2r(by_split[split]))
+                stats[f"{split}_paths"] = len(by_split[split])
         gen_path = root / GENERATED_ANNOTATIONS
         if gen_path.is_file():
-            generated = load_r2r(gen_path)
-            check_paths(generated, graphs, gen_path)
-            stats["generated_paths"] = len(generated)
+            by_split["generated"] = load_r2r(gen_path)
+            check_paths(by_split["generated"], graphs, gen_path)
+            stats["generated_paths"] = len(by_split["generated"])
+        check_unique_path_ids([(root / (GENERATED_ANNOTATIONS if sp == "generated" else SOURCE_ANNOTATIONS), eps)
+                               for sp, eps in by_split.items()])
+        for rel, vocab_splits in VOCABS.items():
+            words = build_vocab([t for sp in vocab_splits for e in by_split.get(sp, []) for t in e.instructions])
+            ctx.write_text(rel, "".join(f"{w}\n" for w in words))
+            stats[f"{Path(rel).stem}_words"] = len(words)
+        if self.params.bert_tokenizer:
+            tokenizer = load_bert_tokenizer(self.params.bert_tokenizer)
+            for split, eps in by_split.items():
+                ctx.write_json(enc_file(split), [encoded_record(e, tokenizer) for e in eps])
+            stats["encoded_splits"] = len(by_split)
+        else:
+            ctx.log.info("no export.bert_tokenizer: R2R_<split>_enc.json (HAMT, DUET, VLN-BERT augmentation) skipped")
+            stats["encoded_splits_skipped"] = len(by_split)
         cands = {}
         for s in scans:
             cands.update({f"{s}_{vp}": c for vp, c in candidates(graphs[s]).items()})
@@ -250,6 +301,33 @@ class ExportStage(Stage):
         stats = write_scene(ctx.output(f"scenes/{scan}.usdc"), inp,
                             texture_dir=ctx.staging / "scenes" / "textures" / scan, texture_rel=f"./textures/{scan}")
         return {"scenes": 1, "scene_triangles": stats["triangles"]}
+
+    # ------------------------------------------------------------ simulator skyboxes
+
+    def _skyboxes(self, ctx: TaskContext, scan: str) -> dict:
+        """Every viewpoint's cube faces: the simulator preloads the skybox of each graph entry."""
+        from schemas.connectivity import load_connectivity
+        from stages.features import read_pano
+        from stages.world import skybox
+
+        _, entries = load_connectivity(ctx.root / "connectivity" / f"{scan}{SUFFIX}")
+        folder = ctx.staging / SIM_DIR / scan / skybox.SKYBOX_DIR  # write_skybox makes it
+        written = 0
+        for e in entries:
+            rgb_path = ctx.root / "panos" / scan / f"{e.image_id}.rgb.jpg"
+            if not rgb_path.is_file() and not e.included:
+                continue  # an excluded viewpoint without a panorama is never visited
+            rgb = read_pano(rgb_path)
+            size = self.params.skybox_size or max(8, rgb.shape[1] // 4)
+            rot = skybox.pose_rotation(e.pose)
+            faces = skybox.pano_to_faces(rgb, rot, size)
+            depth = None
+            depth_path = ctx.root / "panos" / scan / f"{e.image_id}.depth.png"
+            if depth_path.is_file():
+                depth = skybox.pano_to_faces(skybox.depth_mm_to_skybox(read_depth(depth_path)), rot, size, nearest=True)
+            skybox.write_skybox(folder, e.image_id, faces, depth, self.params.skybox_jpeg_quality)
+            written += 1
+        return {"skyboxes": written}
 
     # ------------------------------------------------------------ MCAP
 

@@ -21,7 +21,7 @@ from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
     GENERATED_ANNOTATIONS, SOURCE_ANNOTATIONS, annotation_file, load_graph, viewpoint_rooms,
 )
-from stages.features import connectivity_scans, pano_path
+from stages.features import connectivity_scans, feature_name, pano_path
 from stages.qa import checks as qa_checks
 from stages.qa import metrics as m
 from stages.qa import report
@@ -165,7 +165,7 @@ class ReportBuilder:
     def checks(self) -> dict:
         root = self.root
         annotated = {ep.scan for eps in self.exported.values() for ep in eps}
-        enc = getattr(getattr(self.config, "features", None), "encoder", "clip")
+        enc = feature_name(getattr(getattr(self.config, "features", None), "encoder", "clip"))
         results = qa_checks.path_checks(self.exported, self.graphs)
         results += [
             qa_checks.feature_check(root, self.graphs, enc),

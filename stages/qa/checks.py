@@ -8,6 +8,8 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from schemas.connectivity import PROBE_SCAN, SUFFIX, is_probe_graph
+
 PASSED, FAILED, ABSENT = "passed", "failed", "absent"
 
 
@@ -94,7 +96,9 @@ def scans_check(root: Path, scans: list[str], annotated: set[str]) -> Check:
     name = "every scan in scans.txt"
     if not path.is_file():
         return Check(name, ABSENT, "no connectivity/scans.txt")
-    listed = [s for s in path.read_text().split() if s]
+    # The export lists its probe graph too (the simulator loads every listed scan); not a house.
+    probe = root / "connectivity" / f"{PROBE_SCAN}{SUFFIX}"
+    listed = [s for s in path.read_text().split() if s and not (s == PROBE_SCAN and is_probe_graph(probe))]
     missing = sorted((set(scans) | annotated) - set(listed))
     extra = sorted(set(listed) - set(scans))
     detail = f"{len(listed)} listed, {len(scans)} connectivity files"

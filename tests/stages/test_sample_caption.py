@@ -64,7 +64,7 @@ def test_candidates_are_every_fitting_pair_once():
     assert all(d == pytest.approx(2.0 * (len(p) - 1)) for p, d in cands)
     a = sample_house(cands, "corr", 2, 5, np.random.default_rng(0))
     b = sample_house(cands, "corr", 2, 5, np.random.default_rng(0))
-    assert a == b and len(a) == 5 and all(r["path_id"] // PATH_ID_STRIDE == 2 for r in a)
+    assert a == b and len(a) == 5 and all(r["path_id"] // PATH_ID_STRIDE == 3 for r in a)
     assert len({tuple(r["path"]) for r in a}) == 5
 
 

@@ -53,7 +53,8 @@ def test_export_reads_back_as_envdrop_and_duet_load_it(exported):
     """Independent of the pipeline's own graph code: the loaders' logic, written out here."""
     root = exported
     scans = (root / "connectivity" / "scans.txt").read_text().split()
-    assert scans == sorted(fx.SCANS)
+    assert scans == sorted([*fx.SCANS, "ZMojNkEp431"])  # the probe graph is listed (trainer_compat tests)
+    scans.remove("ZMojNkEp431")
     graphs, positions = {}, {}
     for scan in scans:
         data = json.loads((root / "connectivity" / f"{scan}_connectivity.json").read_text())
