@@ -60,7 +60,7 @@ class LocalExecutor:
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_exit_with_parent, initargs=(os.getpid(),))
         queue = iter(specs)
-        pending = {self._pool.submit(fn, s) for s, _ in zip(queue, range(cap))}
+        pending = {self._pool.submit(fn, s) for _, s in zip(range(cap), queue)}  # range first: zip pulls from it first
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -25,8 +25,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import SUFFIX, dataset_scans, load_connectivity
 from schemas.errors import DataError, read_json
+from schemas.layout import Dataset
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 
 TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
@@ -83,20 +83,6 @@ def encoder_inputs(params: FeaturesConfig, root: Path) -> list[Path]:
         return []
     w = Path(params.weights)
     return sorted(p for p in w.glob("*") if p.is_file()) if w.is_dir() else [w]
-
-
-def connectivity_scans(root: Path) -> list[str]:
-    """Every scan with a connectivity file, source and generated alike, sorted (not the probe)."""
-    return dataset_scans(Path(root) / "connectivity")
-
-
-def included_viewpoints(root: Path, scan: str) -> list[str]:
-    _, entries = load_connectivity(Path(root) / "connectivity" / f"{scan}{SUFFIX}")
-    return [e.image_id for e in entries if e.included]
-
-
-def pano_path(root: Path, scan: str, vp: str) -> Path:
-    return Path(root) / "panos" / scan / f"{vp}.rgb.jpg"
 
 
 def read_pano(path: Path) -> np.ndarray:
@@ -170,21 +156,21 @@ class FeaturesStage(Stage):
     writes = "features/<name>/<scan>.npy|.json, features/<name>.hdf5, features/<name>.tsv"
 
     def tasks(self, root: Path) -> list[str]:
-        return connectivity_scans(root)
+        return Dataset(root).scans()
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        root = Path(root)
-        paths = [root / "connectivity" / f"{task}{SUFFIX}", *encoder_inputs(self.params, root)]
+        ds = Dataset(root)
+        paths = [ds.connectivity_path(task), *encoder_inputs(self.params, root)]
         try:
-            paths += [pano_path(root, task, vp) for vp in included_viewpoints(root, task)]
+            paths += [ds.pano_path(task, vp) for vp in ds.included_viewpoints(task)]
         except DataError:
             pass  # run() reports the bad file with its record and field
         return paths
 
     def run(self, ctx: TaskContext) -> dict:
         model = load_encoder(self.params, ctx.root, ctx.device)
-        vps = included_viewpoints(ctx.root, ctx.task)
-        feats = encode_viewpoints(model, [pano_path(ctx.root, ctx.task, vp) for vp in vps],
+        vps = ctx.data.included_viewpoints(ctx.task)
+        feats = encode_viewpoints(model, [ctx.data.pano_path(ctx.task, vp) for vp in vps],
                                   self.params.batch_viewpoints, ctx.device)
         image_h, image_w = model.image_size
         npy, index = shard_paths(feature_name(self.params.encoder), ctx.task)

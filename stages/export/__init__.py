@@ -27,15 +27,15 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import PROBE_SCAN, SUFFIX
 from schemas.errors import DataError, read_json
-from schemas.house import HouseFile, house_split
+from schemas.house import HouseFile
+from schemas.layout import Dataset
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
 from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
     CANDIDATES, GENERATED_ANNOTATIONS, PROBE_GRAPH, SCANS_TXT, SOURCE_ANNOTATIONS, VOCABS, annotation_file,
     build_vocab, candidates, check_paths, check_unique_path_ids, enc_file, encoded_record, load_bert_tokenizer,
-    load_graph, probe_graph,
+    probe_graph,
 )
-from stages.features import connectivity_scans
 
 TRAINER = "trainer"
 SIM_DIR = "sim"  # the folder a user passes to Matterport3DSimulator's setDatasetPath
@@ -99,7 +99,7 @@ def source_house_splits(root: Path) -> dict[str, str]:
     for i, rec in enumerate(_raw_list(path)):
         scan = rec.get("scan") if isinstance(rec, dict) else None
         if isinstance(scan, str) and scan not in out:
-            out[scan] = house_split(root, scan)
+            out[scan] = Dataset(root).split_of(scan)
             if out[scan] not in SOURCE_ORDER:
                 raise DataError(path, i, "scan", f"house {scan!r} has split {out[scan]!r}; "
                                 f"source houses are {' or '.join(SOURCE_ORDER)}")
@@ -182,7 +182,7 @@ class ExportStage(Stage):
 
     def tasks(self, root: Path) -> list[str]:
         root = Path(root)
-        scans = connectivity_scans(root)
+        scans = Dataset(root).scans()
         tasks = [TRAINER]
         if self.params.scenes:
             tasks += [f"scene.{s}" for s in scans]
@@ -198,7 +198,7 @@ class ExportStage(Stage):
             files = [root / SOURCE_ANNOTATIONS, root / GENERATED_ANNOTATIONS]
             if self.params.bert_tokenizer:  # its files decide the encodings
                 files += sorted(p for p in Path(self.params.bert_tokenizer).glob("*") if p.is_file())
-            for s in connectivity_scans(root):
+            for s in Dataset(root).scans():
                 files += conn(s)
             return files
         kind, arg = task.split(".", 1)
@@ -234,8 +234,8 @@ class ExportStage(Stage):
 
     def _trainer_files(self, ctx: TaskContext) -> dict:
         root = ctx.root
-        scans = connectivity_scans(root)
-        graphs = {s: load_graph(root, s) for s in scans}
+        scans = Dataset(root).scans()
+        graphs = {s: Dataset(root).graph(s) for s in scans}
         listed = scans
         stats = {"scans": len(scans)}
         if PROBE_SCAN not in scans:  # a real Matterport3D ZMojNkEp431 already holds the probe

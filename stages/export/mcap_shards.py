@@ -178,14 +178,14 @@ class EpisodeBuilder:
         self.encoded = 0
 
     def _enter(self, scan: str) -> None:
-        from schemas.connectivity import SUFFIX, load_connectivity
+        from schemas.layout import Dataset
         from stages.export.trainer_files import candidates
         from stages.graphlib import Graph
 
-        path = self.root / "connectivity" / f"{scan}{SUFFIX}"
-        _, entries = load_connectivity(path)
+        ds = Dataset(self.root)
+        entries = ds.connectivity(scan)
         self.scan = scan
-        self.graph = Graph.from_connectivity(entries, file=path)
+        self.graph = Graph.from_connectivity(entries, file=ds.connectivity_path(scan))
         self.poses = {e.image_id: [float(x) for x in e.pose] for e in entries}
         self.cands = candidates(self.graph)
         self.views: dict[str, np.ndarray] = {}
@@ -204,10 +204,11 @@ class EpisodeBuilder:
         """(36, h, w, 3) uint8 views of one panorama."""
         import torch
 
-        from stages.features import pano_path, read_pano
+        from schemas.layout import Dataset
+        from stages.features import read_pano
         from stages.world.views import pano_to_views
 
-        pano = read_pano(pano_path(self.root, self.scan, vp))
+        pano = read_pano(Dataset(self.root).pano_path(self.scan, vp))
         with torch.inference_mode():
             x = torch.from_numpy(pano).to(self.device).permute(2, 0, 1)[None].float().div_(255)
             views = pano_to_views(x, self.size)[0]

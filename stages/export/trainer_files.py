@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.connectivity import PROBE_SCAN, PROBE_VIEWPOINT, SUFFIX
-from schemas.errors import DataError, read_json
+from schemas.errors import DataError
 from schemas.r2r import R2REpisode
 from stages.world.views import view_angles
 
@@ -43,13 +43,6 @@ VLNBERT_MAX_LEN = 80  # Recurrent-VLN-BERT's --maxInput default
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Angles into [-pi, pi)."""
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
-def load_graph(root: Path, scan: str):
-    """The trainers' graph of one house (stages.graphlib: included viewpoints, unobstructed edges)."""
-    from stages.graphlib import read_graph
-
-    return read_graph(Path(root) / "connectivity" / f"{scan}{SUFFIX}")[1]
 
 
 def edge_index(graph) -> np.ndarray:

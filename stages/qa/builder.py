@@ -104,6 +104,7 @@ class Report:
     data: ReportData
     params: object
     encoder: str
+    """The feature set's file name (features/<encoder>.hdf5)."""
     seed: int
     device: str
     pngs: dict[str, bytes] = field(default_factory=dict)

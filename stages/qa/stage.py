@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.errors import read_json
 from schemas.layout import Dataset
+from stages.features import feature_name
 from stages.qa import checks as qa_checks
 from stages.qa.builder import build_report, finite
 
@@ -58,7 +59,8 @@ class QAStage(Stage):
         return files
 
     def run(self, ctx: TaskContext) -> dict:
-        html, metrics, pngs = build_report(ctx.root, self.params, self.setting("features.encoder"), ctx.seed, ctx.device)
+        encoder = feature_name(self.setting("features.encoder"))
+        html, metrics, pngs = build_report(ctx.root, self.params, encoder, ctx.seed, ctx.device)
         for name, png in pngs.items():
             ctx.write_bytes(f"qa/{name}.png", png)
         ctx.write_text(METRICS, json.dumps(finite(metrics), indent=1, sort_keys=True))

@@ -71,8 +71,13 @@ def test_rerun_skips_done_and_redoes_changed(tmp_path):
 
 def test_a_field_read_from_another_section_redoes_the_stage_that_reads_it(tmp_path):
     toy_stages.run(tmp_path, workers=1)
+    before = dataset_files(tmp_path)
     again = toy_stages.run(tmp_path, workers=1, make__label="renamed")
-    assert [s.ran for s in again] == [0, 6]  # make does not use it; sum does, and is redone
+    # make reruns (its own section changed) and writes the same bytes, so sum's inputs are as
+    # before: only the declared read makes sum redo its tasks.
+    assert {k: v for k, v in dataset_files(tmp_path).items() if k.startswith("toy/")} == \
+        {k: v for k, v in before.items() if k.startswith("toy/")}
+    assert again[1].ran == 6
     assert json.loads((tmp_path / "sums" / "house00.json").read_text())["label"] == "renamed"
 
 
@@ -85,7 +90,7 @@ def test_reading_an_undeclared_field_of_another_section_is_a_bug():
 @pytest.mark.parametrize("stage_ref,override", [
     ("stages.sample:SampleStage", "caption.instructions_per_path=1"),
     ("stages.caption:CaptionStage", "sample.splits=[train]"),
-    ("stages.qa:QAStage", "features.encoder=resnet"),
+    ("stages.qa:QAStage", "features.encoder=resnet152"),
 ])
 def test_pipeline_stages_fingerprint_the_fields_they_read_from_other_sections(stage_ref, override):
     from pipeline.config import load_config
@@ -150,18 +155,20 @@ def test_a_ray_cluster_started_apart_runs_the_project_code_it_is_sent(tmp_path):
                     break
             time.sleep(0.5)
         time.sleep(3)
-        toy_stages.run(tmp_path, executor="ray", stages=["make", "sum", "probe"],
+        toy_stages.run(tmp_path / "ray", executor="ray", stages=["make", "sum", "probe"],
                        ray_address=f"127.0.0.1:{port}")
     finally:
         os.killpg(head.pid, signal.SIGTERM)
         head.wait(timeout=60)
         shutil.rmtree(temp, ignore_errors=True)
     repo = Path(toy_stages.__file__).resolve().parents[2]
-    for p in _probes(tmp_path):
+    probes = _probes(tmp_path / "ray")
+    assert len(probes) == 2
+    for p in probes:
         assert not Path(p["code"]).is_relative_to(repo), p["code"]  # the shipped copy
         assert "runtime_resources" in p["code"] and p["ray"]["CPU"] == 2
     toy_stages.run(tmp_path / "local", workers=1)
-    assert dataset_files(tmp_path / "local") == {k: v for k, v in dataset_files(tmp_path).items()
+    assert dataset_files(tmp_path / "local") == {k: v for k, v in dataset_files(tmp_path / "ray").items()
                                                  if not k.startswith("probe/")}
 
 

@@ -13,7 +13,6 @@ from schemas.connectivity import PROBE_SCAN, PROBE_VIEWPOINT, dataset_scans, loa
 from schemas.errors import DataError
 from schemas.layout import Dataset
 from stages.export.trainer_files import build_vocab, envdrop_words
-from stages.features import connectivity_scans
 from stages.world import skybox
 from tests.stages.export import export_fixtures as fx
 
@@ -25,7 +24,7 @@ def test_probe_graph_opens_the_trainers_viewpoint_and_is_no_house(exported):
     scan, entries = load_connectivity(conn / f"{PROBE_SCAN}_connectivity.json")
     assert [e.image_id for e in entries] == [PROBE_VIEWPOINT] and entries[0].included
     assert PROBE_SCAN in (conn / "scans.txt").read_text().split()
-    assert dataset_scans(conn) == connectivity_scans(exported) == Dataset(exported).scans() == sorted(fx.SCANS)
+    assert dataset_scans(conn) == Dataset(exported).scans() == sorted(fx.SCANS)
     from stages.partition import PartitionStage
 
     assert PROBE_SCAN not in PartitionStage.__new__(PartitionStage).tasks(exported)
