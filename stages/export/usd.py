@@ -1,16 +1,20 @@
-"""One USD stage per house (usd-core): geometry, materials, viewpoints, the graph and the rooms.
+"""One USD stage per house (usd-core): geometry, materials, lights, viewpoints, the graph and the rooms.
 
 Layout of ``scenes/<scan>.usdc`` (z up, metres, defaultPrim /World):
   /World/Geometry/<name>    Mesh prims bound to /World/Looks/<name> (UsdPreviewSurface, textured)
+  /World/Lights/            a dome light and a sphere light under each ceiling light (or room)
   /World/Viewpoints/<vp>    Xform at the viewpoint with a Camera child looking along heading 0
-                            (panoramas are world-aligned) and its panorama as asset attributes
-  /World/NavGraph           BasisCurves, one linear segment per edge
-  /World/Rooms/<room>       Scope per partition room: its id, members and key nodes
+                            (panoramas are world-aligned), its panorama as asset attributes,
+                            its room or, for a key node, the rooms it joins; a guide marker
+  /World/NavGraph           BasisCurves, one linear segment per edge (purpose guide)
+  /World/Rooms/<room>       Scope per partition room: its id, members and the key nodes beside it;
+                            /World/Rooms lists every key node, highest betweenness first
 Houses with a mesh (``meshes/<scan>.glb``) export it with its texture files. Houses without one
-(generated houses) get the new appearance as a textured mesh: each panorama is lifted with its
-depth into a grid mesh textured by the panorama itself, and each viewpoint keeps only the
-surface nearer to it than to any other viewpoint, so that the pieces do not overlap.
-Per-viewpoint ids that are not valid prim names are kept verbatim in ``envdream:`` attributes.
+(generated houses) get their panoramas lifted into one surface (``stages.export.lift``): a
+double-sided piece per viewpoint textured by its own panorama, each surface point in the piece
+of the nearest viewpoint that sees it. Helpers that are not the scene (graph, markers) have
+purpose "guide", so renderers leave them out. Per-viewpoint ids that are not valid prim names are
+kept verbatim in ``envdream:`` attributes.
 """
 from __future__ import annotations
 
@@ -25,11 +29,18 @@ from schemas.connectivity import ConnectivityEntry
 from stages.export.trainer_files import edge_index, viewpoint_rooms
 
 VFOV_DEG = 60.0
-H_APERTURE = 20.955  # USD's default horizontal aperture (mm); 4:3 views, vertical FOV 60 deg
+METERS_PER_UNIT = 1.0
+LENS_UNITS_PER_MM = 1.0 / (100.0 * METERS_PER_UNIT)
+"""USD gives focal length and apertures in tenths of a scene unit: with metres, 1 mm is 0.01."""
+H_APERTURE = 20.955 * LENS_UNITS_PER_MM  # USD's default 20.955 mm filmback; 4:3 views, vertical FOV 60 deg
 V_APERTURE = H_APERTURE * 3 / 4
 FOCAL = V_APERTURE / 2 / math.tan(math.radians(VFOV_DEG / 2))
-MAX_DEPTH_RATIO = 1.25
-"""A grid triangle spanning depths that differ by more than this spans an occlusion edge."""
+LIGHT_RADIUS = 0.1
+LIGHT_INTENSITY = 250.0
+"""Sphere light radiance (UsdLux nits): about 100 W from a 10 cm bulb, a room light."""
+DOME_INTENSITY = 0.3
+"""A dim sky, so that a view of the house from outside is not black either."""
+MARKER_RADIUS = 0.08
 
 
 @dataclass
@@ -62,7 +73,7 @@ def write_scene(usd_path: Path, inp: SceneInputs, texture_dir: Path | None = Non
 
     stage = Usd.Stage.CreateNew(str(usd_path))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    UsdGeom.SetStageMetersPerUnit(stage, METERS_PER_UNIT)
     world = UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(world.GetPrim())
     world.GetPrim().CreateAttribute("envdream:scanId", Sdf.ValueTypeNames.String, custom=True).Set(inp.scan)
@@ -76,9 +87,10 @@ def write_scene(usd_path: Path, inp: SceneInputs, texture_dir: Path | None = Non
         stats.update(_glb_geometry(stage, inp.mesh, texture_dir, texture_rel))
     elif inp.panos_dir is not None:
         stats.update(_pano_geometry(stage, graph, inp))
-    vp_prims = _viewpoints(stage, inp)
+    stats["lights"] = _lights(stage, inp)
+    vp_prims = _viewpoints(stage, inp, graph)
     stats["edges"] = _nav_graph(stage, graph)
-    stats["rooms"] = _rooms(stage, inp, vp_prims)
+    stats["rooms"] = _rooms(stage, inp, vp_prims, graph)
     stats["viewpoints"] = len(vp_prims)
     stage.GetRootLayer().Save()
     return stats
@@ -117,10 +129,12 @@ def _material(stage, name: str, texture: str | None, color=(0.7, 0.7, 0.7), wrap
     return mat
 
 
-def _mesh(stage, name: str, points: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None, material) -> int:
+def _mesh(stage, name: str, points: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None, material,
+          double_sided: bool) -> int:
     from pxr import UsdGeom, UsdShade, Vt
 
     mesh = UsdGeom.Mesh.Define(stage, f"/World/Geometry/{name}")
+    mesh.CreateDoubleSidedAttr(double_sided)
     pts = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, dtype=np.float32))
     mesh.CreatePointsAttr(pts)
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, dtype=np.int32)))
@@ -171,7 +185,9 @@ def _glb_geometry(stage, glb: Path, texture_dir: Path | None, texture_rel: str |
             uvs = np.asarray(visual.uv, dtype=np.float32)
         elif material is not None:
             color = _material_color(material)
-        tris += _mesh(stage, name, verts, np.asarray(geom.faces), uvs, _material(stage, name, texture, color))
+        # the procedural houses' glTF is closed solids, one-sided unless its material says otherwise
+        double_sided = bool(getattr(material, "doubleSided", False))
+        tris += _mesh(stage, name, verts, np.asarray(geom.faces), uvs, _material(stage, name, texture, color), double_sided)
         meshes += 1
     return {"meshes": meshes, "triangles": tris}
 
@@ -194,49 +210,25 @@ def _material_color(material) -> tuple[float, float, float]:
 
 
 def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
-    """Each included viewpoint's panorama lifted by its depth into a mesh textured by that panorama."""
-    from scipy.spatial import cKDTree
+    """The included viewpoints' panoramas lifted into one surface, a piece per owning viewpoint."""
+    from stages.export.lift import View, lift
 
-    from stages.world.render import equirect_directions
-
-    if graph.n == 0:
-        return {}
-    tree = cKDTree(graph.positions)
-    gw = inp.grid_width
-    gh = gw // 2
-    dirs = np.concatenate([equirect_directions(gw, gh), equirect_directions(gw, gh)[:, :1]], axis=1)  # seam column
-    u = np.append((np.arange(gw) + 0.5) / gw, 1 + 0.5 / gw)  # past 1 wraps (repeat) onto column 0
-    v = (np.arange(gh) + 0.5) / gh
-    uv = np.stack(np.broadcast_arrays(u[None, :], 1 - v[:, None]), axis=-1).reshape(-1, 2)
-    r, c = np.meshgrid(np.arange(gh - 1), np.arange(gw), indexing="ij")
-    a = r * (gw + 1) + c
-    quads = np.stack([a, a + gw + 1, a + 1, a + 1, a + gw + 1, a + gw + 2], axis=-1).reshape(-1, 3)
-    meshes = tris = 0
+    views = []
     for i, vp in enumerate(graph.ids):
         depth_path = inp.panos_dir / f"{vp}.depth.png"
-        if not depth_path.is_file() or not (inp.panos_dir / f"{vp}.rgb.jpg").is_file():
-            continue
-        depth = _read_depth(depth_path)
-        rows = np.minimum((v * depth.shape[0]).astype(int), depth.shape[0] - 1)
-        cols = np.minimum(((u % 1.0) * depth.shape[1]).astype(int), depth.shape[1] - 1)
-        d = depth[rows[:, None], cols[None, :]].reshape(-1)
-        pts = graph.positions[i] + dirs.reshape(-1, 3) * d[:, None]
-        _, owner = tree.query(pts)
-        dq = d[quads]
-        keep = (dq.min(1) > 0) & (dq.max(1) <= MAX_DEPTH_RATIO * dq.min(1)) & (owner[quads] == i).all(1)
-        faces = quads[keep]
-        if len(faces) == 0:
-            continue
-        used, faces = np.unique(faces, return_inverse=True)
-        faces = faces.reshape(-1, 3)
-        name = prim_name("pano_", vp)
-        mat = _material(stage, name, f"{inp.panos_rel}/{inp.scan}/{vp}.rgb.jpg", wrap="repeat")
-        tris += _mesh(stage, name, pts[used], faces, uv[used], mat)
+        if depth_path.is_file() and (inp.panos_dir / f"{vp}.rgb.jpg").is_file():
+            views.append(View(vp, graph.positions[i], read_depth(depth_path)))
+    meshes = tris = 0
+    for piece in lift(views):
+        name = prim_name("pano_", piece.name)
+        mat = _material(stage, name, f"{inp.panos_rel}/{inp.scan}/{piece.name}.rgb.jpg", wrap="repeat")
+        # seen from both sides: a piece is one sheet, and viewers that cull back faces would open holes
+        tris += _mesh(stage, name, piece.points, piece.faces, piece.uv, mat, double_sided=True)
         meshes += 1
     return {"meshes": meshes, "triangles": tris}
 
 
-def _read_depth(path: Path) -> np.ndarray:
+def read_depth(path: Path) -> np.ndarray:
     """Depth in metres (0 = nothing hit) from a 16-bit millimetre PNG."""
     import cv2
 
@@ -248,16 +240,57 @@ def _read_depth(path: Path) -> np.ndarray:
     return img.astype(np.float64) / 1000.0
 
 
+# ---------------------------------------------------------------- lights
+
+
+def _lights(stage, inp: SceneInputs) -> int:
+    """A dim dome, and a sphere light under each ceiling light of the house record (or, in a room
+    without one, under the middle of its ceiling), so that the stage renders lit as it is."""
+    from pxr import Gf, UsdGeom, UsdLux
+
+    UsdGeom.Scope.Define(stage, "/World/Lights")
+    UsdLux.DomeLight.Define(stage, "/World/Lights/Sky").CreateIntensityAttr(DOME_INTENSITY)
+    spots = _light_positions(inp)
+    for k, p in enumerate(spots):
+        light = UsdLux.SphereLight.Define(stage, f"/World/Lights/light_{k}")
+        light.CreateRadiusAttr(LIGHT_RADIUS)
+        light.CreateIntensityAttr(LIGHT_INTENSITY)
+        light.AddTranslateOp().Set(Gf.Vec3d(*p))
+    return 1 + len(spots)
+
+
+def _light_positions(inp: SceneInputs) -> list[tuple[float, float, float]]:
+    house = inp.house
+    if not house or not inp.entries:
+        return []
+    floor = min(e.position[2] for e in inp.entries) - float(house["camera_height"])
+    ceiling = floor + float(house["ceiling_height"])
+    out, lit = [], set()
+    for o in house.get("objects", []):
+        if o["category"] == "ceiling_light":
+            x, y, z = o["center"]
+            out.append((x, y, min(z - o["size"][2] / 2, ceiling) - 1.5 * LIGHT_RADIUS))
+            lit.add(o["room"])
+    for r in house.get("rooms", []):
+        if r["id"] not in lit:
+            x0, y0, x1, y1 = r["bbox"]
+            out.append(((x0 + x1) / 2, (y0 + y1) / 2, ceiling - 3 * LIGHT_RADIUS))
+    return [tuple(float(v) for v in p) for p in out]
+
+
 # ---------------------------------------------------------------- viewpoints, graph, rooms
 
 
-def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
+def _viewpoints(stage, inp: SceneInputs, graph) -> dict[str, object]:
     from pxr import Gf, Sdf, UsdGeom
 
     UsdGeom.Scope.Define(stage, "/World/Viewpoints")
     truth = viewpoint_rooms(inp.house)
     room_type = {str(r["id"]): r["type"] for r in (inp.house or {}).get("rooms", [])}
-    part_room = {vp: k for k, room in enumerate((inp.rooms or {}).get("rooms", [])) for vp in room}
+    rooms = (inp.rooms or {}).get("rooms", [])
+    part_room = {vp: k for k, room in enumerate(rooms) for vp in room}
+    keys = set((inp.rooms or {}).get("key_nodes", []))
+    betweenness = (inp.rooms or {}).get("betweenness", {})
     prims = {}
     for e in inp.entries:
         path = f"/World/Viewpoints/{prim_name('vp_', e.image_id)}"
@@ -272,8 +305,15 @@ def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
         attr("panorama", "Asset").Set(Sdf.AssetPath(f"{inp.panos_rel}/{inp.scan}/{e.image_id}.rgb.jpg"))
         if inp.panos_dir is not None and (inp.panos_dir / f"{e.image_id}.depth.png").is_file():
             attr("depth", "Asset").Set(Sdf.AssetPath(f"{inp.panos_rel}/{inp.scan}/{e.image_id}.depth.png"))
+        if e.image_id in betweenness:
+            attr("betweenness", "Double").Set(float(betweenness[e.image_id]))
         if e.image_id in part_room:
             attr("roomIndex", "Int").Set(part_room[e.image_id])
+        if inp.rooms:
+            attr("keyNode", "Bool").Set(e.image_id in keys)
+        if e.image_id in keys:
+            # a key node is in no room: it joins the rooms of its neighbours
+            attr("joinsRooms", "IntArray").Set(_joined_rooms(graph, e.image_id, part_room))
         if e.image_id in truth:
             room = str(truth[e.image_id])
             attr("truthRoom", "String").Set(room)
@@ -287,8 +327,19 @@ def _viewpoints(stage, inp: SceneInputs) -> dict[str, object]:
         cam.CreateHorizontalApertureAttr(H_APERTURE)
         cam.CreateVerticalApertureAttr(V_APERTURE)
         cam.CreateClippingRangeAttr(Gf.Vec2f(0.05, 100.0))
+        marker = UsdGeom.Sphere.Define(stage, f"{path}/Marker")
+        marker.CreateRadiusAttr(MARKER_RADIUS)
+        marker.CreateExtentAttr([(-MARKER_RADIUS,) * 3, (MARKER_RADIUS,) * 3])
+        marker.CreatePurposeAttr(UsdGeom.Tokens.guide)
+        marker.CreateDisplayColorAttr([(0.9, 0.5, 0.1) if e.image_id in keys else (0.1, 0.5, 0.9)])
         prims[e.image_id] = prim
     return prims
+
+
+def _joined_rooms(graph, vp: str, part_room: dict[str, int]) -> list[int]:
+    if vp not in graph.index:
+        return []
+    return sorted({part_room[n] for n in graph.neighbors(vp) if n in part_room})
 
 
 def _nav_graph(stage, graph) -> int:
@@ -296,6 +347,7 @@ def _nav_graph(stage, graph) -> int:
 
     edges = edge_index(graph)
     curves = UsdGeom.BasisCurves.Define(stage, "/World/NavGraph")
+    curves.CreatePurposeAttr(UsdGeom.Tokens.guide)  # at camera height it would cross every view
     curves.CreateTypeAttr(UsdGeom.Tokens.linear)
     curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
     pts = graph.positions[edges.reshape(-1)] if len(edges) else np.zeros((0, 3))
@@ -312,21 +364,34 @@ def _nav_graph(stage, graph) -> int:
     return len(edges)
 
 
-def _rooms(stage, inp: SceneInputs, vp_prims: dict[str, object]) -> int:
+def _rooms(stage, inp: SceneInputs, vp_prims: dict[str, object], graph) -> int:
+    """The partition: a Scope per room with its members and the key nodes beside it (key nodes
+    are in no room: they are the doorways and corridors that join rooms)."""
     from pxr import Sdf, UsdGeom
 
-    UsdGeom.Scope.Define(stage, "/World/Rooms")
+    scope = UsdGeom.Scope.Define(stage, "/World/Rooms").GetPrim()
     if not inp.rooms:
         return 0
-    keys = set(inp.rooms.get("key_nodes", []))
+    keys = list(inp.rooms.get("key_nodes", []))
+    scope.CreateAttribute("envdream:keyNodes", Sdf.ValueTypeNames.StringArray, custom=True).Set(keys)
+    scope.CreateAttribute("envdream:keyNodeFraction", Sdf.ValueTypeNames.Double, custom=True).Set(
+        float(inp.rooms.get("key_node_fraction", 0.0)))
+    scope.CreateRelationship("envdream:keyNodeViewpoints", custom=True).SetTargets(
+        [vp_prims[vp].GetPath() for vp in keys if vp in vp_prims])
+    part_room = {vp: k for k, room in enumerate(inp.rooms.get("rooms", [])) for vp in room}
+    beside: dict[int, list[str]] = {}
+    for vp in keys:  # highest betweenness first, as the partition lists them
+        for k in _joined_rooms(graph, vp, part_room):
+            beside.setdefault(k, []).append(vp)
     for k, members in enumerate(inp.rooms.get("rooms", [])):
         prim = UsdGeom.Scope.Define(stage, f"/World/Rooms/room_{k}").GetPrim()
         prim.CreateAttribute("envdream:roomId", Sdf.ValueTypeNames.Int, custom=True).Set(k)
         prim.CreateAttribute("envdream:viewpoints", Sdf.ValueTypeNames.StringArray, custom=True).Set(list(members))
-        prim.CreateAttribute("envdream:keyNodes", Sdf.ValueTypeNames.StringArray, custom=True).Set(
-            [vp for vp in members if vp in keys])
+        prim.CreateAttribute("envdream:keyNodes", Sdf.ValueTypeNames.StringArray, custom=True).Set(beside.get(k, []))
         rel = prim.CreateRelationship("envdream:members", custom=True)
         rel.SetTargets([vp_prims[vp].GetPath() for vp in members if vp in vp_prims])
+        prim.CreateRelationship("envdream:keyNodeViewpoints", custom=True).SetTargets(
+            [vp_prims[vp].GetPath() for vp in beside.get(k, []) if vp in vp_prims])
     return len(inp.rooms.get("rooms", []))
 
 
