@@ -211,6 +211,8 @@ def _material_color(material) -> tuple[float, float, float]:
 
 def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
     """The included viewpoints' panoramas lifted into one surface, a piece per owning viewpoint."""
+    from pxr import Sdf
+
     from stages.export.lift import View, lift
 
     views = []
@@ -224,6 +226,8 @@ def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
         mat = _material(stage, name, f"{inp.panos_rel}/{inp.scan}/{piece.name}.rgb.jpg", wrap="repeat")
         # seen from both sides: a piece is one sheet, and viewers that cull back faces would open holes
         tris += _mesh(stage, name, piece.points, piece.faces, piece.uv, mat, double_sided=True)
+        stage.GetPrimAtPath(f"/World/Geometry/{name}").CreateAttribute(
+            "envdream:viewpointId", Sdf.ValueTypeNames.String, custom=True).Set(piece.name)
         meshes += 1
     return {"meshes": meshes, "triangles": tris}
 

@@ -7,7 +7,8 @@ the USD stage (open3d's RaycastingScene, both faces hit). Each ray with a depth 
   hole         it hits nothing
   see_through  it first hits something behind the true surface (a wall that should be there is not)
   in_front     it first hits something in front of the true surface (a surface where there is none)
-Rays whose depth is 0 (the renderer hit nothing) are not counted.
+Rays whose depth is 0 (the renderer hit nothing) are not counted, nor viewpoints that are not
+``included`` (they are not in the navigation graph, and a lifted scene leaves them out).
 """
 from __future__ import annotations
 
@@ -88,7 +89,7 @@ def _fan(counts: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 
 def view_errors(usd_path: Path, panos_dir: Path, entries: list[ConnectivityEntry]) -> tuple[ViewErrors, dict[str, ViewErrors]]:
-    """The house's total and each viewpoint's counts (viewpoints without a depth panorama are skipped)."""
+    """The house's total and each included viewpoint's counts (those without a depth panorama are skipped)."""
     import open3d as o3d
 
     from stages.export.usd import read_depth
@@ -101,6 +102,8 @@ def view_errors(usd_path: Path, panos_dir: Path, entries: list[ConnectivityEntry
                             o3d.core.Tensor(np.arange(3 * len(tris), dtype=np.uint32).reshape(-1, 3)))
     total, per_vp = ViewErrors(), {}
     for e in entries:
+        if not e.included:
+            continue
         path = Path(panos_dir) / f"{e.image_id}.depth.png"
         if not path.is_file():
             continue

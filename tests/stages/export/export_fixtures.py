@@ -183,3 +183,24 @@ def exported_dataset(root: Path) -> Path:
     make_dataset(root)
     run_stages(root, ["features", "export", "qa"])
     return root
+
+
+def dreamt_dataset(root: Path) -> Path:
+    """Two procedural houses (rendered at 128 x 64, with their meshes) and one house dreamt from
+    them, exported. The dreamer is untrained, so the dreamt RGB is noise, but the generated house
+    is what the pipeline makes of it: A's graph, rooms and depth, and no mesh."""
+    import torch
+
+    from stages.dreamer.model import Dreamer, DreamerNetConfig, checkpoint_dict
+
+    root = Path(root)
+    run_stages(root, ["world", "partition"], world={
+        "num_train_houses": 2, "num_heldout_houses": 0, "min_rooms": 4, "max_rooms": 5,
+        "pano_width": 128, "pano_height": 64, "episodes_per_house": 4})
+    torch.manual_seed(0)
+    net = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,
+                           disc_channels=(8, 8, 16))
+    (root / "checkpoints").mkdir(exist_ok=True)
+    torch.save(checkpoint_dict(Dreamer(net), step=0, resolution=[32, 64]), root / "checkpoints" / "dreamer.pt")
+    run_stages(root, ["dream", "export"], dream={"num_houses": 1}, export={"shard_episodes": 1000})
+    return root
