@@ -59,7 +59,6 @@ features:
 export:
   shard_episodes: 200
   mcap_chunk_bytes: 1048576
-  usd_grid_width: 48
 qa:
   panorama_houses: 4
   bleu_hypotheses: 500

@@ -44,7 +44,6 @@ class ExportConfig(BaseModel):
     mcap_chunk_bytes: int = Field(4 << 20, ge=1024, description="Uncompressed size of an MCAP chunk.")
     view_width: int = Field(160, ge=8, description="Width of the JPEG views in the MCAP shards (4:3, 60 degree vertical FOV).")
     jpeg_quality: int = Field(85, ge=1, le=100, description="JPEG quality of the MCAP views.")
-    usd_grid_width: int = Field(96, ge=8, description="Columns of the grid a panorama is lifted into for houses without a mesh.")
     scenes: bool = Field(True, description="Write USD scenes (scenes/<scan>.usdc).")
 
 
@@ -245,7 +244,7 @@ class ExportStage(Stage):
             house=HouseFile.load(house).model_dump(mode="json") if house.is_file() else None,
             rooms=load_rooms(rooms).model_dump(mode="json") if rooms.is_file() else None,
             mesh=root / "meshes" / f"{scan}.glb",
-            panos_dir=root / "panos" / scan, grid_width=self.params.usd_grid_width,
+            panos_dir=root / "panos" / scan,
         )
         stats = write_scene(ctx.output(f"scenes/{scan}.usdc"), inp,
                             texture_dir=ctx.staging / "scenes" / "textures" / scan, texture_rel=f"./textures/{scan}")

@@ -56,8 +56,6 @@ class SceneInputs:
     """Panorama directory relative to the scene file."""
     panos_dir: Path | None = None
     """Where the panoramas are on disk, for the back-projected mesh."""
-    grid_width: int = 96
-    """Columns of the grid each panorama is lifted into (rows are half as many)."""
 
 
 def prim_name(prefix: str, ident: str) -> str:
