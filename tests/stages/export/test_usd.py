@@ -113,7 +113,7 @@ def test_camera_lens_is_in_tenths_of_a_scene_unit(exported):
         assert abs(gf.GetFieldOfView(Gf.Camera.FOVVertical) - 60.0) < 1e-4
         assert abs(gf.horizontalAperture / gf.verticalAperture - 4 / 3) < 1e-6
         assert abs(gf.horizontalAperture * mm_per_lens_unit - 20.955) < 1e-4  # USD's default filmback, in mm
-        assert 10 < gf.focalLength * mm_per_lens_unit < 30  # 18.1 mm, not the 1.8 m the raw 18.15 would be
+        assert 10 < gf.focalLength * mm_per_lens_unit < 30  # 13.6 mm; the raw 13.6 of before read as 1.36 m
 
 
 def test_key_nodes_are_in_the_scene(exported):
