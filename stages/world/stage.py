@@ -1,125 +1,91 @@
-"""The world stage: one procedural house per task, written in the dataset layout of DESIGN.md."""
+"""The world stage: the source houses, one per task, from a source, in the dataset layout of DESIGN.md.
+
+``world.source`` picks the reader (``stages/world/sources/``): ``procedural`` (default, no external
+data) generates furnished houses; ``mp3d`` reads a Matterport3D download. Each writes, per house,
+``connectivity/<scan>_connectivity.json``, ``panos/<scan>/``, ``houses/<scan>.json`` and its seed
+episodes ``annotations/source/<scan>.json``; ``finish`` merges the episodes into
+``annotations/R2R_source.json``.
+"""
 from __future__ import annotations
 
 import json
+from functools import cached_property
 from pathlib import Path
+from typing import Literal
 
-import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import read_json
-from schemas.house import EQUIRECT_CONVENTION, DoorRecord, HouseFile, ObjectRecord, PanoInfo, RoomRecord, ViewpointRecord
-from stages.world.catalog import CATEGORIES, mpcat40_index
-from stages.world.house import House, export_glb, generate_house
-from stages.world.instructions import make_episodes
-from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, build_graph, line_of_sight
-from stages.world.render import Renderer
-from stages.world.views import visible_instances
-
-VISIBLE_RANGE = 12.0  # metres: "visible" in connectivity = clear line of sight at eye height
+from stages.world.sources import make_source
+from stages.world.sources.procedural import pose_matrix  # noqa: F401  (its old home: skybox.py and its tests import it here)
 
 
 class WorldConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    source: str = Field("procedural", description="Where houses come from; only 'procedural' is built.")
-    scan_prefix: str = Field("proc", description="Scan ids are this prefix and a 4-digit number (no '_').")
-    num_train_houses: int = Field(61, ge=0, description="Source houses for training (R2R has 61).")
-    num_heldout_houses: int = Field(11, ge=0, description="Houses no training stage sees, for unseen evaluation.")
-    min_rooms: int = Field(4, ge=4, le=12, description="Fewest rooms in a house.")
-    max_rooms: int = Field(12, ge=4, le=12, description="Most rooms in a house.")
+    source: Literal["procedural", "mp3d"] = Field("procedural", description="Where houses come from: procedural (generated) or mp3d (a Matterport3D download).")
+    scan_prefix: str = Field("proc", description="Procedural: scan ids are this prefix and a 4-digit number (no '_').")
+    num_train_houses: int = Field(61, ge=0, description="Procedural: source houses for training (R2R has 61).")
+    num_heldout_houses: int = Field(11, ge=0, description="Procedural: houses no training stage sees, for unseen evaluation.")
+    min_rooms: int = Field(4, ge=4, le=12, description="Procedural: fewest rooms in a house.")
+    max_rooms: int = Field(12, ge=4, le=12, description="Procedural: most rooms in a house.")
     pano_width: int = Field(512, ge=16, description="Equirectangular panorama width in pixels (2:1).")
     pano_height: int = Field(256, ge=8, description="Equirectangular panorama height in pixels.")
-    viewpoint_spacing: float = Field(2.0, gt=0.5, description="Grid spacing of viewpoints in a room (m).")
-    max_edge_length: float = Field(4.0, gt=0.5, description="Longest navigation edge (m).")
-    prune_beta: float = Field(0.6, gt=0.0, le=2.0, description="Edge pruning: drop ab if ac^2+cb^2 < beta*ab^2.")
-    episodes_per_house: int = Field(75, ge=0, description="Seed trajectories per house (R2R: ~77).")
-    instructions_per_path: int = Field(3, ge=1, description="Instructions per trajectory (R2R: 3).")
+    viewpoint_spacing: float = Field(2.0, gt=0.5, description="Procedural: grid spacing of viewpoints in a room (m).")
+    max_edge_length: float = Field(4.0, gt=0.5, description="Procedural: longest navigation edge (m).")
+    prune_beta: float = Field(0.6, gt=0.0, le=2.0, description="Procedural: edge pruning, drop ab if ac^2+cb^2 < beta*ab^2.")
+    episodes_per_house: int = Field(75, ge=0, description="Procedural: seed trajectories per house (R2R: ~77).")
+    instructions_per_path: int = Field(3, ge=1, description="Procedural: instructions per trajectory (R2R: 3).")
     jpeg_quality: int = Field(90, ge=10, le=100, description="JPEG quality of the RGB panoramas.")
-    write_mesh: bool = Field(True, description="Also write meshes/<scan>.glb with textures.")
+    write_mesh: bool = Field(True, description="Procedural: also write meshes/<scan>.glb with textures.")
     view_size: list[int] = Field([30, 40], min_length=2, max_length=2, description="Size (h, w) of the views used to list visible objects.")
+    mp3d_root: str = Field("", description="mp3d: the folder holding v1/scans/<scan>/ of a Matterport3D download (read only).")
+    connectivity: str = Field("", description="mp3d: folder of the simulator's <scan>_connectivity.json files.")
+    r2r: str = Field("", description="mp3d: folder of the R2R files (R2R_train.json, R2R_val_unseen.json, ...).")
+    mp3d_train_split: str = Field("train", description="mp3d: R2R split whose scans are the train houses and whose instructions seed them.")
+    mp3d_heldout_split: str = Field("val_unseen", description="mp3d: R2R split whose scans are the held-out houses ('' for none).")
+    mp3d_scans: list[str] = Field([], description="mp3d: only these scans of the two splits (empty: all of them).")
+    mp3d_face_size: int = Field(1024, ge=8, description="mp3d: side of the download's skybox faces in pixels; a face of another size is an error.")
+    mp3d_depth: Literal["auto", "skybox", "undistorted"] = Field("auto", description="mp3d: depth from the simulator's _skybox_depth_small.png, the undistorted depth images, or auto (the first when present).")
+    on_missing_viewpoint: Literal["stop", "skip"] = Field("stop", description="mp3d: a viewpoint without skybox or depth images stops the run, or is left out (not included) with a warning.")
 
-
-def pose_matrix(position) -> list[float]:
-    """Row-major camera-to-world pose of the heading-0 camera (x right, y down, z forward)."""
-    x, y, z = (round(float(v), 4) for v in position)
-    return [1.0, 0.0, 0.0, x, 0.0, 0.0, 1.0, y, 0.0, -1.0, 0.0, z, 0.0, 0.0, 0.0, 1.0]
-
-
-def connectivity(graph: NavGraph, visible: np.ndarray) -> list[dict]:
-    adj = graph.adjacency
-    return [{"image_id": vp, "pose": pose_matrix(graph.positions[i]), "included": True,
-             "visible": [bool(v) for v in visible[i]], "unobstructed": [bool(v) for v in adj[i]],
-             "height": CAMERA_HEIGHT} for i, vp in enumerate(graph.ids)]
-
-
-def house_record(house: House, graph: NavGraph, scan: str, split: str, seed: int, views: list, width: int, height: int) -> HouseFile:
-    rooms = [RoomRecord(id=r.id, type=r.type, bbox=[r.x0, r.y0, r.x1, r.y1],
-                        polygon=[[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]]) for r in house.rooms]
-    doors = [DoorRecord(id=d.id, rooms=list(d.rooms), center=[round(c, 4) for c in d.center], width=round(d.width, 4), kind=d.kind)
-             for d in house.doors]
-    objects = [ObjectRecord(id=o.id, category=o.category, mpcat40=CATEGORIES[o.category][0], mpcat40_index=mpcat40_index(o.category),
-                            room=o.room, center=[round(float(v), 4) for v in (o.lo + o.hi) / 2],
-                            size=[round(float(v), 4) for v in o.hi - o.lo], yaw=round(float(o.yaw), 6)) for o in house.objects]
-    vps = [ViewpointRecord(id=vp, room=graph.rooms[i], doorway=graph.doorways[i],
-                           position=[round(float(v), 4) for v in graph.positions[i]], views=views[i])
-           for i, vp in enumerate(graph.ids)]
-    return HouseFile(scan=scan, split=split, source="procedural", seed=seed, ceiling_height=house.height,
-                     camera_height=CAMERA_HEIGHT, rooms=rooms, doors=doors, objects=objects, viewpoints=vps,
-                     pano=PanoInfo(width=width, height=height, convention=EQUIRECT_CONVENTION))
+    @model_validator(mode="after")
+    def _rooms(self):
+        if self.min_rooms > self.max_rooms:
+            raise ValueError("world.min_rooms is larger than world.max_rooms")
+        return self
 
 
 class WorldStage(Stage):
     name = "world"
     config_key = "world"
-    reads = "nothing (procedural source)"
-    writes = "connectivity/, panos/, meshes/, houses/, annotations/R2R_source.json"
+    reads = "a source: nothing (procedural) or a Matterport3D download, connectivity and R2R files (mp3d)"
+    writes = "connectivity/, panos/, houses/, meshes/ (procedural), annotations/R2R_source.json"
 
-    def scans(self) -> list[tuple[str, str]]:
-        p = self.params
-        n_train, n_held = p.num_train_houses, p.num_heldout_houses
-        return [(f"{p.scan_prefix}{i:04d}", "train" if i < n_train else "heldout") for i in range(n_train + n_held)]
+    @cached_property
+    def source(self):
+        return make_source(self.params)
+
+    @cached_property
+    def _splits(self) -> dict[str, str]:
+        return dict(self.source.scans())
 
     def tasks(self, root: Path) -> list[str]:
-        return [scan for scan, _ in self.scans()]
+        self.source.check()
+        return list(self._splits)
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        return self.source.inputs(task)
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
-        p = self.params
-        if p.source != "procedural":
-            raise ValueError(f"world source {p.source!r} is not built; only 'procedural' is")
-        if p.min_rooms > p.max_rooms:
-            raise ValueError("world.min_rooms is larger than world.max_rooms")
-        scan = ctx.task
-        split = dict(self.scans())[scan]
-        rng = np.random.default_rng(ctx.seed)
-        house = generate_house(rng, p.min_rooms, p.max_rooms)
-        renderer = Renderer(house, nthreads=ctx.threads)  # one core per worker when workers = cores
-        graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
-        visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
-        ctx.write_json(f"connectivity/{scan}_connectivity.json", connectivity(graph, visible))
-        views = []
-        for i, vp in enumerate(graph.ids):
-            frame = renderer.pano(graph.positions[i], p.pano_width, p.pano_height)
-            for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
-                ctx.write_bytes(f"panos/{scan}/{vp}.{suffix}", data)
-            views.append(visible_instances(frame.inst, tuple(p.view_size)))
-        record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)
-        ctx.write_text(f"houses/{scan}.json", record.dumps())
-        if p.write_mesh:
-            ctx.write_bytes(f"meshes/{scan}.glb", export_glb(house))
-        episodes = make_episodes(house, graph, scan, rng, p.episodes_per_house, p.instructions_per_path)
-        ctx.write_json(f"annotations/source/{scan}.json", episodes)
-        n_edges = int(graph.adjacency.sum() // 2)
-        return {"houses": 1, "rooms": len(house.rooms), "objects": len(house.objects), "viewpoints": len(graph.ids),
-                "edges": n_edges, "edge_length_sum": float(graph.lengths().sum()), "episodes": len(episodes),
-                "instructions": sum(len(e["instructions"]) for e in episodes)}
+        return self.source.build(ctx, ctx.task, self._splits[ctx.task])
 
     def finish(self, ctx: TaskContext) -> dict[str, float]:
         # One file of every source house's seed episodes (train and held-out); each house's
         # split is in houses/<scan>.json, training stages keep the train houses, and the export
         # stage writes the per-split files (R2R_train.json, R2R_heldout.json) and scans.txt.
-        scans = sorted(self.scans(), key=lambda item: (item[1] != "train", item[0]))
+        scans = sorted(self._splits.items(), key=lambda item: (item[1] != "train", item[0]))
         merged = []
         for scan, _split in scans:
             episodes = read_json(ctx.root / "annotations" / "source" / f"{scan}.json")

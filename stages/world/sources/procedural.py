@@ -1,0 +1,97 @@
+"""``world.source: procedural``: furnished houses generated from the task seed, no external data.
+
+Per house: the layout and furniture (``stages.world.house``), the navigation graph, panoramas
+rendered at every viewpoint, the ground truth, a textured mesh and seed episodes with
+instructions written from the ground truth. The same seed gives the same bytes.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.stage import TaskContext
+from schemas.house import EQUIRECT_CONVENTION, DoorRecord, HouseFile, ObjectRecord, PanoInfo, RoomRecord, ViewpointRecord
+from stages.world.catalog import CATEGORIES, mpcat40_index
+from stages.world.house import House, export_glb, generate_house
+from stages.world.instructions import make_episodes
+from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, build_graph, line_of_sight
+from stages.world.render import Renderer
+from stages.world.views import visible_instances
+
+VISIBLE_RANGE = 12.0  # metres: "visible" in connectivity = clear line of sight at eye height
+
+
+def pose_matrix(position) -> list[float]:
+    """Row-major camera-to-world pose of the heading-0 camera (x right, y down, z forward)."""
+    x, y, z = (round(float(v), 4) for v in position)
+    return [1.0, 0.0, 0.0, x, 0.0, 0.0, 1.0, y, 0.0, -1.0, 0.0, z, 0.0, 0.0, 0.0, 1.0]
+
+
+def connectivity(graph: NavGraph, visible: np.ndarray) -> list[dict]:
+    adj = graph.adjacency
+    return [{"image_id": vp, "pose": pose_matrix(graph.positions[i]), "included": True,
+             "visible": [bool(v) for v in visible[i]], "unobstructed": [bool(v) for v in adj[i]],
+             "height": CAMERA_HEIGHT} for i, vp in enumerate(graph.ids)]
+
+
+def house_record(house: House, graph: NavGraph, scan: str, split: str, seed: int, views: list, width: int, height: int) -> HouseFile:
+    rooms = [RoomRecord(id=r.id, type=r.type, bbox=[r.x0, r.y0, r.x1, r.y1],
+                        polygon=[[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]]) for r in house.rooms]
+    doors = [DoorRecord(id=d.id, rooms=list(d.rooms), center=[round(c, 4) for c in d.center], width=round(d.width, 4), kind=d.kind)
+             for d in house.doors]
+    objects = [ObjectRecord(id=o.id, category=o.category, mpcat40=CATEGORIES[o.category][0], mpcat40_index=mpcat40_index(o.category),
+                            room=o.room, center=[round(float(v), 4) for v in (o.lo + o.hi) / 2],
+                            size=[round(float(v), 4) for v in o.hi - o.lo], yaw=round(float(o.yaw), 6)) for o in house.objects]
+    vps = [ViewpointRecord(id=vp, room=graph.rooms[i], doorway=graph.doorways[i],
+                           position=[round(float(v), 4) for v in graph.positions[i]], views=views[i])
+           for i, vp in enumerate(graph.ids)]
+    return HouseFile(scan=scan, split=split, source="procedural", seed=seed, ceiling_height=house.height,
+                     camera_height=CAMERA_HEIGHT, rooms=rooms, doors=doors, objects=objects, viewpoints=vps,
+                     pano=PanoInfo(width=width, height=height, convention=EQUIRECT_CONVENTION))
+
+
+class ProceduralSource:
+    """Houses ``<scan_prefix>0000``..: the first ``num_train_houses`` train, the rest held out."""
+
+    reads = "nothing (procedural source)"
+    writes = "connectivity/, panos/, meshes/, houses/, annotations/source/"
+
+    def __init__(self, params):
+        self.p = params
+
+    def scans(self) -> list[tuple[str, str]]:
+        p = self.p
+        n_train, n_held = p.num_train_houses, p.num_heldout_houses
+        return [(f"{p.scan_prefix}{i:04d}", "train" if i < n_train else "heldout") for i in range(n_train + n_held)]
+
+    def check(self) -> None:
+        """Nothing to check: procedural houses need no external data."""
+
+    def inputs(self, scan: str) -> list[Path]:
+        return []
+
+    def build(self, ctx: TaskContext, scan: str, split: str) -> dict[str, float]:
+        p = self.p
+        rng = np.random.default_rng(ctx.seed)
+        house = generate_house(rng, p.min_rooms, p.max_rooms)
+        renderer = Renderer(house, nthreads=ctx.threads)  # one core per worker when workers = cores
+        graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
+        visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
+        ctx.write_json(f"connectivity/{scan}_connectivity.json", connectivity(graph, visible))
+        views = []
+        for i, vp in enumerate(graph.ids):
+            frame = renderer.pano(graph.positions[i], p.pano_width, p.pano_height)
+            for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
+                ctx.write_bytes(f"panos/{scan}/{vp}.{suffix}", data)
+            views.append(visible_instances(frame.inst, tuple(p.view_size)))
+        record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)
+        ctx.write_text(f"houses/{scan}.json", record.dumps())
+        if p.write_mesh:
+            ctx.write_bytes(f"meshes/{scan}.glb", export_glb(house))
+        episodes = make_episodes(house, graph, scan, rng, p.episodes_per_house, p.instructions_per_path)
+        ctx.write_json(f"annotations/source/{scan}.json", episodes)
+        n_edges = int(graph.adjacency.sum() // 2)
+        return {"houses": 1, "rooms": len(house.rooms), "objects": len(house.objects), "viewpoints": len(graph.ids),
+                "edges": n_edges, "edge_length_sum": float(graph.lengths().sum()), "episodes": len(episodes),
+                "instructions": sum(len(e["instructions"]) for e in episodes)}
