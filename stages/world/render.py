@@ -84,16 +84,18 @@ class Renderer:
         # class | instance << 16, so one gather per ray fetches both labels
         self.labels = (np.append(soup.sem, 0).astype(np.uint32) | (np.append(soup.inst, 0).astype(np.uint32) << 16))
         self.n_tri = n_tri
-        self._rays: dict = {}
+        self._rays: tuple[np.ndarray, np.ndarray] | None = None  # (directions, their ray buffer)
         self._pool: ThreadPoolExecutor | None = None
 
     def _ray_buffer(self, dirs: np.ndarray) -> np.ndarray:
-        key = (dirs.__array_interface__["data"][0], dirs.shape)
-        buf = self._rays.get(key)
-        if buf is None:
-            buf = np.empty((*dirs.shape[:-1], 6), dtype=np.float32)
-            buf[..., 3:] = dirs
-            self._rays = {key: buf}
+        # The buffer of the last directions is reused when the same read-only array comes again
+        # (a cached panorama grid). It is matched by identity, with the array held, because a
+        # data pointer alone is reused by the next array of that size once the first is freed.
+        if self._rays is not None and self._rays[0] is dirs:
+            return self._rays[1]
+        buf = np.empty((*dirs.shape[:-1], 6), dtype=np.float32)
+        buf[..., 3:] = dirs
+        self._rays = (dirs, buf) if not dirs.flags.writeable else None
         return buf
 
     def cast(self, origin, dirs: np.ndarray) -> dict:

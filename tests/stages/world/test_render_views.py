@@ -51,6 +51,19 @@ def test_depth_matches_walls_floor_and_ceiling(scene):
         assert np.mean(ok) > 0.995, walls[~ok][:5]
 
 
+def test_new_directions_in_a_reused_array_are_cast_afresh(scene):
+    """Rays are cached per directions array; an array refilled in place (or a new one at a freed
+    one's address) must not be cast with the old directions."""
+    house, renderer, graph = scene
+    origin = graph.positions[1].astype(np.float32)
+    dirs = equirect_directions(64, 32).copy()
+    first = renderer.render_rays(origin, dirs)
+    dirs[:] = -dirs  # same array, same address, new directions
+    again = renderer.render_rays(origin, dirs)
+    np.testing.assert_array_equal(again.depth, renderer.render_rays(origin, dirs.copy()).depth)
+    assert not np.array_equal(again.depth, first.depth)
+
+
 def test_shading_kernel_matches_its_array_formulation(scene):
     """The per-ray kernel against the same arithmetic written as plain numpy array operations
     (an independent reference): barycentric (u, v, shade), texel lookup, depth, labels."""
