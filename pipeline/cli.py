@@ -70,8 +70,18 @@ def cmd_stages(args) -> int:
 def cmd_partition(args) -> int:
     from stages.partition import partition_folder
 
-    rows = partition_folder(Path(args.connectivity_dir), Path(args.out))
+    regions = Path(args.regions) if args.regions else None
+    rows = partition_folder(Path(args.connectivity_dir), Path(args.out), regions=regions)
     print(f"partitioned {len(rows)} houses into {args.out}/rooms")
+    if regions is not None:
+        scored = [r for r in rows if r["purity"] is not None]
+        for r in rows:
+            print(f"  {r['scan']:<14} " + (f"purity {r['purity']:.3f}  ARI {r['adjusted_rand_index']:.3f}  "
+                                         f"({r['rooms']} rooms, {r['regions']} regions)" if r["purity"] is not None
+                                         else "no .house regions"))
+        if scored:
+            print(f"purity against the .house regions: mean {sum(r['purity'] for r in scored) / len(scored):.3f} "
+                  f"over {len(scored)} houses ({args.out}/partition_purity.json)")
     return 0
 
 
@@ -120,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     pa = sub.add_parser("partition", help="partition Matterport3D connectivity graphs into rooms")
     pa.add_argument("connectivity_dir")
     pa.add_argument("--out", required=True)
+    pa.add_argument("--regions", metavar="HOUSE_DIR",
+                    help="<scan>.house files (a folder of them, or a Matterport3D download): report purity against their regions")
     pa.set_defaults(fn=cmd_partition)
 
     w = sub.add_parser("world-preview", help="contact sheets (floor plan + panoramas) of a dataset's houses")

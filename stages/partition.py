@@ -5,6 +5,7 @@ corridors every route passes -- and the connected blocks left between them as ro
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -53,24 +54,64 @@ def summary(rooms: RoomsFile) -> dict:
             "key_nodes": len(rooms.key_nodes), "rooms": len(rooms.rooms)}
 
 
+def house_file(house_dir: Path, scan: str) -> Path | None:
+    """``<scan>.house`` in a folder of them, or in a Matterport3D download (either level)."""
+    from schemas.mp3d_download import Mp3dDownload
+
+    house_dir = Path(house_dir)
+    for path in (house_dir / f"{scan}.house", house_dir / scan / "house_segmentations" / f"{scan}.house",
+                 Mp3dDownload(house_dir).house_file(scan)):
+        if path.is_file():
+            return path
+    return None
+
+
+def region_purity(rooms: RoomsFile, house_path: Path) -> dict:
+    """Purity and adjusted Rand index of a partition against the ``.house`` regions of its
+    viewpoints (those whose panorama has a region)."""
+    from schemas.mp3d_house import load_house
+    from stages.qa.metrics import adjusted_rand_index, purity
+
+    region = load_house(house_path).panorama_regions()
+    label = {vp: k for k, room in enumerate(rooms.rooms) for vp in room}
+    common = [vp for vp in label if region.get(vp, -1) >= 0]
+    truth, pred = [region[vp] for vp in common], [label[vp] for vp in common]
+    return {"regions": len(set(truth)), "viewpoints_with_region": len(common),
+            "purity": purity(truth, pred) if common else None,
+            "adjusted_rand_index": adjusted_rand_index(truth, pred) if common else None}
+
+
 def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float = 0.1,
-                     weighted: bool = True) -> list[dict]:
+                     weighted: bool = True, regions: Path | None = None) -> list[dict]:
     """Partition every ``<scan>_connectivity.json`` of a folder into ``out/rooms/<scan>.json``.
 
     Every file is read and validated before anything is written, so a bad file leaves no
-    partial output; each output is written atomically. Returns one summary row per house.
+    partial output; each output is written atomically. Returns one summary row per house; with
+    ``regions`` (a folder of ``<scan>.house`` files or a Matterport3D download) each row also has
+    the partition's purity against the house's regions, and ``out/partition_purity.json`` has them.
     """
     connectivity_dir = Path(connectivity_dir)
     paths = sorted(connectivity_dir.glob(f"*{SUFFIX}"))
     if not paths:
         raise DataError(connectivity_dir, "-", None, f"no *{SUFFIX} files in this folder")
     houses = [read_graph(p) for p in paths]
+    truth = {}
+    if regions is not None:
+        truth = {scan: path for scan, _ in houses if (path := house_file(regions, scan)) is not None}
+        if not truth:
+            raise DataError(regions, "-", None, f"no <scan>.house file for any of the {len(houses)} scans")
     bcs = betweenness_centrality([g for _, g in houses], weighted)
     results = [partition_graph(scan, g, key_node_fraction, weighted, bc)
                for (scan, g), bc in zip(houses, bcs)]
+    rows = [summary(r) for r in results]
+    if regions is not None:
+        for row, rooms in zip(rows, results):
+            row.update(region_purity(rooms, truth[rooms.scan]) if rooms.scan in truth else {"purity": None})
     for rooms in results:
         atomic_write_bytes(Path(out) / "rooms" / f"{rooms.scan}.json", dump_rooms(rooms).encode())
-    return [summary(r) for r in results]
+    if regions is not None:
+        atomic_write_bytes(Path(out) / "partition_purity.json", json.dumps(rows, indent=1).encode())
+    return rows
 
 
 class PartitionStage(Stage):

@@ -94,4 +94,6 @@ def mpcat40_index(category: str) -> int:
 
 
 def spoken_name(category: str) -> str:
-    return CATEGORIES[category][1]
+    """The words for a category: the catalogue's, or a Matterport3D raw label as it is written."""
+    entry = CATEGORIES.get(category)
+    return entry[1] if entry is not None else category.replace("_", " ")
