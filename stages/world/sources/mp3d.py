@@ -160,24 +160,33 @@ class Mp3dSource:
     def connectivity(self, scan: str) -> list[ConnectivityEntry]:
         return load_connectivity(self.connectivity_path(scan))[1]
 
-    def seed_episodes(self, scan: str, entries: list[ConnectivityEntry], left_out: set[str] = frozenset()) -> tuple[list[dict], int]:
-        """(R2R records of the house, checked against its graph; how many were dropped because
-        they pass a viewpoint left out)."""
+    def seed_episodes(self, scan: str, entries: list[ConnectivityEntry], left_out: set[str] = frozenset()) -> tuple[list[dict], dict]:
+        """(R2R records of the house checked against its graph, counts of those dropped).
+
+        A path through a viewpoint left out is dropped, and so is one that is not a shortest
+        path: the dataset's paths are shortest paths (DESIGN.md; export and QA check it), and 8 of
+        val_unseen's 783 are not on the simulator's current graphs (R2R's train paths all are).
+        Any other fault -- a viewpoint not in the graph, a step that is no edge, a wrong
+        distance -- stops with the R2R file and path_id.
+        """
         from stages.export.trainer_files import path_problem
 
         split = next(sp for sc, sp in self.scans() if sc == scan)
         path = self.r2r_file(self.p.mp3d_train_split if split == "train" else self.p.mp3d_heldout_split)
         graph = Graph.from_connectivity(entries, file=self.connectivity_path(scan))
-        kept, dropped = [], 0
+        kept, counts = [], {"episodes_dropped": 0, "episodes_not_shortest": 0}
         for ep in self._episodes[split][scan]:
             if left_out.intersection(ep.path):
-                dropped += 1
+                counts["episodes_dropped"] += 1
                 continue
             problem = path_problem(ep, graph)
+            if problem is not None and problem[0] == "path":  # path_problem's field for "not shortest"
+                counts["episodes_not_shortest"] += 1
+                continue
             if problem is not None:
                 raise DataError(path, f"path_id {ep.path_id}", *problem)
             kept.append(ep.model_dump(mode="json", exclude_none=True))
-        return kept, dropped
+        return kept, counts
 
     # ------------------------------------------------------------ the stage's interface
 
@@ -253,12 +262,15 @@ class Mp3dSource:
         ctx.write_text(f"houses/{scan}.json", record.check(f"houses/{scan}.json").dumps())
 
         episodes, dropped = self.seed_episodes(scan, out_entries, set(left_out))
+        if dropped["episodes_not_shortest"]:
+            ctx.log.warning("world: %s: %d R2R paths are not shortest paths of the graph; left out",
+                            scan, dropped["episodes_not_shortest"])
         ctx.write_json(f"annotations/source/{scan}.json", episodes)
         graph = Graph.from_connectivity(out_entries)
         return {"houses": 1, "rooms": len(rooms), "objects": len(objects), "viewpoints": len(viewpoints),
                 "edges": graph.num_edges, "edge_length_sum": float(sum(w for _, _, w in graph.edges())),
                 "episodes": len(episodes), "instructions": sum(len(e["instructions"]) for e in episodes),
-                "viewpoints_skipped": len(left_out), "episodes_dropped": dropped, "viewpoints_room_guessed": guessed,
+                "viewpoints_skipped": len(left_out), **dropped, "viewpoints_room_guessed": guessed,
                 "depth_from_skybox": depth_kinds["skybox"], "depth_from_undistorted": depth_kinds["undistorted"],
                 **counts}
 
