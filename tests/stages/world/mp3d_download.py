@@ -37,20 +37,27 @@ from stages.world.house import House, _wall_pieces, generate_house
 from stages.world.instructions import make_episodes
 from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, build_graph, line_of_sight
 from stages.world.render import Renderer
-from stages.world.skybox import depth_mm_to_skybox, face_directions, faces_to_strip
+from stages.world.skybox import FACE_SIZE, depth_mm_to_skybox, face_directions, faces_to_strip
 from stages.world.sources.procedural import VISIBLE_RANGE, pose_matrix
 
 ROOM_CODES = {name: code for code, name in REGION_TYPES.items()}
 HEADING0 = np.asarray(pose_matrix((0, 0, 0)), dtype=np.float64).reshape(4, 4)[:3, :3]
 # The rig: 3 cameras (tilted up, level, down) x 6 yaws, small images, off-centre principal point.
 RIG_TILTS = (math.radians(35), 0.0, math.radians(-35))
-RIG_SIZE = (64, 80)  # h, w
-RIG_F = 67.0
-RIG_CENTRE = (40.6, 31.1)  # cx, cy (pixel units, cy from the bottom row)
 RIG_OFFSET = 0.08  # metres from the rotation axis, along the camera's heading
 UNITS = 4000.0
 
 
+@dataclass(frozen=True)
+class Rig:
+    """The depth images' size and intrinsics (small for tests; ``REAL_RIG`` is Matterport's size)."""
+
+    size: tuple[int, int] = (64, 80)  # h, w
+    f: float = 67.0
+    centre: tuple[float, float] = (40.6, 31.1)  # cx, cy (pixels, cy from the bottom row), off-centre
+
+
+REAL_RIG = Rig((1024, 1280), 1075.0, (641.3, 508.6))
 @dataclass
 class SyntheticHouse:
     scan: str
@@ -69,6 +76,7 @@ class SyntheticDownload:
     root: Path
     face_size: int
     houses: list[SyntheticHouse] = field(default_factory=list)
+    rig: Rig = Rig()
 
     @property
     def mp3d_root(self) -> Path:
@@ -105,9 +113,8 @@ def render_faces(renderer: Renderer, position, rotation: np.ndarray, n: int):
     return frame.rgb, frame.depth
 
 
-def rig_cameras(pano: str, position, rng: np.random.Generator) -> list[DepthCamera]:
+def rig_cameras(pano: str, position, rng: np.random.Generator, rig: Rig) -> list[DepthCamera]:
     """The 18 cameras of one panorama: canonical cameras (look -z, +y up) around the pano centre."""
-    h, w = RIG_SIZE
     yaw0 = rng.uniform(0, 2 * math.pi)
     cams = []
     for c, tilt in enumerate(RIG_TILTS):
@@ -121,18 +128,18 @@ def rig_cameras(pano: str, position, rng: np.random.Generator) -> list[DepthCame
             pose = np.eye(4)
             pose[:3, :3] = np.stack([r, u, -f], axis=1)
             pose[:3, 3] = centre
-            cams.append(DepthCamera(f"{pano}_d{c}_{k}.png", f"{pano}_i{c}_{k}.jpg", pano, c, k, RIG_F, RIG_F,
-                                    RIG_CENTRE[0], RIG_CENTRE[1], tuple(float(v) for v in pose.reshape(-1))))
+            cams.append(DepthCamera(f"{pano}_d{c}_{k}.png", f"{pano}_i{c}_{k}.jpg", pano, c, k, rig.f, rig.f,
+                                    rig.centre[0], rig.centre[1], tuple(float(v) for v in pose.reshape(-1))))
     return cams
 
 
-def render_rig_depth(renderer: Renderer, cams: list[DepthCamera]) -> list[np.ndarray]:
+def render_rig_depth(renderer: Renderer, cams: list[DepthCamera], rig: Rig) -> list[np.ndarray]:
     """The undistorted depth images of rig cameras: z-distance, 0.25 mm units, 0 = no hit.
 
     One cast for all of them (each ray from its own camera's centre)."""
     import open3d as o3d
 
-    h, w = RIG_SIZE
+    h, w = rig.size
     rows, cols = np.mgrid[0:h, 0:w]
     rays, lengths = [], []
     for cam in cams:
@@ -159,7 +166,7 @@ def _obb_of_triangles(tris: np.ndarray, yaw: float):
 
 
 def house_segmentation(scan: str, house: House, ids: list[str], positions: np.ndarray, rooms: list[int],
-                       cams: dict[str, list[DepthCamera]]) -> tuple[HouseSegmentation, list[int]]:
+                       cams: dict[str, list[DepthCamera]], rig: Rig) -> tuple[HouseSegmentation, list[int]]:
     """The ``.house`` records of a procedural house (its rooms, doors, viewpoints and objects), and
     the procedural instance id of each object."""
     lo = house.soup.tris.reshape(-1, 3).min(0)
@@ -185,7 +192,7 @@ def house_segmentation(scan: str, house: House, ids: list[str], positions: np.nd
             k = (cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0)
             hs.images.append(Image(len(hs.images), i, vp, cam.camera, cam.yaw,
                                    tuple(float(v) for v in np.linalg.inv(pose).reshape(-1)), k,
-                                   RIG_SIZE[1], RIG_SIZE[0], tuple(float(v) for v in pose[:3, 3])))
+                                   rig.size[1], rig.size[0], tuple(float(v) for v in pose[:3, 3])))
     # categories: walls, floors and ceilings as Matterport3D annotates them, then the furniture
     names = ["wall", "floor", "ceiling"] + sorted({o.category for o in house.objects})
     for k, name in enumerate(names):
@@ -235,7 +242,9 @@ def _write_png16(path: Path, img: np.ndarray) -> None:
     assert cv2.imwrite(str(path), img)
 
 
-def write_house(dl: SyntheticDownload, scan: str, split: str, seed: int, depth: str, rng_ids) -> SyntheticHouse:
+def write_house(dl: SyntheticDownload, scan: str, split: str, seed: int, depth: str, rng_ids,
+                with_images: int | None = None) -> SyntheticHouse:
+    """One house; only its first ``with_images`` viewpoints get images when that is given."""
     rng = np.random.default_rng(seed)
     house = generate_house(rng, 4, 5)
     renderer = Renderer(house, nthreads=0)
@@ -262,24 +271,27 @@ def write_house(dl: SyntheticDownload, scan: str, split: str, seed: int, depth: 
     for i, vp in enumerate(ids):
         rotation = real_like_rotation(rng)
         rotations[vp] = rotation
-        rgb, depth_mm = render_faces(renderer, positions[i], rotation, dl.face_size)
-        for k, path in enumerate(download.skybox_faces(scan, vp)):
-            _write_jpeg(path, rgb[k])
-        if depth == "skybox":
-            _write_png16(download.skybox_depth(scan, vp), faces_to_strip(depth_mm_to_skybox(depth_mm)))
-        else:
-            cams[vp] = rig_cameras(vp, positions[i], rng)
-            for cam, image in zip(cams[vp], render_rig_depth(renderer, cams[vp])):
-                _write_png16(download.depth_dir(scan) / cam.depth_file, image)
         pose = np.eye(4)
         pose[:3, :3] = rotation
         pose[:3, 3] = positions[i]
         entries.append({"image_id": vp, "pose": [float(v) for v in pose.reshape(-1)], "included": vp != excluded,
                         "visible": [bool(v) for v in visible[i]], "unobstructed": [bool(v) for v in adjacency[i]],
                         "height": CAMERA_HEIGHT})
+        if with_images is not None and i >= with_images:
+            continue
+        rgb, depth_mm = render_faces(renderer, positions[i], rotation, dl.face_size)
+        for k, path in enumerate(download.skybox_faces(scan, vp)):
+            _write_jpeg(path, rgb[k])
+        if depth == "skybox":  # the simulator's depth skyboxes are 512 pixels a face at most
+            step = max(1, dl.face_size // FACE_SIZE)
+            _write_png16(download.skybox_depth(scan, vp), faces_to_strip(depth_mm_to_skybox(depth_mm[:, ::step, ::step])))
+        else:
+            cams[vp] = rig_cameras(vp, positions[i], rng, dl.rig)
+            for cam, image in zip(cams[vp], render_rig_depth(renderer, cams[vp], dl.rig)):
+                _write_png16(download.depth_dir(scan) / cam.depth_file, image)
     if cams:
         download.camera_parameters(scan).write_text(dump_camera_parameters([c for vp in ids for c in cams.get(vp, [])]))
-    segmentation, instance_ids = house_segmentation(scan, house, ids, positions, rooms, cams)
+    segmentation, instance_ids = house_segmentation(scan, house, ids, positions, rooms, cams, dl.rig)
     download.house_file(scan).write_text(dump_house(segmentation))
     dl.connectivity.mkdir(parents=True, exist_ok=True)
     (dl.connectivity / f"{scan}_connectivity.json").write_text(json.dumps(entries))
@@ -289,12 +301,13 @@ def write_house(dl: SyntheticDownload, scan: str, split: str, seed: int, depth: 
 def write_download(root: Path, face_size: int = 128, seed: int = 0,
                    houses: tuple[tuple[str, str, str], ...] = (("synthHouse0", "train", "skybox"),
                                                                ("synthHouse1", "train", "undistorted"),
-                                                               ("synthHouse2", "val_unseen", "skybox"))) -> SyntheticDownload:
+                                                               ("synthHouse2", "val_unseen", "skybox")),
+                   rig: Rig = Rig(), with_images: int | None = None) -> SyntheticDownload:
     """A download of ``houses`` (scan, R2R split, depth kind) under ``root``."""
-    dl = SyntheticDownload(Path(root), face_size)
+    dl = SyntheticDownload(Path(root), face_size, rig=rig)
     rng_ids = np.random.default_rng(seed + 1000)
     for k, (scan, split, depth) in enumerate(houses):
-        dl.houses.append(write_house(dl, scan, split, seed + k, depth, rng_ids))
+        dl.houses.append(write_house(dl, scan, split, seed + k, depth, rng_ids, with_images))
     (dl.connectivity / "scans.txt").write_text("".join(f"{h.scan}\n" for h in dl.houses))
     files: dict[str, list[dict]] = {"train": [], "val_seen": [], "val_unseen": []}
     next_id = 0

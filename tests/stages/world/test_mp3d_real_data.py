@@ -83,3 +83,13 @@ def test_without_images_the_world_stage_stops_with_a_clear_message(source, tmp_p
 
     with pytest.raises(DataError, match="no such scan folder in the download"):
         with_root.build(Ctx(), *with_root.scans()[0])
+
+
+def test_mpcat40_table_is_matterports(shared_data):
+    """A .house category line gives an mpcat40 index and name; the reader checks them against our
+    table, which must be Matterport's mpcat40.tsv (index, name) exactly."""
+    from stages.world.catalog import MPCAT40
+
+    rows = (shared_data / "knowledge" / "matterport_metadata" / "mpcat40.tsv").read_text().splitlines()[1:]
+    theirs = [(int(r.split("\t")[0]), r.split("\t")[1]) for r in rows if r.strip()]
+    assert theirs == [(i, name) for i, (name, _) in enumerate(MPCAT40)]
