@@ -28,11 +28,11 @@ def run() -> list[dict]:
             out = Path(tmp) / scan
             cfg = load_config("default", overrides=dl.overrides() + [
                 f"world.mp3d_scans=[{scan}]", "world.mp3d_heldout_split=''", "world.on_missing_viewpoint=skip"])
-            start = time.perf_counter()
+            wall, cpu = time.perf_counter(), time.process_time()
             run_pipeline(cfg, out, ["world"], RunOptions(progress=False, workers=1), echo=lambda *_: None)
-            seconds = time.perf_counter() - start
-            stats = json.loads((out / "manifest.json").read_text())["stages"]["world"]["stats"]
-            rows.append({"name": f"mp3d house, {depth} depth, 512x256", "value": seconds / stats["viewpoints"],
-                         "unit": "s/viewpoint", "target": None,
-                         "note": f"{stats['viewpoints']} viewpoints with images, one process"})
+            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            n = json.loads((out / "manifest.json").read_text())["stages"]["world"]["stats"]["viewpoints"]
+            # CPU seconds: on a shared machine, wall time measures the other users as much as this
+            rows.append({"name": f"mp3d house, {depth} depth, 512x256", "value": cpu / n, "unit": "cpu s/viewpoint",
+                         "target": None, "note": f"{n} viewpoints with images, one process; wall {wall / n:.2f} s/viewpoint"})
     return rows

@@ -18,10 +18,16 @@ from schemas.house import HouseFile
 from schemas.rooms import load_rooms
 
 
+# Training only as long as the stages need to run end to end (the tiny profile's own run in
+# test_end_to_end.py trains longer): the checks here are of the data, not of the models.
+SHORT = ["clip.steps=40", "speaker.steps=40", "dreamer.steps=20", "dreamer.ablation_steps=4",
+         "dreamer.image_every=10", "dreamer.checkpoint_every=10"]
+
+
 @pytest.fixture(scope="module")
 def dataset(mp3d_download, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("mp3d-run")
-    sets = [a for item in mp3d_download.overrides() for a in ("--set", item)]
+    sets = [a for item in mp3d_download.overrides() + SHORT for a in ("--set", item)]
     assert main(["run", "--profile", "tiny", "--out", str(out), "--no-progress", "--workers", "2", *sets]) == 0
     return out
 

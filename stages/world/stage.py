@@ -48,7 +48,7 @@ class WorldConfig(BaseModel):
     mp3d_scans: list[str] = Field([], description="mp3d: only these scans of the two splits (empty: all of them).")
     mp3d_face_size: int = Field(1024, ge=8, description="mp3d: side of the download's skybox faces in pixels; a face of another size is an error.")
     mp3d_depth: Literal["auto", "skybox", "undistorted"] = Field("auto", description="mp3d: depth from the simulator's _skybox_depth_small.png, the undistorted depth images, or auto (the first when present).")
-    on_missing_viewpoint: Literal["stop", "skip"] = Field("stop", description="mp3d: a viewpoint without skybox or depth images stops the run, or is left out (not included) with a warning.")
+    on_missing_viewpoint: Literal["stop", "skip"] = Field("stop", description="mp3d: an included viewpoint without skybox or depth images stops the run, or is left out of the house with a warning.")
 
     @model_validator(mode="after")
     def _rooms(self):

@@ -8,8 +8,10 @@ lie in train houses, are left out, as R2R keeps them out of training.
 Per house, read from ``world.connectivity`` and the download (``world.mp3d_root``, read only):
 
 - the simulator's connectivity file, kept but for two things: each pose's rotation becomes the
-  heading-0 camera, since the panoramas are resampled world-aligned (DESIGN.md), and a viewpoint
-  left out for missing images is marked not included;
+  heading-0 camera, since the panoramas are resampled world-aligned (DESIGN.md), and only the
+  viewpoints with panoramas stay -- the included ones, less any left out for missing images. No
+  graph uses the others, and every viewpoint of a connectivity file needs its images (the
+  simulator loads them all when it preloads; the USD scenes reference each one's panorama);
 - the six skybox faces of each included viewpoint (``stages.world.skybox``: the simulator's face
   order and orientation, through the viewpoint's real pose rotation) -> ``panos/<scan>/<vp>.rgb.jpg``;
   faces are first area-filtered to the panorama's resolution, or the resampling would alias;
@@ -55,11 +57,19 @@ NO_IMAGES = ("the mp3d source needs a Matterport3D download with matterport_skyb
              "partitions the real graphs")
 
 
-def world_aligned(entry: ConnectivityEntry, included: bool) -> ConnectivityEntry:
-    """The entry with its pose rotation replaced by the heading-0 camera's, translation kept."""
-    pose = np.asarray(entry.pose, dtype=np.float64).reshape(4, 4).copy()
-    pose[:3, :3] = HEADING0
-    return entry.model_copy(update={"pose": [float(v) for v in pose.reshape(-1)], "included": included})
+def kept_entries(entries: list[ConnectivityEntry], keep: set[str]) -> list[ConnectivityEntry]:
+    """The entries of ``keep``, each pose's rotation replaced by the heading-0 camera's
+    (translation kept), ``visible`` and ``unobstructed`` cut to the kept viewpoints."""
+    index = [i for i, e in enumerate(entries) if e.image_id in keep]
+    out = []
+    for i in index:
+        e = entries[i]
+        pose = np.asarray(e.pose, dtype=np.float64).reshape(4, 4).copy()
+        pose[:3, :3] = HEADING0
+        out.append(e.model_copy(update={"pose": [float(v) for v in pose.reshape(-1)],
+                                        "visible": [e.visible[j] for j in index],
+                                        "unobstructed": [e.unobstructed[j] for j in index]}))
+    return out
 
 
 def room_records(house: HouseSegmentation) -> list[RoomRecord]:
@@ -230,16 +240,19 @@ class Mp3dSource:
                                     "missing image of an included viewpoint (world.on_missing_viewpoint=skip leaves such viewpoints out)")
                 ctx.log.warning("world: %s: leaving out viewpoint %s, missing %s", scan, e.image_id, missing)
                 left_out.append(e.image_id)
-        out_entries = [world_aligned(e, e.included and e.image_id not in left_out) for e in entries]
+        keep = {e.image_id for e in entries if e.included and e.image_id not in left_out}
+        out_entries = kept_entries(entries, keep)
+        if not out_entries:
+            raise DataError(self.connectivity_path(scan), scan, "included", "no included viewpoint has its images")
         ctx.write_text(f"connectivity/{scan}{SUFFIX}", dump_connectivity(out_entries))
 
         region_of = house.panorama_regions()
         size = (p.pano_height, p.pano_width)
         viewpoints, guessed, depth_kinds = [], 0, {"skybox": 0, "undistorted": 0}
         for e in entries:
-            if not e.included or e.image_id in left_out:
+            if e.image_id not in keep:
                 continue
-            vp, rotation = e.image_id, pose_rotation(e.pose)
+            vp, rotation = e.image_id, pose_rotation(e.pose)  # the download's pose: how its faces lie
             rgb = reader.rgb(vp, rotation, size)
             kind, depth = reader.depth(vp, rotation, e.position, size)
             depth_kinds[kind] += 1
@@ -251,12 +264,10 @@ class Mp3dSource:
                 room, guessed = locate_room(house, e.position), guessed + 1
             viewpoints.append(ViewpointRecord(id=vp, room=room, doorway=-1, position=[round(v, 4) for v in e.position],
                                               views=visible_instances(inst, tuple(p.view_size))))
-        if not viewpoints:
-            raise DataError(self.connectivity_path(scan), scan, "included", "no included viewpoint has its images")
         heights = [r.height for r in house.regions if r.height > 0]
         record = HouseFile(scan=scan, split=split, source="mp3d", seed=ctx.seed,
                            ceiling_height=float(np.median(heights)) if heights else 2.5,
-                           camera_height=float(np.median([e.height for e in entries if e.included])),
+                           camera_height=float(np.median([e.height for e in out_entries])),
                            rooms=rooms, doors=door_records(house), objects=objects, viewpoints=viewpoints,
                            pano=PanoInfo(width=p.pano_width, height=p.pano_height, convention=EQUIRECT_CONVENTION))
         ctx.write_text(f"houses/{scan}.json", record.check(f"houses/{scan}.json").dumps())
@@ -270,7 +281,8 @@ class Mp3dSource:
         return {"houses": 1, "rooms": len(rooms), "objects": len(objects), "viewpoints": len(viewpoints),
                 "edges": graph.num_edges, "edge_length_sum": float(sum(w for _, _, w in graph.edges())),
                 "episodes": len(episodes), "instructions": sum(len(e["instructions"]) for e in episodes),
-                "viewpoints_skipped": len(left_out), **dropped, "viewpoints_room_guessed": guessed,
+                "viewpoints_skipped": len(left_out), "viewpoints_not_included": sum(not e.included for e in entries),
+                **dropped, "viewpoints_room_guessed": guessed,
                 "depth_from_skybox": depth_kinds["skybox"], "depth_from_undistorted": depth_kinds["undistorted"],
                 **counts}
 

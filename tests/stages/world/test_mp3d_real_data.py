@@ -17,7 +17,7 @@ from schemas.r2r import load_r2r
 from stages.partition import partition_folder
 from stages.sample import SampleConfig, candidate_paths
 from stages.text import UNK_ID, Tokenizer
-from stages.world.sources.mp3d import Mp3dSource
+from stages.world.sources.mp3d import Mp3dSource, kept_entries
 from stages.world.stage import WorldConfig
 
 R2R_TRAIN = (4675, 14039, 61)  # paths, instructions, scans (shared/data/PROVENANCE.md)
@@ -40,7 +40,8 @@ def test_every_r2r_path_is_valid_on_the_real_graphs(source, shared_data):
     for scan, split in scans:
         # the same reader the world stage uses: connectivity validated, then every path checked
         # against the graph (nodes included, steps are edges, distance, shortest)
-        episodes, dropped = source.seed_episodes(scan, source.connectivity(scan))
+        entries = source.connectivity(scan)
+        episodes, dropped = source.seed_episodes(scan, kept_entries(entries, {e.image_id for e in entries if e.included}))
         assert dropped["episodes_dropped"] == 0 and all(e["scan"] == scan for e in episodes)
         t = totals[split]
         t[0] += len(episodes) + dropped["episodes_not_shortest"]

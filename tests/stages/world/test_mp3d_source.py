@@ -168,14 +168,16 @@ def test_houses_rooms_objects_and_connectivity(mp3d_download, world):
         assert "wall" not in cats and "floor" not in cats and len(house.objects) > 10
         seen = {i for v in house.viewpoints for view in v.views for i in view}
         assert len(seen) > 10
+        # the download's connectivity less its viewpoint that is not included (the last one)
         _, entries = load_connectivity(world / "connectivity" / f"{h.scan}_connectivity.json")
         src = json.loads((mp3d_download.connectivity / f"{h.scan}_connectivity.json").read_text())
-        assert [e.image_id for e in entries] == [s["image_id"] for s in src]
+        assert src[-1]["image_id"] == h.excluded and not src[-1]["included"]
+        assert [e.image_id for e in entries] == [s["image_id"] for s in src[:-1]] == h.graph.ids
         for e, s in zip(entries, src):
             pose = np.array(e.pose).reshape(4, 4)
             assert np.allclose(pose[:3, :3], HEADING0), "panoramas are world-aligned, so are the poses"
             assert pose[:3, 3].tolist() == np.array(s["pose"]).reshape(4, 4)[:3, 3].tolist()
-            assert (e.included, e.visible, e.unobstructed, e.height) == (s["included"], s["visible"], s["unobstructed"], s["height"])
+            assert (e.included, e.visible, e.unobstructed, e.height) == (True, s["visible"][:-1], s["unobstructed"][:-1], s["height"])
         assert not (world / "panos" / h.scan / f"{h.excluded}.rgb.jpg").exists()
         for vp in h.graph.ids[:2]:
             for kind, shape in (("rgb.jpg", (64, 128, 3)), ("depth.png", (64, 128)), ("sem.png", (64, 128)), ("inst.png", (64, 128))):
@@ -256,8 +258,8 @@ def test_missing_viewpoint_stops_or_is_skipped(copy, tmp_path, caplog):
     assert stats["episodes_dropped"] == dropped and stats["episodes"] == len(h.episodes) - 2 - dropped
     assert any("leaving out viewpoint" in r.getMessage() for r in caplog.records)
     _, entries = load_connectivity(out / "connectivity" / "synthHouse0_connectivity.json")
-    assert not next(e for e in entries if e.image_id == h.graph.ids[4]).included
-    assert h.graph.ids[4] not in {v.id for v in HouseFile.load(out / "houses" / "synthHouse0.json").viewpoints}
+    assert [e.image_id for e in entries] == [vp for vp in h.graph.ids if vp != h.graph.ids[4]]
+    assert [v.id for v in HouseFile.load(out / "houses" / "synthHouse0.json").viewpoints] == [e.image_id for e in entries]
 
 
 def test_face_of_the_wrong_size(copy, tmp_path):
