@@ -64,12 +64,12 @@ class _Camera:
     fy: float
     cx: float
     cy: float
-    depth: np.ndarray  # (h, w) metres along the viewing axis, 0 = no reading
+    depth: np.ndarray  # (h, w) uint16, 0.25 mm along the viewing axis, 0 = no reading
 
     @classmethod
     def of(cls, cam: DepthCamera, depth_units: np.ndarray) -> "_Camera":
         pose = np.asarray(cam.camera_to_world, dtype=np.float64).reshape(4, 4)
-        return cls(pose[:3, :3], pose[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, depth_units / UNITS_PER_METRE)
+        return cls(pose[:3, :3], pose[:3, 3], cam.fx, cam.fy, cam.cx, cam.cy, depth_units)
 
     def pixel(self, v_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(row, col, inside) of the nearest pixel of camera-frame vectors (N, 3)."""
@@ -84,7 +84,7 @@ class _Camera:
     def point(self, row: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(world points (N, 3), valid) of pixels: their z-depth back along their rays."""
         h = self.depth.shape[0]
-        z = self.depth[row, col]
+        z = self.depth[row, col] / UNITS_PER_METRE  # only the pixels looked up are converted
         cam = np.stack([(col - self.cx) / self.fx * z, (h - 1 - row - self.cy) / self.fy * z, -z], axis=-1)
         return cam @ self.rotation.T + self.centre, z > 0
 
@@ -106,16 +106,19 @@ def undistorted_depth_pano(cameras: list[DepthCamera], depth_dir: Path, centre, 
     cams = [_Camera.of(c, read_depth_png(Path(depth_dir) / c.depth_file, "undistorted depth image")) for c in cameras]
     if not cams:
         raise ValueError("no depth cameras")
-    score = np.full((len(rays), len(cams)), -np.inf)
-    for k, cam in enumerate(cams):
-        _, _, inside = cam.pixel(rays @ cam.rotation)  # where each direction lands, seen from afar
-        look = -cam.rotation[:, 2]
-        score[:, k] = np.where(inside, rays @ look, -np.inf)
-    best = np.argmax(score, axis=1)
-    seen = np.isfinite(score[np.arange(len(rays)), best])
+    # the camera that looks most nearly along the ray and has it in its image (seen from afar);
+    # the next two nearest when the nearest does not (rays near its image's edge)
+    looks = np.stack([-cam.rotation[:, 2] for cam in cams])
+    order = np.argsort(-(rays @ looks.T), axis=1)[:, :3]
+    best = np.full(len(rays), -1)
+    for rank in range(order.shape[1]):
+        for k, cam in enumerate(cams):
+            idx = np.flatnonzero((best < 0) & (order[:, rank] == k))
+            if len(idx):
+                best[idx[cam.pixel(rays[idx] @ cam.rotation)[2]]] = k
     dist = np.zeros(len(rays))
     for k, cam in enumerate(cams):
-        idx = np.flatnonzero(seen & (best == k))
+        idx = np.flatnonzero(best == k)
         if not len(idx):
             continue
         ray = rays[idx]
