@@ -1,4 +1,5 @@
-"""The world stage: procedural houses, their panoramas, navigation graphs and seed instructions."""
+"""The world stage: source houses (procedural, or a Matterport3D download), their panoramas,
+navigation graphs and seed instructions."""
 from stages.world.stage import WorldConfig, WorldStage
 
 __all__ = ["WorldConfig", "WorldStage"]
