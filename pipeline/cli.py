@@ -93,6 +93,18 @@ def cmd_qa(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from stages.validate.evaluate import evaluate_file
+    from stages.validate.metrics import MetricOptions
+
+    options = MetricOptions(spl_reference=args.spl_reference, sdtw_success=args.sdtw_success,
+                            collapse_repeats=not args.keep_repeats)
+    print(evaluate_file(args.dataset, args.split, args.predictions, args.json, options, args.format))
+    if args.json:
+        print(f"metrics in {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="envdream", description="Dream up new houses and instructions for VLN agents.")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -132,6 +144,19 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--profile", default="default")
     q.add_argument("--no-progress", action="store_true")
     q.set_defaults(fn=cmd_qa)
+
+    ev = sub.add_parser("evaluate", help="score an R2R prediction file (TL, NE, SR, OSR, SPL, nDTW, sDTW, CLS)")
+    ev.add_argument("--dataset", required=True, help="dataset directory (connectivity/ and annotations/R2R_<split>.json)")
+    ev.add_argument("--split", required=True, help="annotations/R2R_<split>.json, e.g. heldout or val_unseen")
+    ev.add_argument("--predictions", required=True, help='JSON list of {"instr_id", "trajectory"} (R2R leaderboard format)')
+    ev.add_argument("--json", help="also write the metrics here")
+    ev.add_argument("--format", default="auto", choices=["auto", "r2r", "duet"], help="trajectory entries")
+    ev.add_argument("--spl-reference", default="shortest", choices=["shortest", "path"],
+                    help="SPL's reference length: shortest start-goal distance (EnvDrop) or the gold path's (DUET)")
+    ev.add_argument("--sdtw-success", default="sr", choices=["sr", "le"],
+                    help="sDTW success: NE < 3 m (DUET) or NE <= 3 m (google r4r)")
+    ev.add_argument("--keep-repeats", action="store_true", help="score consecutive repeated viewpoints as given")
+    ev.set_defaults(fn=cmd_evaluate)
     return p
 
 

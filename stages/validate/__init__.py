@@ -1,0 +1,15 @@
+"""Validation: the navigation environment, the R2R evaluation and object-goal episodes.
+
+``graphs``    every house's navigation graph as the trainers build it, with all-pairs distances
+              in flat arrays so that batched lookups are one gather
+``metrics``   TL, NE, SR, OSR, SPL, nDTW, sDTW, CLS over many episodes at once; bootstrap
+              confidence intervals over seeds and houses
+``evaluate``  the R2R leaderboard prediction format, checked and scored (``envdream evaluate``)
+``env``       ``GraphNavEnv``: batched navigation with the panoramic, low-level and
+              topological-map action spaces, and their teachers
+``views``     per-view depth statistics and object detections, computed once per viewpoint
+``episodes``  object-goal episodes (VALIDATION.md section 4) and their SR / SPL
+
+The spec is ``VALIDATION.md`` sections 1, 2 and 4; the agents and the ``validate`` stage build
+on these modules.
+"""

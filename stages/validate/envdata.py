@@ -1,0 +1,234 @@
+"""What the navigation environment knows of a set of houses, loaded once and shared by all runs.
+
+``EnvData`` holds, per global viewpoint index (``stages.validate.graphs``):
+
+* the 36 view features of ``features/<encoder>.hdf5`` (optional: real Matterport3D graphs
+  have none here, and scoring or a random walk needs none);
+* the candidates of ``annotations/scanvp_candview_relangles.json``, padded to the largest
+  degree: neighbour, view index, and the neighbour's absolute heading and elevation (view
+  centre + the file's relative angles); computed with the export's own function when the
+  file is absent;
+* the low-level moves: ``forward[g, view]`` / ``backward[g, view]``, the neighbour a FORWARD
+  (BACKWARD) from view ``view`` reaches, or -1 (MatterSim's rule, below);
+* optional per-view depth statistics and object detections (``stages.validate.views``).
+
+MatterSim's ``populateNavigable`` (Matterport3DSimulator ``src/lib/MatterSim.cpp`` @589d091b):
+a neighbour is navigable when the angle between the camera heading and the direction to it,
+both projected on the floor plane, has cos >= cos(vfov * width / height / 2) (40 deg for the
+VFOV 60 deg, 640x480 camera); they are sorted by sqrt(rel_heading^2 + rel_elevation^2), with
+rel_elevation measured from the camera's elevation, and FORWARD takes the first
+(``navigableLocations[1]``; index 0 is the current viewpoint). BACKWARD (seed 000's fifth
+action) is the same rule for the camera turned by 180 deg, heading kept.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import numpy as np
+
+from schemas.errors import DataError, read_json
+from schemas.layout import Dataset
+from stages.validate.graphs import NavGraphs
+
+N_VIEWS = 36
+STEP = math.radians(30)
+HALF_HFOV = math.radians(60.0) * 640 / 480 / 2
+"""MatterSim's half horizontal field of view, vfov * width / height / 2 = 40 deg."""
+VIEW_HEADING = (np.arange(N_VIEWS) % 12) * STEP
+VIEW_ELEVATION = (np.arange(N_VIEWS) // 12 - 1) * STEP
+
+
+def wrap(a):
+    """Angles into [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def angle_feature(heading, elevation, tile: int) -> np.ndarray:
+    """(..., 4 * tile) float32: (sin h, cos h, sin e, cos e) repeated ``tile`` times (EnvDrop's
+    ``angle_feature`` with 128 = 4 x 32; 4 x 8 = 32 here)."""
+    h = np.asarray(heading, dtype=np.float64)
+    e = np.asarray(elevation, dtype=np.float64)
+    block = np.stack([np.sin(h), np.cos(h), np.sin(e), np.cos(e)], axis=-1).astype(np.float32)
+    return np.tile(block, (1,) * (block.ndim - 1) + (tile,))
+
+
+def load_features(path: Path, graphs: NavGraphs) -> np.ndarray:
+    """(N, 36, D) features of every global viewpoint, in the file's dtype."""
+    import h5py
+
+    if not path.exists():
+        raise DataError(path, "-", None, "no features file (run the features stage)")
+    with h5py.File(path, "r") as h5:
+        first = None
+        out = None
+        for g, (scan, vp) in enumerate(zip(np.asarray(graphs.scans)[graphs.node_scan], graphs.vp_ids)):
+            key = f"{scan}_{vp}"
+            if key not in h5:
+                raise DataError(path, key, None, "no features for this viewpoint")
+            arr = h5[key][()]
+            if first is None:
+                first = arr.shape
+                out = np.empty((graphs.num_nodes, *arr.shape), dtype=arr.dtype)
+            if arr.shape != first or arr.shape[0] != N_VIEWS:
+                raise DataError(path, key, "shape", f"{arr.shape}, expected ({N_VIEWS}, {first[1]})")
+            out[g] = arr
+    return out if out is not None else np.zeros((0, N_VIEWS, 0), dtype=np.float32)
+
+
+class EnvData:
+    """Static tables of the houses an environment navigates (see the module docstring)."""
+
+    def __init__(self, graphs: NavGraphs, candidates: Mapping[str, Mapping[str, list]] | None = None,
+                 features: np.ndarray | None = None, depth: np.ndarray | None = None,
+                 objects: dict[str, np.ndarray] | None = None, candidates_file: str | Path = "<candidates>"):
+        self.graphs = graphs
+        self.features = features
+        self.depth = depth
+        self.objects = objects
+        if features is not None and len(features) != graphs.num_nodes:
+            raise ValueError(f"features for {len(features)} viewpoints, graphs have {graphs.num_nodes}")
+        self._build_candidates(candidates, candidates_file)
+        self._build_moves()
+
+    @classmethod
+    def from_dataset(cls, dataset: Dataset, scans: Iterable[str] | None = None, encoder: str | None = "clip",
+                     views: "object | None" = None) -> "EnvData":
+        """Tables for ``scans`` of ``dataset``; ``encoder=None`` loads no features; ``views`` is a
+        ``stages.validate.views.ViewTables`` (depth and objects) covering those scans."""
+        graphs = NavGraphs.from_dataset(dataset, scans)
+        cand_path = dataset.candidates_path
+        candidates = read_json(cand_path) if cand_path.exists() else None
+        if candidates is not None and not isinstance(candidates, dict):
+            raise DataError(cand_path, "-", None, "expected an object {<scan>_<vp>: {neighbour: [...]}}")
+        features = load_features(dataset.features_path(encoder), graphs) if encoder else None
+        depth = objects = None
+        if views is not None:
+            depth, objects = views.aligned(graphs)
+        return cls(graphs, candidates, features, depth, objects, candidates_file=cand_path)
+
+    # -- candidates ----------------------------------------------------------------------------
+
+    def _build_candidates(self, candidates, file) -> None:
+        g = self.graphs
+        deg = g.degree()
+        kmax = int(deg.max(initial=0))
+        n = g.num_nodes
+        self.kmax = kmax
+        self.cand_count = deg.astype(np.int64)
+        self.cand_node = np.full((n, kmax), -1, dtype=np.int64)
+        self.cand_view = np.zeros((n, kmax), dtype=np.int64)
+        self.cand_heading = np.zeros((n, kmax))
+        self.cand_elevation = np.zeros((n, kmax))
+        if candidates is None:
+            from stages.export.trainer_files import candidates as compute
+
+            candidates = {}
+            for s in g.scans:
+                sub = _scan_graph(g, s)
+                candidates.update({f"{s}_{vp}": c for vp, c in compute(sub).items()})
+        scans = np.asarray(g.scans)[g.node_scan]
+        for node in range(n):
+            key = f"{scans[node]}_{g.vp_ids[node]}"
+            entry = candidates.get(key)
+            nbrs = g.neighbors(node)
+            if entry is None:
+                if len(nbrs):
+                    raise DataError(file, key, None, "no candidates for this viewpoint")
+                continue
+            names = {g.vp_ids[m]: m for m in nbrs}
+            if set(entry) != set(names):
+                extra = sorted(set(entry) ^ set(names))[0]
+                raise DataError(file, key, extra, "candidates differ from the navigation graph's neighbours")
+            rows = []
+            for vp, val in entry.items():
+                if not (isinstance(val, list) and len(val) == 4):
+                    raise DataError(file, key, vp, "expected [view_index, angular_distance, rel_heading, rel_elevation]")
+                view = int(val[0])
+                if not 0 <= view < N_VIEWS:
+                    raise DataError(file, key, vp, f"view index {view} out of range")
+                rows.append((view, float(val[1]), names[vp], float(val[2]), float(val[3])))
+            rows.sort()  # by view index, then angular distance: EnvDrop's order of discovery
+            for k, (view, _, m, rh, re) in enumerate(rows):
+                self.cand_node[node, k] = m
+                self.cand_view[node, k] = view
+                self.cand_heading[node, k] = VIEW_HEADING[view] + rh
+                self.cand_elevation[node, k] = VIEW_ELEVATION[view] + re
+
+    # -- low-level moves -----------------------------------------------------------------------
+
+    def _build_moves(self) -> None:
+        g = self.graphs
+        n, kmax = self.cand_node.shape
+        self.forward = np.full((n, N_VIEWS), -1, dtype=np.int64)
+        self.backward = np.full((n, N_VIEWS), -1, dtype=np.int64)
+        if kmax == 0 or n == 0:
+            return
+        valid = self.cand_node >= 0
+        nbr = np.where(valid, self.cand_node, 0)
+        d = g.positions[nbr] - g.positions[:, None, :]  # (n, k, 3)
+        target_h = np.arctan2(d[..., 0], d[..., 1])
+        target_e = np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1]))
+        rows = np.arange(n)
+        for table, turn in ((self.forward, 0.0), (self.backward, math.pi)):
+            cam_h = VIEW_HEADING + turn  # (36,)
+            rel_h = wrap(target_h[..., None] - cam_h)  # (n, k, 36)
+            rel_e = target_e[..., None] - VIEW_ELEVATION
+            inside = valid[..., None] & (np.cos(target_h[..., None] - cam_h) >= math.cos(HALF_HFOV))
+            key = np.where(inside, np.sqrt(rel_h ** 2 + rel_e ** 2), np.inf)
+            best = key.argmin(axis=1)  # (n, 36)
+            found = np.isfinite(key[rows[:, None], best, np.arange(N_VIEWS)[None, :]])
+            table[:] = np.where(found, self.cand_node[rows[:, None], best], -1)
+        # Bit v of forward_bits[g, k] is set when FORWARD from view v of g reaches candidate k.
+        views = np.arange(N_VIEWS)
+        self.forward_bits = (((self.forward[:, None, :] == self.cand_node[:, :, None]) & valid[..., None])
+                             .astype(np.int64) << views).sum(axis=-1)
+        self.backward_bits = (((self.backward[:, None, :] == self.cand_node[:, :, None]) & valid[..., None])
+                              .astype(np.int64) << views).sum(axis=-1)
+
+    def move_distances(self, backward: bool) -> np.ndarray:
+        """Flat (graphs' layout) shortest distances over the edges that low-level moves can take:
+        u -> v where FORWARD (or BACKWARD, when allowed) from some view of u reaches v."""
+        import scipy.sparse as sp
+        from scipy.sparse import csgraph
+
+        g = self.graphs
+        bits = self.forward_bits | (self.backward_bits if backward else 0)
+        out = np.empty_like(g.dist_flat)
+        pos = 0
+        for k, s in enumerate(g.scans):
+            nodes = g.scan_nodes(s)
+            base = int(g.node_offset[k])
+            m = len(nodes)
+            usable = (bits[nodes] != 0) & (self.cand_node[nodes] >= 0)
+            r, c = np.nonzero(usable)
+            dst = self.cand_node[nodes][r, c]
+            w = g.dist(nodes[r], dst)
+            mat = sp.csr_array((w, (r, dst - base)), shape=(m, m))
+            dist = csgraph.shortest_path(mat, method="D", directed=True) if m else np.zeros((0, 0))
+            out[pos:pos + m * m] = dist.ravel()
+            pos += m * m
+        return out
+
+    def edge_reachability(self, backward: bool = False) -> float:
+        """Fraction of directed edges that some low-level move reaches (1.0 on grid-like houses;
+        0.96 on Matterport3D, whose dense graphs hide some neighbours behind nearer ones)."""
+        bits = self.forward_bits | (self.backward_bits if backward else 0)
+        valid = self.cand_node >= 0
+        return float(((bits != 0) & valid).sum() / max(valid.sum(), 1))
+
+
+def _scan_graph(graphs: NavGraphs, scan: str):
+    """A graphlib Graph of one house of ``graphs`` (for the export's candidate function)."""
+    import scipy.sparse as sp
+
+    from stages.graphlib import Graph
+
+    k = graphs.scan_index[scan]
+    lo, hi = int(graphs.node_offset[k]), int(graphs.node_offset[k + 1])
+    m = hi - lo
+    rows = np.repeat(np.arange(m), np.diff(graphs.nbr_ptr[lo:hi + 1]))
+    seg = slice(int(graphs.nbr_ptr[lo]), int(graphs.nbr_ptr[hi]))
+    w = sp.csr_array((graphs.nbr_w[seg], (rows, graphs.nbr_idx[seg] - lo)), shape=(m, m))
+    return Graph(graphs.vp_ids[lo:hi], w, graphs.positions[lo:hi])
