@@ -23,7 +23,10 @@ that stops (or runs out of steps) leaves the batch, and ``Observation.keep`` say
 the previous observation remain, so that an agent drops the same rows of its hidden state
 (``h = h[obs.keep]``). ``Observation.teacher`` is the shortest-path teacher's action for each
 row, in the row's action space; following it reproduces the gold path (see ``teacher``).
-Trajectories are recorded as viewpoint lists without repeats and come out in the R2R
+``stop_on_success`` ends an episode as soon as it stands at a goal facing a goal view (the
+"without DONE" diagnostic of SSR's Table 2). ``stopped`` says which episodes called STOP (or
+were stopped so) rather than running out of steps. Trajectories are recorded as viewpoint
+lists without repeats and come out in the R2R
 leaderboard format (``predictions``) or as arrays for ``metrics.score_paths`` (``paths``).
 """
 from __future__ import annotations
@@ -179,7 +182,8 @@ class GraphNavEnv:
 
     def __init__(self, data: EnvData, space: Space = "panoramic", max_steps: int | None = None,
                  backward: bool = False, angle_tile: int = 8, tokenizer: Tokenizer | None = None,
-                 max_instr_len: int = 80, depth: bool = False, objects: bool = False, device: str = "cpu"):
+                 max_instr_len: int = 80, depth: bool = False, objects: bool = False, device: str = "cpu",
+                 stop_on_success: bool = False):
         if space not in MAX_STEPS:
             raise ValueError(f"unknown action space {space!r}; one of {', '.join(MAX_STEPS)}")
         if depth and data.depth is None:
@@ -196,6 +200,7 @@ class GraphNavEnv:
         self.max_instr_len = max_instr_len
         self.use_depth = depth
         self.use_objects = objects
+        self.stop_on_success = bool(stop_on_success)
         self.device = torch.device(device)
         # Angles of the 36 views relative to each of the 12 headings: (12, 36, 4 * tile).
         rel = VIEW_HEADING[None, :] - np.arange(12)[:, None] * STEP
@@ -228,6 +233,7 @@ class GraphNavEnv:
         self.view = 12 + np.rint((heading % (2 * math.pi)) / STEP).astype(np.int64) % 12
         self.steps = np.zeros(B, dtype=np.int64)
         self.active = np.ones(B, dtype=bool)
+        self.stopped = np.zeros(B, dtype=bool)
         self._traj: list[list[int]] = [[int(n)] for n in self.node]
         self._traj_view: list[list[int]] = [[int(v)] for v in self.view]
         self._rows = np.arange(B)
@@ -270,6 +276,10 @@ class GraphNavEnv:
         else:
             stop = self._step_topo(rows, a)
         self.steps[rows] += 1
+        if self.stop_on_success:
+            at_goal, bits = self._at_goal(rows)
+            stop = stop | (at_goal & (((bits >> self.view[rows]) & 1) == 1))
+        self.stopped[rows[stop]] = True
         ended = stop | (self.steps[rows] >= self.max_steps)
         self.active[rows[ended]] = False
         keep = ~ended

@@ -122,12 +122,7 @@ class EnvData:
         self.cand_heading = np.zeros((n, kmax))
         self.cand_elevation = np.zeros((n, kmax))
         if candidates is None:
-            from stages.export.trainer_files import candidates as compute
-
-            candidates = {}
-            for s in g.scans:
-                sub = _scan_graph(g, s)
-                candidates.update({f"{s}_{vp}": c for vp, c in compute(sub).items()})
+            candidates = candidate_views(g)
         scans = np.asarray(g.scans)[g.node_scan]
         for node in range(n):
             key = f"{scans[node]}_{g.vp_ids[node]}"
@@ -219,16 +214,25 @@ class EnvData:
         return float(((bits != 0) & valid).sum() / max(valid.sum(), 1))
 
 
-def _scan_graph(graphs: NavGraphs, scan: str):
-    """A graphlib Graph of one house of ``graphs`` (for the export's candidate function)."""
-    import scipy.sparse as sp
-
-    from stages.graphlib import Graph
-
-    k = graphs.scan_index[scan]
-    lo, hi = int(graphs.node_offset[k]), int(graphs.node_offset[k + 1])
-    m = hi - lo
-    rows = np.repeat(np.arange(m), np.diff(graphs.nbr_ptr[lo:hi + 1]))
-    seg = slice(int(graphs.nbr_ptr[lo]), int(graphs.nbr_ptr[hi]))
-    w = sp.csr_array((graphs.nbr_w[seg], (rows, graphs.nbr_idx[seg] - lo)), shape=(m, m))
-    return Graph(graphs.vp_ids[lo:hi], w, graphs.positions[lo:hi])
+def candidate_views(graphs: NavGraphs) -> dict[str, dict[str, list[float]]]:
+    """The candidate file's content for ``graphs`` (``{"<scan>_<vp>": {nbr: [view, ang_dist,
+    rel_heading, rel_elevation]}}``), by the export's rule (``stages.export.trainer_files.
+    candidates``): the view whose centre is nearest, in sqrt(dh^2 + de^2), to the direction of
+    the neighbour. Used when a dataset (e.g. the real Matterport3D graphs) has no candidate file;
+    written here with arrays because importing the export stage pulls in the whole world stage."""
+    g = graphs
+    src = np.repeat(np.arange(g.num_nodes), g.degree())
+    dst = g.nbr_idx
+    d = g.positions[dst] - g.positions[src]
+    heading = np.arctan2(d[:, 0], d[:, 1])
+    elevation = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+    rel_h = wrap(heading[:, None] - VIEW_HEADING[None, :])
+    rel_e = elevation[:, None] - VIEW_ELEVATION[None, :]
+    dist = np.hypot(rel_h, rel_e)
+    best = dist.argmin(axis=1)
+    rows = np.arange(len(src))
+    scans = np.asarray(g.scans)[g.node_scan]
+    out: dict[str, dict[str, list[float]]] = {f"{scans[n]}_{g.vp_ids[n]}": {} for n in range(g.num_nodes)}
+    for e, (a, b, v) in enumerate(zip(src.tolist(), dst.tolist(), best.tolist())):
+        out[f"{scans[a]}_{g.vp_ids[a]}"][g.vp_ids[b]] = [v, float(dist[e, v]), float(rel_h[e, v]), float(rel_e[e, v])]
+    return out

@@ -134,7 +134,8 @@ def score_paths(graphs: NavGraphs, pred_flat, pred_len, ref_flat, ref_len,
     sr = (ne < th).astype(np.float64)
     osr = (oracle < th).astype(np.float64)
     L = shortest if options.spl_reference == "shortest" else ref_length
-    spl = sr * L / np.maximum(np.maximum(L, tl), options.spl_floor)
+    with np.errstate(invalid="ignore"):  # 0 / 0 only with spl_floor 0 and start == goal, as upstream
+        spl = sr * L / np.maximum(np.maximum(L, tl), options.spl_floor)
 
     cost = graphs.dist_flat[pred_rows[:, :, None] + graphs.local[R][:, None, :]]  # (E, T, M)
     dtw = _dtw(cost, pred_len, ref_len)
