@@ -63,6 +63,10 @@ class Low(IntEnum):
     BACKWARD = 6
 
 
+# Plain ints of the actions for the array code (IntEnum attribute lookups are slow in loops).
+_STOP, _LEFT, _RIGHT, _UP, _DOWN, _FORWARD, _BACKWARD = (int(a) for a in Low)
+
+
 @dataclass(frozen=True)
 class NavEpisode:
     """One instruction to follow: start = ``path[0]``, success at ``goals`` (default the path's
@@ -148,33 +152,67 @@ ALL_VIEWS = (1 << N_VIEWS) - 1
 
 
 class _Map:
-    """One episode's topological map: nodes in order of discovery, visited flags, known edges."""
+    """One episode's topological map: nodes in order of discovery, visited flags, the edges
+    known so far (those of visited nodes), and all-pairs distances over them, kept up to date
+    edge by edge (D = min(D, D[:, s] + w + D[t, :]) and the same from t), which is cheaper than
+    any graph search at these sizes (tens of nodes)."""
 
-    def __init__(self):
+    def __init__(self, feat_dim: int):
         self.nodes: list[int] = []
         self.slot: dict[int, int] = {}
         self.visited: list[bool] = []
         self.visit_step: list[int] = []
-        self.edges: dict[tuple[int, int], float] = {}
-        self.seen_sum: list[np.ndarray | None] = []
+        self.adj: list[dict[int, float]] = []
+        self.dist = np.zeros((0, 0))
+        self.feats = np.zeros((0, feat_dim), dtype=np.float32)
         self.seen_count: list[int] = []
 
-    def add(self, node: int) -> int:
-        if node not in self.slot:
-            self.slot[node] = len(self.nodes)
-            self.nodes.append(node)
-            self.visited.append(False)
-            self.visit_step.append(-1)
-            self.seen_sum.append(None)
-            self.seen_count.append(0)
-        return self.slot[node]
+    def __len__(self) -> int:
+        return len(self.nodes)
 
-    def weights(self) -> np.ndarray:
+    def add(self, node: int) -> int:
+        if node in self.slot:
+            return self.slot[node]
+        s = self.slot[node] = len(self.nodes)
+        self.nodes.append(node)
+        self.visited.append(False)
+        self.visit_step.append(-1)
+        self.adj.append({})
+        self.seen_count.append(0)
+        if s == len(self.dist):  # grow by doubling
+            cap = max(8, 2 * s)
+            dist = np.full((cap, cap), np.inf)
+            dist[:s, :s] = self.dist[:s, :s]
+            self.dist = dist
+            feats = np.zeros((cap, self.feats.shape[1]), dtype=np.float32)
+            feats[:s] = self.feats[:s]
+            self.feats = feats
+        self.dist[s, s] = 0.0
+        return s
+
+    def connect_star(self, s: int, targets: list[int], weights: np.ndarray) -> None:
+        """Add the edges s - t (weights w) and update the distances: a new shortest path uses
+        s at most once, so d(s, .) = min(d(s, .), min_t w + d(t, .)) first, then
+        D = min(D, d(., s) + d(s, .)), two array operations for the whole star."""
+        new = [(t, float(w)) for t, w in zip(targets, weights) if t not in self.adj[s]]
+        if not new:
+            return
+        for t, w in new:
+            self.adj[s][t] = self.adj[t][s] = w
         m = len(self.nodes)
-        w = np.zeros((m, m))
-        for (a, b), d in self.edges.items():
-            w[a, b] = w[b, a] = d
-        return w
+        d = self.dist[:m, :m]
+        ts = np.array([t for t, _ in new])
+        ws = np.array([w for _, w in new])
+        row = np.minimum(d[s], (ws[:, None] + d[ts]).min(axis=0))
+        np.minimum(d, row[:, None] + row[None, :], out=d)
+
+    def path(self, s: int, t: int) -> list[int]:
+        """Slots of a shortest path s -> t over the known edges (both ends included)."""
+        out = [s]
+        while out[-1] != t:
+            u = out[-1]
+            out.append(min(self.adj[u], key=lambda n: self.adj[u][n] + self.dist[n, t]))
+        return out
 
 
 class GraphNavEnv:
@@ -234,12 +272,16 @@ class GraphNavEnv:
         self.steps = np.zeros(B, dtype=np.int64)
         self.active = np.ones(B, dtype=bool)
         self.stopped = np.zeros(B, dtype=bool)
-        self._traj: list[list[int]] = [[int(n)] for n in self.node]
-        self._traj_view: list[list[int]] = [[int(v)] for v in self.view]
+        # Trajectories: (B, capacity) nodes and views, grown by doubling (topo steps walk paths).
+        self._tn = np.zeros((B, self.max_steps + 2), dtype=np.int64)
+        self._tv = np.zeros((B, self.max_steps + 2), dtype=np.int64)
+        self._tn[:, 0], self._tv[:, 0] = self.node, self.view
+        self._tl = np.ones(B, dtype=np.int64)
         self._rows = np.arange(B)
         self._tokens = self._tokenize() if self.tokenizer is not None else None
         if self.space == "topo":
-            self._maps = [_Map() for _ in range(B)]
+            feat_dim = self.data.features.shape[-1] if self.data.features is not None else 0
+            self._maps = [_Map(feat_dim) for _ in range(B)]
             for b in range(B):
                 self._visit(b)
         return self._observe(keep=None)
@@ -287,11 +329,25 @@ class GraphNavEnv:
         return self._observe(keep=keep)
 
     def _record(self, rows: np.ndarray) -> None:
-        for b in rows.tolist():
-            n = int(self.node[b])
-            if n != self._traj[b][-1]:
-                self._traj[b].append(n)
-                self._traj_view[b].append(int(self.view[b]))
+        """Append each row's viewpoint (and view) to its trajectory where it changed."""
+        rows = rows[self.node[rows] != self._tn[rows, self._tl[rows] - 1]]
+        if not len(rows):
+            return
+        if int(self._tl[rows].max()) >= self._tn.shape[1]:
+            grow = np.zeros_like(self._tn)
+            self._tn, self._tv = np.hstack([self._tn, grow]), np.hstack([self._tv, grow])
+        self._tn[rows, self._tl[rows]] = self.node[rows]
+        self._tv[rows, self._tl[rows]] = self.view[rows]
+        self._tl[rows] += 1
+
+    def _append(self, b: int) -> None:
+        """Append one episode's viewpoint to its trajectory (the topo walk, node by node)."""
+        k = int(self._tl[b])
+        if k >= self._tn.shape[1]:
+            grow = np.zeros_like(self._tn)
+            self._tn, self._tv = np.hstack([self._tn, grow]), np.hstack([self._tv, grow])
+        self._tn[b, k], self._tv[b, k] = self.node[b], self.view[b]
+        self._tl[b] = k + 1
 
     def _step_panoramic(self, rows, a) -> np.ndarray:
         d = self.data
@@ -310,54 +366,48 @@ class GraphNavEnv:
         return stop
 
     def _step_lowlevel(self, rows, a) -> np.ndarray:
-        invalid = (a < 0) | (a > Low.BACKWARD) | ((a == Low.BACKWARD) & (not self.backward))
+        invalid = (a < 0) | (a > _BACKWARD) | ((a == _BACKWARD) & (not self.backward))
         if invalid.any():
             bad = int(np.flatnonzero(invalid)[0])
             raise ValueError(f"row {bad}: action {a[bad]} is not a low-level action of this environment")
         v = self.view[rows]
         h, e = v % 12, v // 12
-        h = np.where(a == Low.LEFT, (h - 1) % 12, np.where(a == Low.RIGHT, (h + 1) % 12, h))
-        e = np.where(a == Low.UP, np.minimum(e + 1, 2), np.where(a == Low.DOWN, np.maximum(e - 1, 0), e))
+        h = np.where(a == _LEFT, (h - 1) % 12, np.where(a == _RIGHT, (h + 1) % 12, h))
+        e = np.where(a == _UP, np.minimum(e + 1, 2), np.where(a == _DOWN, np.maximum(e - 1, 0), e))
         self.view[rows] = 12 * e + h
         node = self.node[rows]
-        target = np.where(a == Low.FORWARD, self.data.forward[node, v],
-                          np.where(a == Low.BACKWARD, self.data.backward[node, v], -1))
+        target = np.where(a == _FORWARD, self.data.forward[node, v],
+                          np.where(a == _BACKWARD, self.data.backward[node, v], -1))
         moved = target >= 0
         self.node[rows[moved]] = target[moved]
         self._record(rows[moved])
-        return a == Low.STOP
+        return a == _STOP
 
     def _step_topo(self, rows, a) -> np.ndarray:
-        from scipy.sparse.csgraph import dijkstra
-
         stop = a == STOP
         for r, b in enumerate(rows.tolist()):
             if stop[r]:
                 continue
             m = self._maps[b]
             j = int(a[r]) - 1
-            if not 0 <= j < len(m.nodes):
-                raise ValueError(f"row {r}: action {a[r]} but the map has {len(m.nodes)} nodes (slot 0 is STOP)")
+            if not 0 <= j < len(m):
+                raise ValueError(f"row {r}: action {a[r]} but the map has {len(m)} nodes (slot 0 is STOP)")
             cur = m.slot[int(self.node[b])]
             if j == cur:
                 continue
-            _, pred = dijkstra(m.weights(), directed=False, indices=cur, return_predecessors=True)
-            walk = [j]
-            while walk[-1] != cur:
-                walk.append(int(pred[walk[-1]]))
-            walk.reverse()
+            walk = m.path(cur, j)
             for s in walk[1:]:
                 prev = int(self.node[b])
                 self.node[b] = m.nodes[s]
                 self.view[b] = self._view_towards(prev, m.nodes[s], self.view[b])
-                self._record(np.array([b]))
+                self._append(b)
             self._visit(b, step=int(self.steps[b]) + 1)
         return stop
 
     def _view_towards(self, src: int, dst: int, default: int) -> int:
-        d = self.data
-        hit = np.flatnonzero(d.cand_node[src] == dst)
-        return int(d.cand_view[src, hit[0]]) if len(hit) else int(default)
+        """The candidate view of ``dst`` from ``src`` (the view the agent faces on arriving)."""
+        row = self.data.cand_node[src].tolist()
+        return int(self.data.cand_view[src, row.index(dst)]) if dst in row else int(default)
 
     def _visit(self, b: int, step: int = 0) -> None:
         """Mark episode b's current viewpoint visited and add its neighbours to the map."""
@@ -369,14 +419,17 @@ class GraphNavEnv:
             return
         m.visited[s] = True
         m.visit_step[s] = step
-        for k in range(int(d.cand_count[node])):
-            nbr = int(d.cand_node[node, k])
-            t = m.add(nbr)
-            m.edges[(min(s, t), max(s, t))] = float(self.graphs.dist(node, nbr))
-            if d.features is not None:
-                f = d.features[node, d.cand_view[node, k]].astype(np.float32)
-                m.seen_sum[t] = f if m.seen_sum[t] is None else m.seen_sum[t] + f
-                m.seen_count[t] += 1
+        k = int(d.cand_count[node])
+        nbrs = d.cand_node[node, :k]
+        slots = [m.add(int(n)) for n in nbrs.tolist()]
+        m.connect_star(s, slots, self.graphs.dist(np.full(k, node), nbrs))
+        if d.features is not None:
+            m.feats[s] = d.features[node].astype(np.float32).mean(axis=0)
+            for t, f in zip(slots, d.features[node, d.cand_view[node, :k]].astype(np.float32)):
+                if not m.visited[t]:
+                    # A seen node's feature: the mean of the views it was seen in.
+                    m.seen_count[t] += 1
+                    m.feats[t] += (f - m.feats[t]) / m.seen_count[t]
 
     # -- teachers ------------------------------------------------------------------------------
 
@@ -450,9 +503,9 @@ class GraphNavEnv:
         best = cost.argmin(axis=1)
         turn = TURN_FIRST[view, best]
         here = cost[A, best] == 0
-        move = np.where((fwd >> view) & 1 == 1, Low.FORWARD, Low.BACKWARD)
-        act = np.where(here, np.where(at_goal, Low.STOP, move), turn)
-        return np.where(at_goal | finite, act, Low.STOP).astype(np.int64)
+        move = np.where((fwd >> view) & 1 == 1, _FORWARD, _BACKWARD)
+        act = np.where(here, np.where(at_goal, _STOP, move), turn)
+        return np.where(at_goal | finite, act, _STOP).astype(np.int64)
 
     def _teacher_topo(self, rows: np.ndarray) -> np.ndarray:
         out = np.zeros(len(rows), dtype=np.int64)
@@ -502,30 +555,21 @@ class GraphNavEnv:
 
     def _observe_candidates(self, obs: Observation, node: np.ndarray, heading: np.ndarray) -> None:
         d = self.data
-        count = d.cand_count[node]
-        K = int(count.max(initial=0))
-        A = len(node)
-        slot = np.arange(K)[None, :] < count[:, None]
-        cview = np.where(slot, d.cand_view[node, :K], 0)
-        mask = np.concatenate([np.ones((A, 1), dtype=bool), slot], axis=1)
-        rel = d.cand_heading[node, :K] - heading[:, None] * STEP
-        ang = angle_feature(rel, d.cand_elevation[node, :K], self.tile) * slot[..., None]
-        obs.cand_angles = self._t(np.concatenate([np.zeros((A, 1, ang.shape[-1]), np.float32), ang], axis=1))
-        obs.cand_mask = self._t(mask)
-        obs.cand_node = self._t(np.concatenate([np.full((A, 1), -1), np.where(slot, d.cand_node[node, :K], -1)], 1))
-        obs.cand_view = self._t(np.concatenate([np.zeros((A, 1), dtype=np.int64), cview], axis=1))
-        if d.features is not None:
-            feats = d.features[node[:, None], cview] * slot[..., None].astype(d.features.dtype)
-            zero = np.zeros((A, 1, d.features.shape[-1]), dtype=d.features.dtype)
-            obs.cand_feats = self._t(np.concatenate([zero, feats], axis=1))
+        K1 = 1 + int(d.cand_count[node].max(initial=0))
+        valid = d.slot_valid[node, :K1]
+        rel = d.slot_heading[node, :K1] - heading[:, None] * STEP
+        obs.cand_angles = self._t(angle_feature(rel, d.slot_elevation[node, :K1], self.tile) * valid[..., None])
+        obs.cand_mask = self._t(d.slot_mask[node, :K1])
+        obs.cand_node = self._t(d.slot_node[node, :K1])
+        obs.cand_view = self._t(d.slot_view[node, :K1])
+        if d.feature_rows is not None:
+            obs.cand_feats = self._t(d.feature_rows[d.slot_row[node, :K1]])
 
     def _observe_map(self, obs: Observation, rows: np.ndarray) -> None:
-        from scipy.sparse.csgraph import shortest_path
-
         d = self.data
         g = self.graphs
         A = len(rows)
-        M = max((len(self._maps[b].nodes) for b in rows.tolist()), default=0)
+        M = max((len(self._maps[b]) for b in rows.tolist()), default=0)
         node = np.full((A, 1 + M), -1, dtype=np.int64)
         visited = np.zeros((A, 1 + M), dtype=bool)
         step = np.full((A, 1 + M), -1, dtype=np.int64)
@@ -535,19 +579,14 @@ class GraphNavEnv:
         feats = np.zeros((A, 1 + M, D), dtype=np.float32)
         for r, b in enumerate(rows.tolist()):
             m = self._maps[b]
-            n = len(m.nodes)
+            n = len(m)
             node[r, 1:1 + n] = m.nodes
             visited[r, 1:1 + n] = m.visited
             step[r, 1:1 + n] = m.visit_step
             current[r] = m.slot[int(self.node[b])] + 1
-            w = m.weights()
-            dist[r, 1:1 + n, 1:1 + n] = shortest_path(w, method="D", directed=False) if n else 0
+            dist[r, 1:1 + n, 1:1 + n] = m.dist[:n, :n]
             if D:
-                for s, nd in enumerate(m.nodes):
-                    if m.visited[s]:
-                        feats[r, 1 + s] = d.features[nd].astype(np.float32).mean(axis=0)
-                    elif m.seen_count[s]:
-                        feats[r, 1 + s] = m.seen_sum[s] / m.seen_count[s]
+                feats[r, 1:1 + n] = m.feats[:n]
         mask = node >= 0
         mask[:, 0] = True
         cur = self.node[rows]
@@ -567,12 +606,13 @@ class GraphNavEnv:
     def trajectories(self) -> list[list[str]]:
         """Each reset episode's viewpoints so far, without repeats."""
         ids = self.graphs.vp_ids
-        return [[ids[n] for n in t] for t in self._traj]
+        return [[ids[n] for n in self._tn[b, :k]] for b, k in enumerate(self._tl.tolist())]
 
     def paths(self) -> tuple[np.ndarray, np.ndarray]:
         """(flat global nodes, lengths) of every reset episode's trajectory, for ``score_paths``."""
-        lengths = np.array([len(t) for t in self._traj], dtype=np.int64)
-        return np.concatenate([np.asarray(t, dtype=np.int64) for t in self._traj]), lengths
+        lengths = self._tl.copy()
+        keep = np.arange(self._tn.shape[1])[None, :] < lengths[:, None]
+        return self._tn[keep], lengths
 
     def final_views(self) -> np.ndarray:
         """(B,) the view each episode faces now (at STOP, for object-goal visibility)."""
@@ -582,7 +622,9 @@ class GraphNavEnv:
         """R2R leaderboard records: ``[vp, heading, elevation]`` per viewpoint reached."""
         ids = self.graphs.vp_ids
         out = []
-        for e, nodes, views in zip(self.episodes, self._traj, self._traj_view):
+        for b, e in enumerate(self.episodes):
+            k = int(self._tl[b])
+            nodes, views = self._tn[b, :k].tolist(), self._tv[b, :k].tolist()
             out.append({"instr_id": e.instr_id,
                         "trajectory": [[ids[n], float(VIEW_HEADING[v]), float(VIEW_ELEVATION[v])]
                                        for n, v in zip(nodes, views)]})

@@ -50,31 +50,35 @@ def angle_feature(heading, elevation, tile: int) -> np.ndarray:
     ``angle_feature`` with 128 = 4 x 32; 4 x 8 = 32 here)."""
     h = np.asarray(heading, dtype=np.float64)
     e = np.asarray(elevation, dtype=np.float64)
-    block = np.stack([np.sin(h), np.cos(h), np.sin(e), np.cos(e)], axis=-1).astype(np.float32)
-    return np.tile(block, (1,) * (block.ndim - 1) + (tile,))
+    shape = np.broadcast_shapes(h.shape, e.shape)
+    out = np.empty(shape + (tile, 4), dtype=np.float32)
+    out[..., 0, 0], out[..., 0, 1] = np.sin(h), np.cos(h)
+    out[..., 0, 2], out[..., 0, 3] = np.sin(e), np.cos(e)
+    out[..., 1:, :] = out[..., :1, :]
+    return out.reshape(shape + (4 * tile,))
 
 
 def load_features(path: Path, graphs: NavGraphs) -> np.ndarray:
-    """(N, 36, D) features of every global viewpoint, in the file's dtype."""
+    """(N * 36 + 1, D) features of every global viewpoint's views, in the file's dtype, with a
+    zero row at the end (the STOP candidate's and padding's feature: see ``EnvData``)."""
     import h5py
 
     if not path.exists():
         raise DataError(path, "-", None, "no features file (run the features stage)")
+    scans = np.asarray(graphs.scans)[graphs.node_scan]
     with h5py.File(path, "r") as h5:
-        first = None
         out = None
-        for g, (scan, vp) in enumerate(zip(np.asarray(graphs.scans)[graphs.node_scan], graphs.vp_ids)):
+        for g, (scan, vp) in enumerate(zip(scans, graphs.vp_ids)):
             key = f"{scan}_{vp}"
             if key not in h5:
                 raise DataError(path, key, None, "no features for this viewpoint")
             arr = h5[key][()]
-            if first is None:
-                first = arr.shape
-                out = np.empty((graphs.num_nodes, *arr.shape), dtype=arr.dtype)
-            if arr.shape != first or arr.shape[0] != N_VIEWS:
-                raise DataError(path, key, "shape", f"{arr.shape}, expected ({N_VIEWS}, {first[1]})")
-            out[g] = arr
-    return out if out is not None else np.zeros((0, N_VIEWS, 0), dtype=np.float32)
+            if out is None:
+                out = np.zeros((graphs.num_nodes * N_VIEWS + 1, arr.shape[-1]), dtype=arr.dtype)
+            if arr.shape != (N_VIEWS, out.shape[1]):
+                raise DataError(path, key, "shape", f"{arr.shape}, expected ({N_VIEWS}, {out.shape[1]})")
+            out[g * N_VIEWS:(g + 1) * N_VIEWS] = arr
+    return out if out is not None else np.zeros((1, 0), dtype=np.float32)
 
 
 class EnvData:
@@ -84,12 +88,26 @@ class EnvData:
                  features: np.ndarray | None = None, depth: np.ndarray | None = None,
                  objects: dict[str, np.ndarray] | None = None, candidates_file: str | Path = "<candidates>"):
         self.graphs = graphs
-        self.features = features
+        n = graphs.num_nodes
+        # Features live as (N * 36 + 1, D) rows, the last one zero, so that a candidate table of
+        # row numbers gathers STOP and padding slots as zeros in one indexing operation.
+        self.feature_rows: np.ndarray | None = None
+        self.features: np.ndarray | None = None
+        if features is not None:
+            if features.ndim == 3:
+                if len(features) != n or features.shape[1] != N_VIEWS:
+                    raise ValueError(f"features of shape {features.shape}, expected ({n}, {N_VIEWS}, D)")
+                rows = np.zeros((n * N_VIEWS + 1, features.shape[-1]), dtype=features.dtype)
+                rows[:-1] = features.reshape(n * N_VIEWS, -1)
+                features = rows
+            if len(features) != n * N_VIEWS + 1:
+                raise ValueError(f"{len(features)} feature rows, expected {n * N_VIEWS + 1}")
+            self.feature_rows = features
+            self.features = features[:-1].reshape(n, N_VIEWS, -1)
         self.depth = depth
         self.objects = objects
-        if features is not None and len(features) != graphs.num_nodes:
-            raise ValueError(f"features for {len(features)} viewpoints, graphs have {graphs.num_nodes}")
         self._build_candidates(candidates, candidates_file)
+        self._build_slots()
         self._build_moves()
 
     @classmethod
@@ -150,6 +168,20 @@ class EnvData:
                 self.cand_view[node, k] = view
                 self.cand_heading[node, k] = VIEW_HEADING[view] + rh
                 self.cand_elevation[node, k] = VIEW_ELEVATION[view] + re
+
+    def _build_slots(self) -> None:
+        """Per viewpoint, the panoramic action slots: 0 = STOP, 1..K the candidates, padded."""
+        n, kmax = self.cand_node.shape
+        valid = self.cand_node >= 0
+        pad = lambda x, fill: np.concatenate([np.full((n, 1), fill, dtype=x.dtype), x], axis=1)  # noqa: E731
+        self.slot_valid = pad(valid, False)                      # a real candidate
+        self.slot_mask = pad(valid, True)                        # STOP or a candidate
+        self.slot_node = pad(self.cand_node, -1)
+        self.slot_view = pad(np.where(valid, self.cand_view, 0), 0)
+        self.slot_heading = pad(self.cand_heading, 0.0)
+        self.slot_elevation = pad(self.cand_elevation, 0.0)
+        zero_row = n * N_VIEWS
+        self.slot_row = np.where(self.slot_valid, np.arange(n)[:, None] * N_VIEWS + self.slot_view, zero_row)
 
     # -- low-level moves -----------------------------------------------------------------------
 
@@ -236,3 +268,18 @@ def candidate_views(graphs: NavGraphs) -> dict[str, dict[str, list[float]]]:
     for e, (a, b, v) in enumerate(zip(src.tolist(), dst.tolist(), best.tolist())):
         out[f"{scans[a]}_{g.vp_ids[a]}"][g.vp_ids[b]] = [v, float(dist[e, v]), float(rel_h[e, v]), float(rel_e[e, v])]
     return out
+
+
+def speaker_tokenizer(dataset: Dataset):
+    """The tokenizer of the dataset's speaker (``checkpoints/speaker.pt``): agents read
+    instructions with the vocabulary the speaker writes them in, so that back-translated and
+    generated instructions and the source ones share token ids."""
+    import torch
+
+    from stages.text import Tokenizer
+
+    path = dataset.checkpoint_path("speaker")
+    if not path.exists():
+        raise DataError(path, "-", None, "no speaker checkpoint (run the train-speaker stage)")
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    return Tokenizer(ckpt["vocab"])

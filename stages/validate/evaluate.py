@@ -34,8 +34,11 @@ class TrajectoryFormatError(ValueError):
     """A trajectory entry that is none of the accepted forms (``args[0]`` names the entry)."""
 
 
+_NUMBERS = (float, int)
+
+
 def _is_number(x) -> bool:
-    return isinstance(x, Real) and not isinstance(x, bool)
+    return type(x) in _NUMBERS or (isinstance(x, Real) and not isinstance(x, bool))
 
 
 def flatten_trajectory(trajectory: Sequence, fmt: str = "auto") -> list[str]:
@@ -45,6 +48,13 @@ def flatten_trajectory(trajectory: Sequence, fmt: str = "auto") -> list[str]:
     ``duet``: entries are lists of viewpoints walked in one decision (DUET, ETP);
     ``auto`` accepts either, and plain viewpoint strings, entry by entry.
     """
+    if fmt != "duet":
+        # The common case in one comprehension: every entry [vp, heading, elevation].
+        fast = [e[0] for e in trajectory
+                if type(e) is list and len(e) == 3 and type(e[0]) is str and type(e[1]) in _NUMBERS
+                and type(e[2]) in _NUMBERS and math.isfinite(e[1]) and math.isfinite(e[2])]
+        if len(fast) == len(trajectory):
+            return fast
     out: list[str] = []
     for k, entry in enumerate(trajectory):
         if isinstance(entry, str) and fmt == "auto":
@@ -147,9 +157,10 @@ class R2REvaluation:
         """(flat global nodes, lengths) of the predicted trajectories in the split's order."""
         if not isinstance(records, list):
             raise DataError(file, "-", None, "expected a JSON list of {instr_id, trajectory} records")
-        traj: list[np.ndarray | None] = [None] * len(self.instr_ids)
-        ids_of_row: list[str] = [""] * len(self.instr_ids)
-        names: list[list[str]] = [[]] * len(self.instr_ids)
+        seen = np.zeros(len(self.instr_ids), dtype=bool)
+        rec_row: list[int] = []
+        rec_len: list[int] = []
+        local: list[int] = []
         g = self.graphs
         for i, rec in enumerate(records):
             if not isinstance(rec, dict):
@@ -161,8 +172,9 @@ class R2REvaluation:
             row = self.row.get(iid)
             if row is None:
                 raise DataError(file, iid, "instr_id", f"unknown instruction: not in {Path(self.file).name}")
-            if traj[row] is not None:
+            if seen[row]:
                 raise DataError(file, iid, "instr_id", "listed twice")
+            seen[row] = True
             t = rec.get("trajectory")
             if not isinstance(t, list) or not t:
                 raise DataError(file, iid, "trajectory", "missing or empty")
@@ -173,26 +185,32 @@ class R2REvaluation:
             scan = self.houses[row]
             index = g.local_index(scan)
             try:
-                local = [index[v] for v in vps]
+                local.extend([index[v] for v in vps])
             except (KeyError, TypeError):
                 k = next(k for k, v in enumerate(vps) if not isinstance(v, str) or v not in index)
                 raise DataError(file, iid, f"trajectory[{k}]",
                                 f"{vps[k]!r} is not an included viewpoint of scan {scan}") from None
-            traj[row] = np.asarray(local, dtype=np.int64) + g.node_offset[self._scan_of_row[row]]
-            ids_of_row[row] = iid
-            names[row] = vps
-        missing = [self.instr_ids[r] for r, t in enumerate(traj) if t is None]
-        if missing:
-            raise DataError(file, missing[0], "instr_id", f"no prediction for this instruction "
+            rec_row.append(row)
+            rec_len.append(len(vps))
+        if not seen.all():
+            missing = np.flatnonzero(~seen)
+            raise DataError(file, self.instr_ids[int(missing[0])], "instr_id", f"no prediction for this instruction "
                             f"({len(missing)} of {len(self.instr_ids)} instructions have none)")
-        lengths = np.fromiter((len(t) for t in traj), dtype=np.int64, count=len(traj))
-        flat = np.concatenate(traj) if traj else np.zeros(0, dtype=np.int64)
+        # Records in file order -> trajectories in the split's order (a ragged gather).
+        rec_row_a = np.asarray(rec_row, dtype=np.int64)
+        rec_len_a = np.asarray(rec_len, dtype=np.int64)
+        rec_start = np.concatenate([[0], np.cumsum(rec_len_a)[:-1]])
+        order = np.argsort(rec_row_a)
+        lengths = rec_len_a[order]
         starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        src = np.repeat(rec_start[order] - starts, lengths) + np.arange(int(lengths.sum()))
+        base = g.node_offset[np.asarray(self._scan_of_row, dtype=np.int64)]
+        flat = np.asarray(local, dtype=np.int64)[src] + np.repeat(base, lengths)
         bad = np.flatnonzero(flat[starts] != self._starts)
         if len(bad):
             r = int(bad[0])
-            raise DataError(file, ids_of_row[r], "trajectory[0]", f"starts at {names[r][0]!r}, the episode starts at "
-                            f"{g.vp_ids[int(self._starts[r])]!r}")
+            raise DataError(file, self.instr_ids[r], "trajectory[0]", f"starts at {g.vp_ids[int(flat[starts[r]])]!r}, "
+                            f"the episode starts at {g.vp_ids[int(self._starts[r])]!r}")
         a, b = flat[:-1], flat[1:]
         inner = np.ones(len(flat) - 1 if len(flat) else 0, dtype=bool)
         inner[(starts[1:] - 1)] = False  # pairs that straddle two trajectories
@@ -202,8 +220,9 @@ class R2REvaluation:
             pos = int(jumps[0])
             r = int(np.searchsorted(starts, pos, side="right") - 1)
             k = pos - int(starts[r]) + 1
-            raise DataError(file, ids_of_row[r], f"trajectory[{k}]", f"{names[r][k - 1]!r} -> {names[r][k]!r} jumps "
-                            "between viewpoints that no edge of the navigation graph joins")
+            raise DataError(file, self.instr_ids[r], f"trajectory[{k}]", f"{g.vp_ids[int(flat[pos])]!r} -> "
+                            f"{g.vp_ids[int(flat[pos + 1])]!r} jumps between viewpoints that no edge of the "
+                            "navigation graph joins")
         return flat, lengths
 
     def score_arrays(self, flat: np.ndarray, lengths: np.ndarray,
