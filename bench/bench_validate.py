@@ -11,6 +11,7 @@ starts) of ``R2REvaluation.parse``; JSON reading is left out.
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -35,11 +36,11 @@ def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
     from stages.validate.env import GraphNavEnv, Low
 
     env = GraphNavEnv(data, space)
-    best, steps_done = 0.0, 0
+    best, steps_done, cpu_best = 0.0, 0, 0.0
     for _ in range(REPEATS):
         order = rng.permutation(len(episodes))
         steps = 0
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for lo in range(0, len(order) - BATCH + 1, BATCH):
             obs = env.reset([episodes[i] for i in order[lo:lo + BATCH]])
             while len(obs):
@@ -56,9 +57,10 @@ def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
             if time.perf_counter() - start > 5.0:
                 break
         rate = steps / (time.perf_counter() - start)
+        cpu_best = max(cpu_best, steps / (time.process_time() - cpu))
         if rate > best:
             best, steps_done = rate, steps
-    return best, steps_done
+    return best, steps_done, cpu_best
 
 
 def run() -> list[dict]:
@@ -87,18 +89,19 @@ def run() -> list[dict]:
         data = EnvData(plain.graphs, None, feats)
         rows = []
         for space, target in (("panoramic", 20_000), ("lowlevel", None), ("topo", None)):
-            rate, steps = _env_rate(data, episodes, space, rng)
+            rate, steps, cpu = _env_rate(data, episodes, space, rng)
             rows.append({"name": f"env {space}, batch {BATCH}", "value": rate, "unit": "steps/s", "target": target,
-                         "note": f"{steps} agent steps, features and teacher included, best of {REPEATS}"})
+                         "note": f"{steps} agent steps, features and teacher included, best of {REPEATS}; "
+                         f"{cpu:,.0f} per CPU-second (load {os.getloadavg()[0]:.1f})"})
 
         ev = R2REvaluation(raw, plain.graphs, ds.r2r_path("val_unseen"))
         preds = json.loads(json.dumps(random_walk_predictions(plain, episodes, seed=1)))
-        best = float("inf")
+        best = cpu = float("inf")
         for _ in range(5):
-            start = time.perf_counter()
+            start, c0 = time.perf_counter(), time.process_time()
             result = ev.score(preds)
-            best = min(best, time.perf_counter() - start)
+            best, cpu = min(best, time.perf_counter() - start), min(cpu, time.process_time() - c0)
         rows.append({"name": "evaluate R2R val_unseen (random walk)", "value": len(ev) / best, "unit": "episodes/s",
                      "target": 50_000, "note": f"{len(ev)} episodes in {best * 1000:.1f} ms (checks + 8 metrics), "
-                     f"SR {100 * result.summary['SR']:.1f}"})
+                     f"SR {100 * result.summary['SR']:.1f}; {len(ev) / cpu:,.0f} per CPU-second"})
     return rows

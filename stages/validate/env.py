@@ -114,6 +114,7 @@ class Observation:
     depth: torch.Tensor | None = None        # (A, 36, 12)
     obj_class: torch.Tensor | None = None    # (A, 36, 8) mpcat40 index, -1 = empty slot
     obj_category: torch.Tensor | None = None  # (A, 36, 8) fine category index, -1 = empty
+    obj_instance: torch.Tensor | None = None  # (A, 36, 8) instance id (houses/<scan>.json), 0 = empty
     obj_geom: torch.Tensor | None = None     # (A, 36, 8, 6) area, cx, cy, w, h (view coords), distance (m)
     cand_feats: torch.Tensor | None = None   # (A, 1 + K, D)
     cand_angles: torch.Tensor | None = None  # (A, 1 + K, 4 * tile)
@@ -546,6 +547,7 @@ class GraphNavEnv:
         if self.use_objects:
             obs.obj_class = self._t(d.objects["class"][node].astype(np.int64))
             obs.obj_category = self._t(d.objects["category"][node].astype(np.int64))
+            obs.obj_instance = self._t(d.objects["instance"][node].astype(np.int64))
             obs.obj_geom = self._t(d.objects["geom"][node])
         if self.space in ("panoramic", "topo"):
             self._observe_candidates(obs, node, heading)

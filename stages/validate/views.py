@@ -7,7 +7,7 @@ nearest-neighbour sampling so that "no hit" depths and instance ids stay exact):
   percentile of the hit pixels, fraction closer than 1 m, fraction beyond 5 m, fraction with no
   hit, and the mean of each 2x2 quadrant (top-left, top-right, bottom-left, bottom-right);
 * objects (up to 8 per view, largest first, a stand-in for a detector): mpcat40 index, fine
-  category index (``stages.world.catalog.CATEGORIES`` order), and area fraction, box centre x, y
+  category index (``stages.world.catalog.CATEGORIES`` order), instance id, and area fraction, box centre x, y
   and size w, h in view coordinates (0..1, x right, y down) and distance from the viewpoint to
   the object's centre (``houses/<scan>.json``), metres. Empty slots have class -1.
 
@@ -81,18 +81,21 @@ def depth_statistics(depth_m: np.ndarray) -> np.ndarray:
 
 
 def view_detections(inst: np.ndarray, objects: dict[int, tuple[int, int, np.ndarray]],
-                    position: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(class (36, 8) int16, category (36, 8) int16, geom (36, 8, 6) float32) of (36, h, w)
-    instance views; ``objects`` maps instance id -> (mpcat40 index, category index, centre)."""
+                    position: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(class (36, 8) int16, category (36, 8) int16, instance (36, 8) int32, geom (36, 8, 6)
+    float32) of (36, h, w) instance views; ``objects`` maps instance id -> (mpcat40 index,
+    category index, centre). Empty slots: class, category -1, instance 0."""
     v, h, w = inst.shape
     cls = np.full((v, MAX_OBJECTS), -1, dtype=np.int16)
     cat = np.full((v, MAX_OBJECTS), -1, dtype=np.int16)
+    ins = np.zeros((v, MAX_OBJECTS), dtype=np.int32)
     geom = np.zeros((v, MAX_OBJECTS, len(OBJECT_GEOM)), dtype=np.float32)
     ys, xs = np.mgrid[0:h, 0:w]
     key = (np.arange(v)[:, None, None] * 65536 + inst.astype(np.int64)).ravel()
-    fg = inst.ravel() > 0
+    # Ids the house does not list (never in files the world stage writes) are not objects.
+    fg = np.isin(inst.ravel(), np.fromiter(objects, dtype=np.int64, count=len(objects)))
     if not fg.any():
-        return cls, cat, geom
+        return cls, cat, ins, geom
     key, y, x = key[fg], np.tile(ys.ravel(), v)[fg], np.tile(xs.ravel(), v)[fg]
     order = np.argsort(key, kind="stable")
     key, y, x = key[order], y[order], x[order]
@@ -110,24 +113,23 @@ def view_detections(inst: np.ndarray, objects: dict[int, tuple[int, int, np.ndar
     slot_in_view = np.arange(len(rank)) - np.repeat(first, np.diff(np.r_[first, len(rank)]))
     slot[rank] = slot_in_view
     for i in np.flatnonzero(slot < MAX_OBJECTS):
-        rec = objects.get(int(ident[i]))
-        if rec is None:
-            continue  # an id the house does not list (never in files the world stage writes)
+        rec = objects[int(ident[i])]
         vv, s = int(view[i]), int(slot[i])
-        cls[vv, s], cat[vv, s] = rec[0], rec[1]
+        cls[vv, s], cat[vv, s], ins[vv, s] = rec[0], rec[1], ident[i]
         geom[vv, s] = (count[i] / (h * w), (x0[i] + x1[i] + 1) / (2 * w), (y0[i] + y1[i] + 1) / (2 * h),
                        (x1[i] - x0[i] + 1) / w, (y1[i] - y0[i] + 1) / h, float(np.linalg.norm(rec[2] - pos)))
-    return cls, cat, geom
+    return cls, cat, ins, geom
 
 
 class ViewTables:
     """Depth statistics and detections of many viewpoints, keyed by ``"<scan>_<vp>"``."""
 
     def __init__(self, keys: Sequence[str], depth: np.ndarray, obj_class: np.ndarray,
-                 obj_category: np.ndarray, obj_geom: np.ndarray):
+                 obj_category: np.ndarray, obj_instance: np.ndarray, obj_geom: np.ndarray):
         self.keys = list(keys)
         self.index = {k: i for i, k in enumerate(self.keys)}
-        self.depth, self.obj_class, self.obj_category, self.obj_geom = depth, obj_class, obj_category, obj_geom
+        self.depth, self.obj_class, self.obj_category = depth, obj_class, obj_category
+        self.obj_instance, self.obj_geom = obj_instance, obj_geom
 
     @classmethod
     def build(cls, dataset: Dataset, scans: Iterable[str], progress: bool = False) -> "ViewTables":
@@ -136,7 +138,7 @@ class ViewTables:
 
         cat_index = {c: i for i, c in enumerate(CATEGORIES)}
         scans = sorted(set(scans))
-        keys, depth, ocls, ocat, ogeom = [], [], [], [], []
+        keys, depth, ocls, ocat, oins, ogeom = [], [], [], [], [], []
         houses = {s: dataset.house(s) for s in scans}
         with bar(sum(len(houses[s].viewpoints) for s in scans), "view tables", progress, unit="vp") as pb:
             for s in scans:
@@ -151,15 +153,17 @@ class ViewTables:
                     d_path = _pano(dataset, house, s, vp.id, "depth")
                     i_path = _pano(dataset, house, s, vp.id, "inst")
                     depth.append(depth_statistics(cut_views(read_png16(d_path)) / 1000.0))
-                    c, k, g = view_detections(cut_views(read_png16(i_path)), objects, vp.position)
+                    c, k, i, g = view_detections(cut_views(read_png16(i_path)), objects, vp.position)
                     keys.append(f"{s}_{vp.id}")
                     ocls.append(c)
                     ocat.append(k)
+                    oins.append(i)
                     ogeom.append(g)
         n = len(keys)
         return cls(keys, _stack(depth, (n, N_VIEWS, len(DEPTH_STATS)), np.float32),
                    _stack(ocls, (n, N_VIEWS, MAX_OBJECTS), np.int16),
                    _stack(ocat, (n, N_VIEWS, MAX_OBJECTS), np.int16),
+                   _stack(oins, (n, N_VIEWS, MAX_OBJECTS), np.int32),
                    _stack(ogeom, (n, N_VIEWS, MAX_OBJECTS, len(OBJECT_GEOM)), np.float32))
 
     def save(self, path: Path) -> None:
@@ -169,13 +173,14 @@ class ViewTables:
 
         buf = io.BytesIO()
         np.savez_compressed(buf, keys=np.asarray(self.keys), depth=self.depth, obj_class=self.obj_class,
-                            obj_category=self.obj_category, obj_geom=self.obj_geom)
+                            obj_category=self.obj_category, obj_instance=self.obj_instance, obj_geom=self.obj_geom)
         atomic_write_bytes(Path(path), buf.getvalue())
 
     @classmethod
     def load(cls, path: Path) -> "ViewTables":
         with np.load(path) as z:
-            return cls([str(k) for k in z["keys"]], z["depth"], z["obj_class"], z["obj_category"], z["obj_geom"])
+            return cls([str(k) for k in z["keys"]], z["depth"], z["obj_class"], z["obj_category"],
+                       z["obj_instance"], z["obj_geom"])
 
     def aligned(self, graphs: NavGraphs) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(depth (N, 36, 12), objects {class, category, geom}) in the graphs' global order."""
@@ -186,7 +191,7 @@ class ViewTables:
             raise KeyError(f"no depth / object tables for {missing[0]} ({len(missing)} viewpoints missing)")
         idx = np.array([self.index[k] for k in keys], dtype=np.int64)
         return self.depth[idx], {"class": self.obj_class[idx], "category": self.obj_category[idx],
-                                 "geom": self.obj_geom[idx]}
+                                 "instance": self.obj_instance[idx], "geom": self.obj_geom[idx]}
 
 
 def _pano(dataset: Dataset, house, scan: str, vp: str, kind: str) -> Path:

@@ -176,3 +176,30 @@ def test_seed_t_interval():
     iv = seed_t_interval([1.0, 2.0, 3.0])
     assert iv.mean == 2.0 and iv.hi - 2.0 == pytest.approx(4.302652729911275 / math.sqrt(3))
     assert seed_t_interval([0.4]).lo == 0.4
+
+
+def test_google_r4r_doctests():
+    """google-research r4r dtw.py / cls.py doctests on nx.grid_graph([3, 4]) (unit edges).
+    cls.py's doctest calls ``cls(reference, prediction)``, arguments swapped relative to its
+    signature (prediction, reference): its 0.8199 is for P = its "reference", R = its "prediction"."""
+    name = lambda i, j: f"n{i}x{j}"  # noqa: E731
+    nodes = [(i, j) for i in range(4) for j in range(3)]
+    edges = [(name(*a), name(*b), 1.0) for a in nodes for b in nodes if a < b and abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1]
+    graphs = NavGraphs({"grid": Graph.from_edges([name(*n) for n in nodes], edges)})
+
+    def one(pred, ref, **kw):
+        p, r = [name(*x) for x in pred], [name(*x) for x in ref]
+        out = score_paths(graphs, graphs.nodes("grid", p), [len(p)], graphs.nodes("grid", r), [len(r)],
+                          MetricOptions(**kw))
+        return {k: float(v[0]) for k, v in out.items()}
+
+    prediction = [(0, 0), (1, 0), (2, 0), (3, 0)]
+    reference = [(0, 0), (1, 0), (2, 1), (3, 2)]
+    s = one(prediction, reference, sdtw_success="le")
+    assert s["DTW"] == pytest.approx(3.0) and s["nDTW"] == pytest.approx(0.77880078307140488)
+    assert s["sDTW"] == pytest.approx(0.77880078307140488)  # d(p_T, g) = 2 <= 3
+    assert one(prediction[:2], reference, sdtw_success="le")["sDTW"] == pytest.approx(0.0)
+    ref = [(0, 0), (1, 0), (1, 1), (2, 1), (2, 2), (3, 2)]
+    assert one(ref, ref)["CLS"] == pytest.approx(1.0)
+    assert one(ref, [(0, 0), (0, 1), (1, 1), (2, 1), (3, 1), (3, 2)])["CLS"] == pytest.approx(0.81994915125863865)
+    assert one(ref, [(0, 1), (1, 1), (2, 1), (3, 1)])["CLS"] == pytest.approx(0.44197196102702557)
