@@ -150,6 +150,8 @@ def _turn_tables() -> tuple[np.ndarray, np.ndarray]:
 
 TURN_COST, TURN_FIRST = _turn_tables()
 ALL_VIEWS = (1 << N_VIEWS) - 1
+LEVEL_VIEWS = ((1 << 12) - 1) << 12
+"""Bit masks over the 36 views: all of them, and the 12 level ones (12-23)."""
 
 
 class _Map:
@@ -498,7 +500,12 @@ class GraphNavEnv:
         fwd = d.forward_bits[node, k] if d.kmax else np.zeros(len(rows), dtype=np.int64)
         bwd = d.backward_bits[node, k] if (self.backward and d.kmax) else np.zeros(len(rows), dtype=np.int64)
         at_goal, goal_bits = self._at_goal(rows)
-        target = np.where(at_goal, goal_bits, fwd | bwd)
+        # Move now if the current view reaches the next viewpoint; else turn to the nearest view
+        # that does, levelling the camera first (as Matterport3DSimulator's R2R teacher).
+        reach = fwd | bwd
+        level = reach & LEVEL_VIEWS
+        reach = np.where((((reach >> view) & 1) == 1) | (level == 0), reach, level)
+        target = np.where(at_goal, goal_bits, reach)
         mask = ((target[:, None] >> np.arange(N_VIEWS)) & 1).astype(bool)
         cost = np.where(mask, TURN_COST[view], np.inf)
         best = cost.argmin(axis=1)

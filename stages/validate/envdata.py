@@ -36,8 +36,10 @@ N_VIEWS = 36
 STEP = math.radians(30)
 HALF_HFOV = math.radians(60.0) * 640 / 480 / 2
 """MatterSim's half horizontal field of view, vfov * width / height / 2 = 40 deg."""
-VIEW_HEADING = (np.arange(N_VIEWS) % 12) * STEP
-VIEW_ELEVATION = (np.arange(N_VIEWS) // 12 - 1) * STEP
+# As stages.world.views.view_angles computes them (bit for bit: a neighbour exactly between two
+# views, common on grid-aligned houses, must fall into the same view as in the candidate file).
+VIEW_HEADING = np.radians((np.arange(N_VIEWS) % 12) * 30.0)
+VIEW_ELEVATION = np.radians((np.arange(N_VIEWS) // 12 - 1) * 30.0)
 
 
 def wrap(a):

@@ -1,10 +1,12 @@
 """GraphNavEnv on the tiny dataset: teachers, MatterSim's moves, batches that shrink, observations."""
+import json
 import math
 
 import h5py
 import numpy as np
 import pytest
 import torch
+from scipy.sparse.csgraph import shortest_path
 
 from schemas.layout import Dataset
 from stages.validate.env import STOP, GraphNavEnv, Low, NavEpisode, r2r_episodes, rollout_teacher
@@ -107,15 +109,20 @@ def test_forward_goes_to_the_candidate_of_its_view(data):
     assert checked > 0.8 * int(data.cand_count.sum())
 
 
-def test_candidates_match_the_export(data, ds):
+def test_candidates_match_the_export_and_the_file(data, ds):
     from stages.export.trainer_files import candidates
     from stages.validate.envdata import candidate_views
 
     ours = candidate_views(data.graphs)
+    written = json.loads(ds.candidates_path.read_text())
+    assert set(written) == set(ours)
     for scan in data.graphs.scans:
         theirs = candidates(ds.graph(scan))
         for vp, entry in theirs.items():
-            assert ours[f"{scan}_{vp}"] == pytest.approx(entry)
+            mine = ours[f"{scan}_{vp}"]
+            assert set(mine) == set(entry)
+            for nbr, val in entry.items():
+                assert mine[nbr] == pytest.approx(val, abs=1e-12), (vp, nbr)
 
 
 def test_lowlevel_actions(data, episodes):
@@ -203,25 +210,34 @@ def test_panoramic_observation(data, episodes, ds):
 
 def test_topological_map_walks_over_known_edges(data, episodes):
     g = data.graphs
-    e = next(x for x in episodes["train"] if len(x.path) >= 3)
+
+    def far_nodes(e):
+        start, second = g.nodes(e.scan, e.path[:2])
+        return sorted(set(g.neighbors(start).tolist()) - set(g.neighbors(second).tolist()) - {second})
+
+    e = next(x for s in SPLITS for x in episodes[s] if len(x.path) >= 3 and far_nodes(x))
+    start, second = (int(n) for n in g.nodes(e.scan, e.path[:2]))
     env = GraphNavEnv(data, "topo")
     obs = env.reset([e])
-    start = g.node(e.scan, e.path[0])
-    nbrs = set(g.neighbors(start).tolist())
-    assert set(obs.map_node[0, 1:].tolist()) == {start} | nbrs
+    assert set(obs.map_node[0, 1:].tolist()) == {start} | set(g.neighbors(start).tolist())
     assert obs.map_visited[0].sum() == 1 and int(obs.map_current) == 1
     obs = env.step(obs.teacher)  # to path[1]
-    second = g.node(e.scan, e.path[1])
     assert int(obs.node) == second and obs.map_visited[0].sum() == 2
+    # The map's distances are shortest paths over the edges of visited nodes.
+    nodes = obs.map_node[0, 1:].tolist()
+    w = np.zeros((len(nodes), len(nodes)))
+    for i, a in enumerate(nodes):
+        for j, b in enumerate(nodes):
+            if (a in (start, second) or b in (start, second)) and g.adjacent(a, b):
+                w[i, j] = g.dist(a, b)
+    assert np.allclose(obs.map_dist[0, 1:, 1:].numpy(), shortest_path(w, directed=False))
     # A node seen from the start only: reaching it walks back through the start.
-    far = sorted(nbrs - set(g.neighbors(second).tolist()) - {second})
-    if not far:
-        pytest.skip("every neighbour of the start is also a neighbour of the second node")
-    slot = obs.map_node[0].tolist().index(far[0])
+    far = far_nodes(e)[0]
+    slot = obs.map_node[0].tolist().index(far)
     d_map = float(obs.map_dist[0, int(obs.map_current), slot])
-    assert d_map == pytest.approx(float(g.dist(second, start) + g.dist(start, far[0])))
+    assert d_map == pytest.approx(float(g.dist(second, start) + g.dist(start, far)))
     obs = env.step([slot])
-    assert env.trajectories()[0][-3:] == [g.vp_ids[second], g.vp_ids[start], g.vp_ids[far[0]]]
+    assert env.trajectories()[0][-3:] == [g.vp_ids[second], g.vp_ids[start], g.vp_ids[far]]
     flat, lengths = env.paths()
     tl = score_paths(g, flat, lengths, flat, lengths)["TL"][0]
     assert tl == pytest.approx(float(g.dist(start, second)) + d_map)  # every edge walked counts

@@ -123,7 +123,7 @@ def test_scores(setup):
     env = run(data, eps, "teacher")
     s = score_objectgoal(eps, data, env.paths(), env.final_views(), env.stopped, env.steps)
     assert s["SR"] == 1.0 and s["episodes"] == len(eps)
-    assert s["SPL"] == pytest.approx(1.0)  # the teacher walks shortest paths in metres ...
+    assert s["SPL"] == pytest.approx(1.0, abs=0.01)  # the teacher walks shortest paths (round edges no move takes) ...
     assert 0.5 < s["SPL_actions"] <= 1.0   # ... which need not be the fewest actions
     walk = run(data, eps, "random")
     r = score_objectgoal(eps, data, walk.paths(), walk.final_views(), walk.stopped, walk.steps)
