@@ -134,6 +134,17 @@ class Observation:
         return len(self.rows)
 
 
+def view_block(view, radius: int = 1) -> np.ndarray:
+    """(..., (2r+1)^2) view indices of the block around ``view``: headings h-r..h+r (wrapping),
+    elevations e-r..e+r clamped to the three rows, row-major from the lowest elevation. With
+    r = 1 it is the 90 x 90 deg neighbourhood seed 000 attends over (VALIDATION.md 3.3)."""
+    view = np.asarray(view, dtype=np.int64)
+    off = np.arange(-radius, radius + 1)
+    h = (view[..., None, None] % 12 + off[None, :]) % 12
+    e = np.clip(view[..., None, None] // 12 + off[:, None], 0, 2)
+    return (12 * e + h).reshape(*view.shape, -1)
+
+
 def _turn_tables() -> tuple[np.ndarray, np.ndarray]:
     """(cost, first action) of getting from view a to view b by turning and looking: elevation
     first, then the shorter way round (right on a tie, as MatterSim's teacher)."""

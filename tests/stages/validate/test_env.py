@@ -270,3 +270,10 @@ def test_object_goal_teacher_faces_the_goal(data, episodes):
     rollout_teacher(env, [ep])
     assert env.trajectories()[0][-1] == goal and int(env.final_views()[0]) in views and env.stopped[0]
     assert g.vp_ids[int(env.node[0])] == goal
+
+
+def test_view_block():
+    from stages.validate.env import view_block
+
+    assert view_block(12).tolist() == [11, 0, 1, 23, 12, 13, 35, 24, 25]  # level, heading 0
+    assert view_block(np.array([35])).tolist() == [[22, 23, 12, 34, 35, 24, 34, 35, 24]]  # looking up: clamped
