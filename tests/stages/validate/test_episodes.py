@@ -8,7 +8,7 @@ import pytest
 from schemas.errors import DataError
 from schemas.layout import Dataset
 from schemas.objectgoal import ObjectGoalFile
-from stages.validate.env import GraphNavEnv, rollout_teacher
+from stages.validate.env import GraphNavEnv
 from stages.validate.envdata import N_VIEWS, EnvData
 from stages.validate.episodes import (NOT_GOALS, ObjectGoalConfig, goal_categories, house_episodes, nav_episodes,
                                       score_objectgoal, write_episodes)
