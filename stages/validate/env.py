@@ -354,6 +354,33 @@ class GraphNavEnv:
         self._tv[rows, self._tl[rows]] = self.view[rows]
         self._tl[rows] += 1
 
+    def walk(self, targets) -> Observation:
+        """Panoramic space: move each running episode along a shortest path to ``targets``
+        (global viewpoints, one per row), every edge recorded (it counts in TL), no decision
+        used: KIM-Net's backtracking to its last landmark. Faces the last edge's view."""
+        if self.space != "panoramic":
+            raise ValueError("walk() is for the panoramic action space")
+        rows = self._rows
+        targets = np.asarray(targets, dtype=np.int64)
+        if targets.shape != rows.shape:
+            raise ValueError(f"{targets.shape} targets for {len(rows)} rows")
+        if (self.graphs.node_scan[targets] != self.graphs.node_scan[self.node[rows]]).any():
+            raise ValueError("a target is in another house")
+        while True:
+            here = self.node[rows]
+            going = rows[here != targets]
+            if not len(going):
+                break
+            goal = targets[here != targets]
+            nxt = self.graphs.next_hop(self.node[going], goal)
+            if (nxt == self.node[going]).any():
+                raise ValueError("a target cannot be reached from its episode's viewpoint")
+            for b, n in zip(going.tolist(), nxt.tolist()):
+                self.view[b] = self._view_towards(int(self.node[b]), n, self.view[b])
+            self.node[going] = nxt
+            self._record(going)
+        return self._observe(keep=np.ones(len(rows), dtype=bool))
+
     def _append(self, b: int) -> None:
         """Append one episode's viewpoint to its trajectory (the topo walk, node by node)."""
         k = int(self._tl[b])

@@ -277,3 +277,18 @@ def test_view_block():
 
     assert view_block(12).tolist() == [11, 0, 1, 23, 12, 13, 35, 24, 25]  # level, heading 0
     assert view_block(np.array([35])).tolist() == [[22, 23, 12, 34, 35, 24, 34, 35, 24]]  # looking up: clamped
+
+
+def test_walk_back_counts_every_edge(data, episodes):
+    g = data.graphs
+    e = next(x for x in episodes["train"] if len(x.path) >= 4)
+    env = GraphNavEnv(data, "panoramic")
+    obs = env.reset([e])
+    for _ in range(3):
+        obs = env.step(obs.teacher)
+    start = g.node(e.scan, e.path[0])
+    obs = env.walk([start])
+    assert int(obs.node) == start and int(obs.step) == 3 and obs.keep.tolist() == [True]
+    assert env.trajectories()[0] == list(e.path[:4]) + list(e.path[:3])[::-1]
+    with pytest.raises(ValueError, match="panoramic"):
+        GraphNavEnv(data, "lowlevel").walk([start])
