@@ -9,6 +9,7 @@
               FORWARD / BACKWARD tables, the speaker's tokenizer
 ``env``       ``GraphNavEnv``: batched navigation with the panoramic, low-level and
               topological-map action spaces, and their teachers
+``topomap``   an episode's topological map (visited and seen nodes, distances over its edges)
 ``views``     per-view depth statistics and object detections, computed once per viewpoint
 ``episodes``  object-goal episodes (VALIDATION.md section 4) and their SR / SPL
 ``baselines`` gold paths, stop at the start, and the R2R paper's random walk
