@@ -11,9 +11,10 @@ import numpy as np
 
 class TopoMap:
     """One episode's topological map: nodes in order of discovery, visited flags, the edges
-    known so far (those of visited nodes), and all-pairs distances over them, kept up to date
-    edge by edge (D = min(D, D[:, s] + w + D[t, :]) and the same from t), which is cheaper than
-    any graph search at these sizes (tens of nodes)."""
+    known so far (those of visited nodes), all-pairs distances over them kept up to date as
+    each visit adds its star of edges (cheaper than any graph search at tens of nodes), and a
+    feature per node (visited: the mean of its 36 views; seen: the mean of the views it was
+    seen in)."""
 
     def __init__(self, feat_dim: int):
         self.nodes: list[int] = []
