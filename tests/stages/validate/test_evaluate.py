@@ -133,6 +133,8 @@ def test_gold_paths_score_one_on_every_split_of_the_tiny_dataset(tiny, tmp_path)
 def r2r_layout(tmp_path_factory, request):
     """The real val_unseen and Matterport3D graphs laid out as a dataset (two symlinks)."""
     shared = request.getfixturevalue("shared_data")
+    if not (shared / "r2r" / "R2R_val_unseen.json").is_file():
+        pytest.skip(f"needs {shared / 'r2r' / 'R2R_val_unseen.json'} (absent here)")
     root = tmp_path_factory.mktemp("r2r")
     (root / "annotations").mkdir()
     (root / "connectivity").symlink_to(shared / "mp3d" / "connectivity")
