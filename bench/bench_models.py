@@ -42,47 +42,54 @@ def _speaker(device) -> Speaker:
     return Speaker(cfg, _tokenizer()).to(device)
 
 
+def _trajectories(model: Speaker, batch: int, device):
+    """Random inputs of the caption stage's shape: 36 view features per step, a view walked along."""
+    g = torch.Generator().manual_seed(0)
+    pano = torch.randn(batch, STEPS, 36, model.cfg.feat_dim, generator=g).to(device)
+    view_ix = torch.randint(0, 36, (batch, STEPS), generator=g).to(device)
+    angles = torch.randn(batch, STEPS, 4, generator=g).to(device)
+    return pano, view_ix, angles
+
+
 def bench_caption(device) -> dict:
     model = _speaker(device).eval()
-    batch = CaptionConfig().batch_size
-    feats = torch.randn(batch, STEPS, model.cfg.feat_dim, device=device)
-    angles = torch.randn(batch, STEPS, 4, device=device)
+    cfg = CaptionConfig()
+    inputs = _trajectories(model, cfg.batch_size, device)
 
     def decode():
         with torch.inference_mode():
-            model.generate(feats, angles, method="greedy", max_len=TOKENS + 1)
+            model.generate(*inputs, max_len=TOKENS + 1, **cfg.first.kwargs())
 
     sec = _timed(decode, 3)
-    return {"name": "caption greedy decoding", "value": batch / sec, "unit": "instructions/s", "target": 1000,
-            "note": f"default speaker, batch {batch}, {TOKENS} tokens, {STEPS} steps, vocab {VOCAB}"}
+    return {"name": "caption greedy decoding", "value": cfg.batch_size / sec, "unit": "instructions/s", "target": 1000,
+            "note": f"default speaker and caption.first ({cfg.first.method}, no repeated {cfg.first.no_repeat_ngram}-grams), "
+                    f"batch {cfg.batch_size}, {TOKENS} tokens, {STEPS} steps of 36 views, vocab {VOCAB}"}
 
 
 def bench_caption_sampled(device) -> dict:
     model = _speaker(device).eval()
-    batch = CaptionConfig().batch_size
-    feats = torch.randn(batch, STEPS, model.cfg.feat_dim, device=device)
-    angles = torch.randn(batch, STEPS, 4, device=device)
+    cfg = CaptionConfig()
+    inputs = _trajectories(model, cfg.batch_size, device)
     gen = torch.Generator(device=device).manual_seed(0)
 
     def decode():
         with torch.inference_mode():
-            model.generate(feats, angles, method="sample", max_len=TOKENS + 1, generator=gen)
+            model.generate(*inputs, max_len=TOKENS + 1, generator=gen, **cfg.more.kwargs())
 
     sec = _timed(decode, 2)
-    return {"name": "caption sampled decoding", "value": batch / sec, "unit": "instructions/s", "target": None,
-            "note": "as above, temperature 1"}
+    return {"name": "caption sampled decoding", "value": cfg.batch_size / sec, "unit": "instructions/s", "target": None,
+            "note": f"as above with caption.more (temperature {cfg.more.temperature}, top-p {cfg.more.top_p})"}
 
 
 def bench_speaker_training(device) -> dict:
     model = _speaker(device).train()
     p = SpeakerConfig()
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr)
-    feats = torch.randn(p.batch_size, STEPS, model.cfg.feat_dim, device=device)
-    angles = torch.randn(p.batch_size, STEPS, 4, device=device)
+    inputs = _trajectories(model, p.batch_size, device)
     tokens = torch.randint(4, VOCAB, (p.batch_size, TOKENS + 2), device=device)
 
     def step():
-        loss = model.nll(feats, angles, tokens, [TOKENS + 2] * p.batch_size).mean()
+        loss = model.nll(*inputs, tokens, [TOKENS + 2] * p.batch_size).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()

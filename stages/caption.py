@@ -1,15 +1,14 @@
 """Stage ``caption``: the speaker describes every sampled trajectory.
 
-Per house: the CLIP-like features of the views the trajectories look along (computed once
-per house, only for those views), then batched decoding with the frozen speaker. The first
-instruction of a path uses ``method``; further ones are sampled, since greedy and beam
-decoding have one answer per path. ``finish`` gathers the houses into one R2R file.
+Per house: the CLIP-like features of all 36 views of every viewpoint the trajectories visit
+(computed once per house), then batched decoding with the frozen speaker. The first
+instruction of a path is decoded with ``first`` (greedy by default); further ones with
+``more`` (nucleus sampling), since greedy and beam decoding have one answer per path. Both
+block repeated n-grams. ``finish`` gathers the houses into one R2R file.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
-
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -19,8 +18,9 @@ from schemas.layout import Dataset
 from schemas.r2r import load_r2r
 from stages.clip.model import load_clip
 from stages.sample import trajectories_path
-from stages.speaker.data import house_trajectory_features
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
+from stages.speaker.data import house_trajectory_features
+from stages.speaker.decoding import Decoding
 from stages.speaker.model import load_speaker
 from stages.speaker.train import CHECKPOINT as SPEAKER_CHECKPOINT
 
@@ -31,9 +31,9 @@ class CaptionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     instructions_per_path: int = Field(3, description="Instructions written for each sampled path (R2R has 3).")
-    method: Literal["greedy", "sample", "beam"] = Field("greedy", description="Decoding of the first instruction: greedy, sample or beam.")
-    temperature: float = Field(0.8, description="Softmax temperature of sampled instructions (below 1: fewer odd words).")
-    beam: int = Field(4, description="Beam width when method is beam.")
+    first: Decoding = Field(default_factory=Decoding, description="Decoding of each path's first instruction.")
+    more: Decoding = Field(default_factory=lambda: Decoding(method="sample", temperature=1.0, top_p=0.9),
+                           description="Decoding of its further instructions (sampled: greedy and beam have one answer).")
     batch_size: int = Field(1024, description="Trajectories decoded together.")
 
 
@@ -47,16 +47,14 @@ def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p
     """``records`` (R2R, no instructions) of one house with ``instructions_per_path`` each."""
     if not records:
         return []
-    feats, angles, steps = house_trajectory_features(clip, root, scan, [(r["path"], r["heading"]) for r in records], device)
-    feats, angles, steps = (torch.from_numpy(x).to(device) for x in (feats, angles, steps))
+    traj = house_trajectory_features(clip, root, scan, [(r["path"], r["heading"]) for r in records], device).to(device)
     gen = torch.Generator(device=device).manual_seed(seed)
     texts: list[list[str]] = [[] for _ in records]
     for k in range(p.instructions_per_path):
-        method = p.method if k == 0 else "sample"
+        decoding = p.first if k == 0 else p.more
         for i in range(0, len(records), p.batch_size):
-            sl = slice(i, i + p.batch_size)
-            ids = speaker.generate(feats[sl], angles[sl], steps[sl], method=method, temperature=p.temperature,
-                                   beam=p.beam, generator=gen)
+            pano, view_ix, angles, steps = traj.batch(slice(i, i + p.batch_size))
+            ids = speaker.generate(pano, view_ix, angles, steps, generator=gen, **decoding.kwargs())
             for j, text in enumerate(speaker.decode_texts(ids)):
                 texts[i + j].append(text)
     return [{**r, "instructions": t} for r, t in zip(records, texts)]

@@ -1,4 +1,6 @@
-"""Words: the tokenizer and vocabulary the CLIP-like encoder and the speaker share, and BLEU.
+"""Words: the tokenizer and vocabulary the CLIP-like encoder and the speaker share.
+
+Caption and diversity metrics are in ``stages.textmetrics``.
 
 Text is lower-cased and split into words and punctuation marks, the way R2R speakers
 tokenise. A vocabulary is a plain list of words (index = id) so that it fits in a checkpoint
@@ -6,7 +8,6 @@ loaded with ``torch.load(weights_only=True)``.
 """
 from __future__ import annotations
 
-import math
 import re
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -84,44 +85,3 @@ def pad_batch(seqs: Sequence[Sequence[int]]) -> tuple[list[list[int]], list[int]
     lengths = [len(s) for s in seqs]
     width = max(lengths, default=0)
     return [list(s) + [PAD_ID] * (width - len(s)) for s in seqs], lengths
-
-
-def _ngrams(words: Sequence[str], n: int) -> Counter:
-    return Counter(tuple(words[i : i + n]) for i in range(len(words) - n + 1))
-
-
-def corpus_bleu(hypotheses: Sequence[str], references: Sequence[Sequence[str]], max_n: int = 4) -> float:
-    """Corpus BLEU-``max_n`` (Papineni et al. 2002) of ``hypotheses`` against several references each.
-
-    Clipped n-gram precisions summed over the corpus, their geometric mean, and the brevity
-    penalty against the reference closest in length; no smoothing (0 when an order has no match).
-    """
-    if len(hypotheses) != len(references):
-        raise ValueError(f"{len(hypotheses)} hypotheses but {len(references)} reference lists")
-    matched = [0] * max_n
-    total = [0] * max_n
-    hyp_len = ref_len = 0
-    for hyp, refs in zip(hypotheses, references):
-        h = split_words(hyp)
-        rs = [split_words(r) for r in refs]
-        if not rs:
-            raise ValueError("a hypothesis has no reference")
-        hyp_len += len(h)
-        ref_len += min((abs(len(r) - len(h)), len(r)) for r in rs)[1]
-        for n in range(1, max_n + 1):
-            hc = _ngrams(h, n)
-            best: Counter = Counter()
-            for r in rs:
-                best |= _ngrams(r, n)
-            matched[n - 1] += sum(min(c, best[g]) for g, c in hc.items())
-            total[n - 1] += max(len(h) - n + 1, 0)
-    return bleu_from_counts(matched, total, hyp_len, ref_len)
-
-
-def bleu_from_counts(matched: Sequence[int], total: Sequence[int], hyp_len: int, ref_len: int) -> float:
-    """BLEU from clipped n-gram matches and totals per order and the corpus lengths."""
-    if min(matched) == 0:
-        return 0.0
-    log_p = sum(math.log(m / t) for m, t in zip(matched, total)) / len(matched)
-    bp = 1.0 if hyp_len > ref_len else math.exp(1 - ref_len / max(hyp_len, 1))
-    return bp * math.exp(log_p)

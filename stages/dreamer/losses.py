@@ -126,21 +126,24 @@ def instruction_loss(model: Dreamer, frozen: Frozen, trajectories: list[Trajecto
                                     torch.tensor(steps, device=f_sem_a.device))
     pano_c = model.G(f_tex_b[owner], f_sem_a)
     view_index = torch.cat([tr.view_index for tr in trajectories]).to(pano_c.device)
+    # The speaker attends over the whole panorama at each step: all 36 views are encoded.
     views = frozen.pano_views(pano_c.float(), tuple(range(36)))
-    feats = frozen.clip.encode_image(views[torch.arange(len(view_index), device=pano_c.device), view_index])
+    feats = frozen.clip.encode_image(views.flatten(0, 1)).view(len(view_index), 36, -1)
     t_max, l_max = max(steps), max(len(tr.tokens) for tr in trajectories)
-    view_feats = feats.new_zeros(len(steps), t_max, feats.shape[1])
+    pano_feats = feats.new_zeros(len(steps), t_max, 36, feats.shape[-1])
+    view_ix = torch.zeros(len(steps), t_max, dtype=torch.long, device=feats.device)
     angle_feats = feats.new_zeros(len(steps), t_max, 4)
     tokens = torch.full((len(steps), l_max), PAD_ID, dtype=torch.long, device=feats.device)
     start = 0
     for i, tr in enumerate(trajectories):
-        view_feats[i, : steps[i]] = feats[start : start + steps[i]]
+        pano_feats[i, : steps[i]] = feats[start : start + steps[i]]
+        view_ix[i, : steps[i]] = view_index[start : start + steps[i]]
         angle_feats[i, : steps[i]] = tr.angle_feats.to(feats)
         tokens[i, : len(tr.tokens)] = tr.tokens
         start += steps[i]
     lengths = torch.tensor([len(tr.tokens) for tr in trajectories], device=feats.device)
     feat_lengths = torch.tensor(steps, device=feats.device)
-    return frozen.speaker.nll(view_feats, angle_feats, tokens, lengths, feat_lengths).mean()
+    return frozen.speaker.nll(pano_feats, view_ix, angle_feats, tokens, lengths, feat_lengths).mean()
 
 
 # eq. 7

@@ -5,9 +5,12 @@ so each metric can be tested on a hand-made case.
 """
 from __future__ import annotations
 
+import json
 import re
 from collections import Counter
 from collections.abc import Sequence
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -120,14 +123,6 @@ def words(text: str) -> list[str]:
     return text.split()
 
 
-def duplicate_rate(texts: Sequence[str]) -> float:
-    """Share of instructions that repeat an earlier one (case and spacing ignored)."""
-    if not texts:
-        return 0.0
-    norm = [" ".join(t.lower().split()) for t in texts]
-    return 1.0 - len(set(norm)) / len(norm)
-
-
 def landmark_counts(texts: Sequence[str], landmarks: Sequence[str], top: int = 15) -> list[tuple[str, int]]:
     """The most mentioned landmark phrases (longest match first, so "coffee table" is not a "table")."""
     phrases = sorted({p.lower() for p in landmarks}, key=lambda p: (-len(p), p))
@@ -138,56 +133,56 @@ def landmark_counts(texts: Sequence[str], landmarks: Sequence[str], top: int = 1
     return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:top]
 
 
-def pooled_bleu(hypotheses: Sequence[str], pool: Sequence[str], max_n: int = 4) -> float:
-    """Corpus BLEU of each hypothesis against the whole ``pool`` as its references.
-
-    The clipping count of an n-gram is its largest count in any one pool sentence, and the
-    brevity penalty uses the pool length nearest each hypothesis: how much the phrasing of the
-    hypotheses is the pool's, not whether they describe their own paths.
-    """
-    from stages.text import bleu_from_counts, split_words
-
-    if not hypotheses or not pool:
-        return 0.0
-    refs = [split_words(r) for r in pool]
-    best: list[dict] = [dict() for _ in range(max_n)]
-    for r in refs:
-        for n in range(1, max_n + 1):
-            for g, c in Counter(tuple(r[i : i + n]) for i in range(len(r) - n + 1)).items():
-                if c > best[n - 1].get(g, 0):
-                    best[n - 1][g] = c
-    ref_lengths = np.unique([len(r) for r in refs])
-    matched, total = [0] * max_n, [0] * max_n
-    hyp_len = ref_len = 0
-    for text in hypotheses:
-        h = split_words(text)
-        hyp_len += len(h)
-        k = np.abs(ref_lengths - len(h))
-        ref_len += int(ref_lengths[np.flatnonzero(k == k.min())[0]])
-        for n in range(1, max_n + 1):
-            grams = Counter(tuple(h[i : i + n]) for i in range(len(h) - n + 1))
-            matched[n - 1] += sum(min(c, best[n - 1].get(g, 0)) for g, c in grams.items())
-            total[n - 1] += max(len(h) - n + 1, 0)
-    return bleu_from_counts(matched, total, hyp_len, ref_len)
-
-
 def instruction_statistics(texts: Sequence[str], landmarks: Sequence[str]) -> dict:
-    from stages.text import split_words
+    """Lengths (whitespace words, as R2R's 26.3 counts them), diversity and landmarks of a corpus."""
+    from stages import textmetrics as tm
 
     if not texts:
         return {"instructions": 0}
     lengths = np.array([len(words(t)) for t in texts])
-    vocab = Counter(w for t in texts for w in split_words(t))
     return {
-        "instructions": len(texts),
+        **tm.diversity(texts),
         "mean_words": float(lengths.mean()),
         "median_words": float(np.median(lengths)),
         "min_words": int(lengths.min()),
         "max_words": int(lengths.max()),
-        "vocabulary": len(vocab),
-        "duplicate_rate": duplicate_rate(texts),
         "top_landmarks": landmark_counts(texts, landmarks),
     }
+
+
+R2R_LANGUAGE = Path(__file__).resolve().parents[2] / "data" / "language" / "r2r_reference.json"
+
+
+@lru_cache(maxsize=1)
+def r2r_language() -> dict:
+    """R2R's derived language figures (``scripts/derive_r2r_language.py``; shipped in data/)."""
+    return json.loads(R2R_LANGUAGE.read_text())
+
+
+def r2r_comparison(texts: Sequence[str], rng: np.random.Generator, ref: dict | None = None) -> dict:
+    """A corpus against real R2R: diversity on the same number of instructions, n-gram JS.
+
+    Distinct-n, vocabulary and duplicates grow or shrink with corpus size, so they are compared
+    at the largest size R2R's table has that the corpus reaches (a seeded sample of it); the
+    Jensen-Shannon divergences are of the whole corpus's unigram and bigram distributions to
+    R2R train's (bigrams R2R saw once are one remainder bucket, see ``textmetrics``).
+    """
+    from stages import textmetrics as tm
+
+    ref = ref or r2r_language()
+    if not texts:
+        return {}
+    sizes = sorted(int(n) for n in ref["sizes"])
+    fit = [n for n in sizes if n <= len(texts)]
+    out: dict = {"js_unigram": tm.js_divergence(tm.ngram_counts(texts, 1), {(w,): c for w, c in ref["unigrams"].items()}),
+                 "js_bigram": tm.js_divergence(tm.ngram_counts(texts, 2),
+                                               {tuple(g.split()): c for g, c in ref["bigrams"].items()},
+                                               q_total=ref["bigram_total"])}
+    if fit:
+        n = fit[-1]
+        sample = [texts[i] for i in sorted(rng.choice(len(texts), n, replace=False))]
+        out["same_size"] = {"n": n, "corpus": tm.diversity(sample), "r2r": ref["sizes"][str(n)]}
+    return out
 
 
 # ---------------------------------------------------------------- trajectories

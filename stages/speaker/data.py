@@ -1,4 +1,4 @@
-"""What the speaker sees of a trajectory: per step, one of the 36 views and its relative angles.
+"""What the speaker sees of a trajectory: per step, all 36 views, the one walked along, its angles.
 
 Conventions (docs/design.md): heading 0 along world +y, clockwise from above, ``atan2(dx, dy)``;
 elevation positive up; view ``ix = 12*e + h`` looks at heading ``h*30°`` and elevation
@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
 from stages.speaker.model import ANGLE_DIM
 
@@ -87,11 +90,57 @@ def positions_of(root, scan: str) -> dict[str, tuple[float, float, float]]:
     return {e.image_id: e.position for e in Dataset(root).connectivity(scan)}
 
 
+@dataclass
+class TrajectoryFeatures:
+    """Speaker inputs of trajectories, with each viewpoint's 36 view features stored once.
+
+    ``views`` [V,36,D] float32 are the CLIP features of every view of the viewpoints the
+    trajectories visit; ``vp`` [N,T] indexes them per step, ``view_ix`` [N,T] is the view
+    walked along, ``angles`` [N,T,4] its angle features and ``steps`` [N] the real lengths
+    (steps past them are padding).
+    """
+
+    views: torch.Tensor
+    vp: torch.Tensor
+    view_ix: torch.Tensor
+    angles: torch.Tensor
+    steps: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    def batch(self, rows, device=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(pano features [b,T,36,D], view indices, angles, steps) of ``rows`` (a slice or ids)."""
+        vp = self.vp[rows]
+        out = (self.views[vp], self.view_ix[rows], self.angles[rows], self.steps[rows])
+        return tuple(x.to(device) for x in out) if device is not None else out
+
+    def to(self, device) -> "TrajectoryFeatures":
+        return TrajectoryFeatures(*(getattr(self, f.name).to(device) for f in fields(self)))
+
+    @staticmethod
+    def concat(parts: Sequence["TrajectoryFeatures"]) -> "TrajectoryFeatures":
+        """One set of several houses' trajectories (viewpoint ids offset, steps padded)."""
+        width = max(p.vp.shape[1] for p in parts)
+
+        def pad(x):
+            return F.pad(x, (0, 0) * (x.dim() - 2) + (0, width - x.shape[1]))
+
+        offsets = np.cumsum([0] + [len(p.views) for p in parts[:-1]])
+        return TrajectoryFeatures(
+            views=torch.cat([p.views for p in parts]),
+            vp=torch.cat([pad(p.vp + int(o)) for p, o in zip(parts, offsets)]),
+            view_ix=torch.cat([pad(p.view_ix) for p in parts]),
+            angles=torch.cat([pad(p.angles) for p in parts]),
+            steps=torch.cat([p.steps for p in parts]))
+
+
 def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Sequence[str], float]],
-                              device="cpu") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                              device="cpu") -> TrajectoryFeatures:
     """Speaker inputs of trajectories (path, heading) in one house, padded to the longest.
 
-    Returns view features [N,T,D] float32, angle features [N,T,4] float32 and lengths [N].
+    Every view of every viewpoint the trajectories visit is encoded once: the speaker attends
+    over the whole panorama at each step.
     """
     from schemas.errors import DataError
     from schemas.layout import Dataset
@@ -104,19 +153,21 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
             raise DataError(Dataset(root).connectivity_path(scan), n, "path",
                             f"viewpoint {missing[0]!r} of trajectory {n} is not in the house")
     inputs = [trajectory_inputs(pos, path, heading) for path, heading in episodes]
-    wanted: dict[str, set[int]] = {}
-    for (path, _), (ix, _) in zip(episodes, inputs):
-        for vp, k in zip(path, ix):
-            wanted.setdefault(vp, set()).add(int(k))
-    feats = encode_views(clip, root, scan, wanted, device)
+    visited = sorted({vp for path, _ in episodes for vp in path})
+    index = {vp: i for i, vp in enumerate(visited)}
+    feats = encode_views(clip, root, scan, {vp: set(range(36)) for vp in visited}, device)
     dim = next(iter(feats.values())).shape[0] if feats else 0
+    views = np.zeros((len(visited), 36, dim), dtype=np.float32)
+    for (vp, k), f in feats.items():
+        views[index[vp], k] = f
     steps = max((len(p) for p, _ in episodes), default=0)
-    out_f = np.zeros((len(episodes), steps, dim), dtype=np.float32)
-    out_a = np.zeros((len(episodes), steps, ANGLE_DIM), dtype=np.float32)
+    vp_ix = np.zeros((len(episodes), steps), dtype=np.int64)
+    view_ix = np.zeros((len(episodes), steps), dtype=np.int64)
+    angles = np.zeros((len(episodes), steps, ANGLE_DIM), dtype=np.float32)
     lengths = np.zeros(len(episodes), dtype=np.int64)
     for n, ((path, _), (ix, ang)) in enumerate(zip(episodes, inputs)):
         lengths[n] = len(path)
-        out_a[n, : len(path)] = ang
-        for t, (vp, k) in enumerate(zip(path, ix)):
-            out_f[n, t] = feats[(vp, int(k))]
-    return out_f, out_a, lengths
+        vp_ix[n, : len(path)] = [index[vp] for vp in path]
+        view_ix[n, : len(path)] = ix
+        angles[n, : len(path)] = ang
+    return TrajectoryFeatures(*(torch.from_numpy(x) for x in (views, vp_ix, view_ix, angles, lengths)))

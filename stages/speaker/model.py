@@ -1,14 +1,22 @@
 """The speaker (Fried et al. 2018, in the EnvDrop form of Tan et al. 2019).
 
-An LSTM encodes the trajectory, one step per viewpoint: the frozen CLIP feature of the view
-towards the next viewpoint and (sin, cos) of its heading and elevation relative to the agent.
-An LSTM decoder reads the words; each of its outputs attends over the encoded steps and is
-projected to the vocabulary. The attention does not feed back into the decoder's input, so
-teacher forcing runs the whole instruction in one LSTM call: training and the dreamer's
-instruction-consistency loss (``nll``) are a few matrix products per batch.
+At each step of a trajectory the speaker sees the whole panorama: the frozen CLIP features of
+all 36 views, each with (sin, cos) of its heading and elevation relative to the agent, and
+which of them the agent walks along. As in EnvDrop's speaker, an LSTM reads the chosen views,
+its output at each step attends over that step's 36 views, and a second LSTM reads the
+attended panoramas: the encoded steps. An LSTM decoder reads the words; each of its outputs
+attends over the encoded steps and is projected to the vocabulary. The attention does not feed
+back into the decoder's input, so teacher forcing runs the whole instruction in one LSTM call:
+training and the dreamer's instruction-consistency loss (``nll``) are a few matrix products.
+
+Decoding (``generate``): greedy, sampled (temperature, nucleus ``top_p``) or beam (length
+penalty ``length_penalty``), each with optional n-gram blocking (``no_repeat_ngram``): a word
+that would repeat an n-gram the instruction already holds is not written, which removes the
+"turn left and turn left and turn left" loops of a small speaker.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -19,6 +27,24 @@ import torch.nn.functional as F
 from stages.text import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Tokenizer
 
 ANGLE_DIM = 4
+VIEWS = 36
+STEP = math.pi / 6  # 30 degrees between the 12 headings, and between the 3 elevations
+
+
+def pano_angle_features(view_ix: torch.Tensor, angle_feats: torch.Tensor) -> torch.Tensor:
+    """[B,T,36,4] (sin h, cos h, sin e, cos e) of every view relative to the agent's heading.
+
+    The agent's heading on arriving at a step is the chosen view's world heading minus its
+    relative heading (``angle_feats``); view ``k`` looks at world heading ``(k % 12) * 30°`` and
+    elevation ``(k // 12 - 1) * 30°`` (DESIGN.md).
+    """
+    k = torch.arange(VIEWS, device=angle_feats.device)
+    world_h = (k % 12).to(angle_feats.dtype) * STEP
+    elev = (k // 12 - 1).to(angle_feats.dtype) * STEP
+    arrive = (view_ix % 12).to(angle_feats.dtype) * STEP - torch.atan2(angle_feats[..., 0], angle_feats[..., 1])
+    rel = world_h[None, None, :] - arrive[..., None]
+    e = elev.expand_as(rel)
+    return torch.stack([torch.sin(rel), torch.cos(rel), torch.sin(e), torch.cos(e)], -1)
 
 
 @dataclass
@@ -40,20 +66,37 @@ def _step_mask(lengths: torch.Tensor | None, steps: int, batch: int, device) -> 
     return torch.arange(steps, device=device)[None, :] < lengths.to(device)[:, None]
 
 
+def _lstm(x: torch.Tensor, mask: torch.Tensor, lstm: nn.LSTM):
+    lengths = mask.sum(1).cpu()
+    packed = nn.utils.rnn.pack_padded_sequence(x, lengths, batch_first=True, enforce_sorted=False)
+    out, state = lstm(packed)
+    out, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=x.shape[1])
+    return out, state
+
+
 class TrajectoryEncoder(nn.Module):
+    """EnvDrop's speaker encoder: chosen views -> LSTM -> attention over the 36 views -> LSTM."""
+
     def __init__(self, cfg: SpeakerModelConfig):
         super().__init__()
-        self.proj = nn.Linear(cfg.feat_dim + ANGLE_DIM, cfg.hidden)
+        width = cfg.feat_dim + ANGLE_DIM
+        self.proj = nn.Linear(width, cfg.hidden)
         self.lstm = nn.LSTM(cfg.hidden, cfg.hidden, batch_first=True)
+        self.view_query = nn.Linear(cfg.hidden, width, bias=False)
+        self.view_out = nn.Linear(cfg.hidden + width, cfg.hidden, bias=False)
+        self.post = nn.LSTM(cfg.hidden, cfg.hidden, batch_first=True)
         self.drop = nn.Dropout(cfg.dropout)
 
-    def forward(self, view_feats, angle_feats, mask):
-        x = self.drop(torch.tanh(self.proj(torch.cat([view_feats, angle_feats], -1))))
-        lengths = mask.sum(1).cpu()
-        packed = nn.utils.rnn.pack_padded_sequence(x, lengths, batch_first=True, enforce_sorted=False)
-        out, (h, c) = self.lstm(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=x.shape[1])
-        return self.drop(ctx), (h, c)
+    def forward(self, pano, chosen, mask):
+        """``pano`` [B,T,36,F] and ``chosen`` [B,T,F] (features with their angles) -> ([B,T,H], state)."""
+        x = self.drop(torch.tanh(self.proj(self.drop(chosen))))
+        h, _ = _lstm(x, mask, self.lstm)
+        pano = self.drop(pano)
+        scores = torch.einsum("btf,btvf->btv", self.view_query(h), pano)
+        seen = torch.einsum("btv,btvf->btf", scores.softmax(-1), pano)
+        x = self.drop(torch.tanh(self.view_out(torch.cat([h, seen], -1))))
+        ctx, state = _lstm(x, mask, self.post)
+        return self.drop(ctx), state
 
 
 class Attention(nn.Module):
@@ -132,12 +175,20 @@ class Speaker(nn.Module):
     def device(self) -> torch.device:
         return self.decoder.head.weight.device
 
-    def encode(self, view_feats, angle_feats, feat_lengths=None):
-        mask = _step_mask(feat_lengths, view_feats.shape[1], view_feats.shape[0], view_feats.device)
-        ctx, state = self.encoder(view_feats, angle_feats, mask)
+    def encode(self, pano_feats, view_ix, angle_feats, feat_lengths=None):
+        """Encoded steps [B,T,H], the decoder's start state and the step mask [B,T].
+
+        ``pano_feats`` [B,T,36,D] are the CLIP features of every view at each step, ``view_ix``
+        [B,T] the view walked along, ``angle_feats`` [B,T,4] its angles relative to the agent.
+        """
+        batch, steps = view_ix.shape
+        mask = _step_mask(feat_lengths, steps, batch, pano_feats.device)
+        pano = torch.cat([pano_feats, pano_angle_features(view_ix, angle_feats).to(pano_feats)], -1)
+        chosen_feats = pano_feats.gather(2, view_ix[..., None, None].expand(-1, -1, 1, pano_feats.shape[-1])).squeeze(2)
+        ctx, state = self.encoder(pano, torch.cat([chosen_feats, angle_feats.to(pano_feats)], -1), mask)
         return ctx, state, mask
 
-    def nll(self, view_feats: torch.Tensor, angle_feats: torch.Tensor, tokens: torch.Tensor,
+    def nll(self, pano_feats: torch.Tensor, view_ix: torch.Tensor, angle_feats: torch.Tensor, tokens: torch.Tensor,
             lengths, feat_lengths: torch.Tensor | None = None) -> torch.Tensor:
         """Teacher-forced mean cross-entropy per instruction [B], differentiable w.r.t. the features.
 
@@ -146,7 +197,7 @@ class Speaker(nn.Module):
         when trajectories of different lengths are padded into one batch (default: all T).
         """
         lengths = torch.as_tensor(lengths, device=tokens.device)
-        ctx, state, mask = self.encode(view_feats, angle_feats, feat_lengths)
+        ctx, state, mask = self.encode(pano_feats, view_ix, angle_feats, feat_lengths)
         logits, _ = self.decoder(tokens[:, :-1], state, ctx, mask)
         target = tokens[:, 1:]
         ce = F.cross_entropy(logits.transpose(1, 2), target, reduction="none")
@@ -154,18 +205,24 @@ class Speaker(nn.Module):
         return (ce * valid).sum(1) / valid.sum(1).clamp(min=1)
 
     @torch.no_grad()
-    def generate(self, view_feats, angle_feats, feat_lengths=None, method: str = "greedy",
-                 temperature: float = 1.0, beam: int = 4, generator: torch.Generator | None = None,
+    def generate(self, pano_feats, view_ix, angle_feats, feat_lengths=None, method: str = "greedy",
+                 temperature: float = 1.0, top_p: float = 1.0, beam: int = 4, length_penalty: float = 1.0,
+                 no_repeat_ngram: int = 0, generator: torch.Generator | None = None,
                  max_len: int | None = None) -> list[list[int]]:
         """Word ids (without bos/eos) of one instruction per trajectory.
 
-        ``method`` is "greedy", "sample" (softmax with ``temperature``, drawn with ``generator``)
-        or "beam" (width ``beam``, highest mean log-probability per word).
+        ``method`` is "greedy", "sample" (softmax with ``temperature``, restricted to the
+        smallest set of words holding ``top_p`` of the probability, drawn with ``generator``) or
+        "beam" (width ``beam``; the best finished beam by log-probability / length **
+        ``length_penalty``: 1 is the mean per word, 0 the plain sum). ``no_repeat_ngram`` n >= 2
+        forbids any n-gram to occur twice in an instruction (0: off).
         """
+        if no_repeat_ngram == 1 or no_repeat_ngram < 0:
+            raise ValueError("no_repeat_ngram is 0 (off) or an n-gram length of at least 2")
         max_len = max_len or self.cfg.max_len
-        ctx, state, mask = self.encode(view_feats, angle_feats, feat_lengths)
+        ctx, state, mask = self.encode(pano_feats, view_ix, angle_feats, feat_lengths)
         if method == "beam":
-            return self._beam(ctx, state, mask, beam, max_len)
+            return self._beam(ctx, state, mask, beam, max_len, length_penalty, no_repeat_ngram)
         if method not in ("greedy", "sample"):
             raise ValueError(f"unknown decoding method {method!r}: greedy, sample or beam")
         batch = ctx.shape[0]
@@ -177,10 +234,12 @@ class Speaker(nn.Module):
         for t in range(max_len - 1):
             logits, h, c = step(words, h, c, mask)
             logits = _ban_specials(logits, t == 0)
+            if no_repeat_ngram:
+                _block_repeats(logits, out[alive, :t], no_repeat_ngram)
             if method == "greedy":
                 words = logits.argmax(-1)
             else:
-                words = _sample(logits / temperature, generator)
+                words = _sample(logits / temperature, generator, top_p)
             out[alive, t] = words
             # Finished instructions leave the batch, so later steps cost only what is left.
             going = words != EOS_ID
@@ -191,7 +250,7 @@ class Speaker(nn.Module):
                 break
         return [_strip(row) for row in out.tolist()]
 
-    def _beam(self, ctx, state, mask, k: int, max_len: int) -> list[list[int]]:
+    def _beam(self, ctx, state, mask, k: int, max_len: int, length_penalty: float, no_repeat: int) -> list[list[int]]:
         batch, dev = ctx.shape[0], ctx.device
         vocab = self.cfg.vocab_size
         ctx, mask = ctx.repeat_interleave(k, 0), mask.repeat_interleave(k, 0)
@@ -204,7 +263,10 @@ class Speaker(nn.Module):
         words = torch.full((batch * k, 1), BOS_ID, dtype=torch.long, device=dev)
         for t in range(max_len - 1):
             logits, (h, c) = self.decoder(words, (h, c), ctx, mask)
-            logp = _ban_specials(logits[:, -1], t == 0).log_softmax(-1)
+            logits = _ban_specials(logits[:, -1], t == 0)
+            if no_repeat:
+                _block_repeats(logits, seqs, no_repeat)
+            logp = logits.log_softmax(-1)
             # A finished beam may only "write" pad, at no cost, so that it keeps its score.
             logp[done] = float("-inf")
             logp[done, PAD_ID] = 0.0
@@ -220,22 +282,52 @@ class Speaker(nn.Module):
             if done.all():
                 break
             words = nxt[:, None]
-        best = (score / length.view(batch, k)).argmax(1) + torch.arange(batch, device=dev) * k
+        best = (score / length.view(batch, k).clamp(min=1) ** length_penalty).argmax(1) + torch.arange(batch, device=dev) * k
         return [_strip(row) for row in seqs[best].tolist()]
 
     def decode_texts(self, ids: list[list[int]]) -> list[str]:
         return [self.tokenizer.decode(row) for row in ids]
 
 
-def _sample(logits: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """One draw per row from softmax(logits), by inverting the CDF.
+def _block_repeats(logits: torch.Tensor, history: torch.Tensor, n: int) -> None:
+    """Forbid, in place, each row's words that would repeat an n-gram of its ``history`` [B,t].
+
+    The last n-1 words written are compared with every earlier window of n-1 words; the word
+    that followed a matching window is banned. All rows at once: O(B * t * n) per step.
+    """
+    t = history.shape[1]
+    if t < n - 1 or t == 0:
+        return
+    prefix = history[:, t - n + 1 :]  # [B, n-1]
+    windows = history.unfold(1, n - 1, 1)[:, : t - n + 1]  # windows that a word followed
+    if windows.shape[1] == 0:
+        return
+    followers = history[:, n - 1 :]  # [B, t-n+1]
+    match = (windows == prefix[:, None, :]).all(-1)
+    rows, cols = match.nonzero(as_tuple=True)
+    logits[rows, followers[rows, cols]] = float("-inf")
+
+
+def _sample(logits: torch.Tensor, generator: torch.Generator | None, top_p: float = 1.0) -> torch.Tensor:
+    """One draw per row from softmax(logits), by inverting the CDF; nucleus when ``top_p`` < 1.
 
     Same distribution as ``torch.multinomial`` at a fraction of its cost on CPU, since it
-    needs one uniform number per row instead of one per word.
+    needs one uniform number per row instead of one per word. With ``top_p`` the words are
+    sorted by probability and only the smallest prefix holding ``top_p`` of it is kept
+    (Holtzman et al. 2020): the long tail of odd words is never drawn.
     """
-    cdf = logits.softmax(-1).cumsum(-1)
+    probs = logits.softmax(-1)
+    order = None
+    if top_p < 1.0:
+        probs, order = probs.sort(-1, descending=True)
+        before = probs.cumsum(-1) - probs
+        probs = probs.masked_fill(before >= top_p, 0.0)
+    cdf = probs.cumsum(-1)
     u = torch.rand(len(cdf), 1, generator=generator, device=cdf.device) * cdf[:, -1:]
-    return torch.searchsorted(cdf, u).squeeze(1).clamp(max=cdf.shape[1] - 1)
+    pick = torch.searchsorted(cdf, u).clamp(max=cdf.shape[1] - 1)
+    if order is not None:
+        pick = order.gather(1, pick)
+    return pick.squeeze(1)
 
 
 def _ban_specials(logits: torch.Tensor, first: bool) -> torch.Tensor:

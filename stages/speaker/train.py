@@ -2,8 +2,9 @@
 
 Reads top to bottom: the seed episodes of the train and held-out houses, their view features
 from the frozen CLIP-like encoder, the vocabulary of the train instructions, the training
-loop (resuming from the last saved step after a kill), BLEU-4 on the held-out houses against
-the most common training instruction, then the checkpoint, its loss curve and its metrics.
+loop (resuming from the last saved step after a kill), caption metrics (BLEU, ROUGE-L, CIDEr,
+METEOR where Java is) and diversity on the held-out houses against always writing the most
+common training instruction, then the checkpoint, its loss curve and its metrics.
 """
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import torch
@@ -22,9 +22,11 @@ from schemas.errors import DataError
 from schemas.layout import Dataset
 from stages.clip.model import load_clip
 from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
-from stages.speaker.data import house_trajectory_features
+from stages import textmetrics
+from stages.speaker.data import TrajectoryFeatures, house_trajectory_features
+from stages.speaker.decoding import Decoding
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
-from stages.text import Tokenizer, corpus_bleu, pad_batch
+from stages.text import Tokenizer, pad_batch
 from stages.training import TrainerConfig, fit, loss_curve_png, save_checkpoint
 
 CHECKPOINT = "checkpoints/speaker.pt"
@@ -41,17 +43,14 @@ class SpeakerConfig(TrainerConfig):
     dropout: float = Field(0.2, description="Dropout on features, embeddings and decoder outputs.")
     max_len: int = Field(60, description="Longest instruction, in tokens with bos and eos (longer ones are cut).")
     min_word_count: int = Field(1, description="Words seen fewer times in training become <unk>.")
-    eval_method: Literal["greedy", "sample", "beam"] = Field("greedy", description="Decoding for the held-out BLEU: greedy, sample or beam.")
-    beam: int = Field(4, description="Beam width when eval_method is beam.")
+    eval_decoding: Decoding = Field(default_factory=Decoding, description="Decoding of the held-out instructions the metrics score.")
 
 
 @dataclass
 class EpisodeSet:
     """Speaker inputs of a set of seed episodes: one row per path, instructions per path."""
 
-    feats: torch.Tensor  # [N,T,D]
-    angles: torch.Tensor  # [N,T,4]
-    steps: torch.Tensor  # [N]
+    trajectories: TrajectoryFeatures
     instructions: list[list[str]]
 
 
@@ -60,23 +59,16 @@ def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSe
     by_scan: dict[str, list] = {}
     for ep in Dataset(root).episodes("source"):
         by_scan.setdefault(ep.scan, []).append(ep)
-    feats, angles, steps, texts = [], [], [], []
-    width = 0
+    parts, texts = [], []
     for scan in scans:
         eps = by_scan.get(scan, [])
         if not eps:
             continue
-        f, a, n = house_trajectory_features(clip, root, scan, [(e.path, e.heading) for e in eps], device)
-        feats.append(f), angles.append(a), steps.append(n)
+        parts.append(house_trajectory_features(clip, root, scan, [(e.path, e.heading) for e in eps], device))
         texts += [list(e.instructions) for e in eps]
-        width = max(width, f.shape[1])
     if not texts:
         raise DataError(Dataset(root).r2r_path("source"), "-", "scan", f"no seed episode in houses {scans}")
-
-    def pad(xs):
-        return torch.from_numpy(np.concatenate([np.pad(x, ((0, 0), (0, width - x.shape[1]), (0, 0))) for x in xs]))
-
-    return EpisodeSet(pad(feats), pad(angles), torch.from_numpy(np.concatenate(steps)), texts)
+    return EpisodeSet(TrajectoryFeatures.concat(parts), texts)
 
 
 def most_common_instruction(texts: list[list[str]]) -> str:
@@ -88,47 +80,46 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
                   resume_path: Path | None = None, stop_after: int | None = None, log=None):
     """Teacher-forced training on ``data``; returns (model in eval mode, per-step losses)."""
     torch.manual_seed(seed)
-    cfg = SpeakerModelConfig(feat_dim=data.feats.shape[-1], vocab_size=len(tok), word_dim=p.word_dim,
+    traj = data.trajectories.to(device)
+    cfg = SpeakerModelConfig(feat_dim=traj.views.shape[-1], vocab_size=len(tok), word_dim=p.word_dim,
                              hidden=p.hidden, dropout=p.dropout, max_len=p.max_len)
     model = Speaker(cfg, tok).to(device)
     pairs = [(i, tok.encode(t, p.max_len)) for i, ts in enumerate(data.instructions) for t in ts]
-    feats, angles, steps = data.feats.to(device), data.angles.to(device), data.steps.to(device)
     batch = min(p.batch_size, len(pairs))
 
     def step_loss(step: int, rng: np.random.Generator) -> torch.Tensor:
         pick = np.sort(rng.choice(len(pairs), batch, replace=False))
         rows = torch.tensor([pairs[k][0] for k in pick], device=device)
         ids, lengths = pad_batch([pairs[k][1] for k in pick])
-        return model.nll(feats[rows], angles[rows], torch.tensor(ids, device=device), lengths, steps[rows]).mean()
+        pano, view_ix, angles, steps = traj.batch(rows)
+        return model.nll(pano, view_ix, angles, torch.tensor(ids, device=device), lengths, steps).mean()
 
     losses = fit(model, p, step_loss, seed, "train-speaker", resume_path, stop_after, log)
     return model, losses
 
 
 @torch.inference_mode()
-def describe(model: Speaker, data: EpisodeSet, method: str = "greedy", beam: int = 4, seed: int = 0,
-             batch: int = 512, temperature: float = 1.0) -> list[str]:
-    """One instruction per path of ``data``."""
+def describe(model: Speaker, traj: TrajectoryFeatures, decoding: "Decoding", seed: int = 0, batch: int = 512) -> list[str]:
+    """One instruction per trajectory of ``traj``."""
     gen = torch.Generator(device=model.device).manual_seed(seed)
     out: list[str] = []
-    for i in range(0, len(data.steps), batch):
-        sl = slice(i, i + batch)
-        ids = model.generate(data.feats[sl].to(model.device), data.angles[sl].to(model.device),
-                             data.steps[sl].to(model.device), method=method, beam=beam,
-                             generator=gen, temperature=temperature)
-        out += model.decode_texts(ids)
+    for i in range(0, len(traj), batch):
+        pano, view_ix, angles, steps = traj.batch(slice(i, i + batch), model.device)
+        out += model.decode_texts(model.generate(pano, view_ix, angles, steps, generator=gen, **decoding.kwargs()))
     return out
 
 
-def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], method: str, beam: int, seed: int) -> dict:
-    hyps = describe(model, held, method, beam, seed)
+def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], decoding: "Decoding", seed: int) -> dict:
+    """Caption metrics on the held-out paths, against always writing the commonest training instruction."""
+    hyps = describe(model, held.trajectories, decoding, seed)
     baseline = most_common_instruction(train_texts)
     return {
-        "bleu4": corpus_bleu(hyps, held.instructions),
-        "bleu4_most_common_instruction": corpus_bleu([baseline] * len(hyps), held.instructions),
-        "most_common_instruction": baseline,
+        "speaker": textmetrics.caption_scores(hyps, held.instructions),
+        "most_common_instruction": textmetrics.caption_scores([baseline] * len(hyps), held.instructions),
+        "baseline_instruction": baseline,
+        "diversity": textmetrics.diversity(hyps),
         "eval_paths": len(hyps),
-        "method": method,
+        "decoding": decoding.model_dump(),
         "examples": [{"generated": h, "reference": r[0]} for h, r in zip(hyps[:12], held.instructions[:12])],
     }
 
@@ -162,10 +153,13 @@ class TrainSpeakerStage(Stage):
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
         resume = ctx.scratch / "resume.pt"
         model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)
-        metrics = evaluate(model, held, train.instructions, p.eval_method, p.beam, ctx.seed)
-        metrics.update(train_paths=len(train.steps), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
+        metrics = evaluate(model, held, train.instructions, p.eval_decoding, ctx.seed)
+        metrics.update(train_paths=len(train.trajectories), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
                        last_loss=float(np.mean(losses[-20:])) if losses else None, vocab=len(tok))
         save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
         ctx.write_bytes(CURVE, loss_curve_png(losses, "speaker: teacher-forced cross-entropy"))
         ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
-        return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+        stats = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+        for who in ("speaker", "most_common_instruction"):
+            stats.update({f"{who}_{m}": float(metrics[who][m]) for m in ("bleu4", "cider")})
+        return stats

@@ -1,22 +1,35 @@
 """Seed instructions: R2R-like shortest paths with instructions generated from ground truth.
 
-A path is cut into events (the start turn, rooms left and entered, turns, landmarks passed and
-on which side, where to stop); each event is realised through one of several templates and the
-clauses are joined with varied connectives, so three instructions of one path differ in wording.
+A path is cut into events (the start turn, rooms left and entered, doorways, turns, landmarks
+passed and on which side, straight stretches and their paces, where to stop and next to what),
+each with the slots its ground truth fills (``lexicon.EVENT_ROLES``). Each event is said with a
+clause pattern mined from Room-to-Room's training instructions (``data/language/
+r2r_phrases.json``, see ``scripts/derive_r2r_language.py``) drawn by its R2R frequency among the
+patterns the event can fill, with room and object words drawn from their R2R synonyms, and the
+clauses are joined with R2R's connectives. Every slot is filled from the path, so what an
+instruction says is true of it; the three instructions of a path differ in wording and in which
+optional events they mention.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+
 from stages.graphlib import Graph
 
-from stages.world.catalog import LANDMARKS, spoken_name
+from stages.world import lexicon as lx
+from stages.world import phrasebook
+from stages.world.catalog import LANDMARKS
 from stages.world.house import House
 from stages.world.navgraph import NavGraph
 
 MIN_NODES, MAX_NODES = 4, 7
 MIN_DIST, MAX_DIST = 5.0, 20.0
 LANDMARK_RADIUS = 2.0
-MAX_CLAUSES = 6
+"""Metres: an object this close to a viewpoint is passed there, or is where the path stops."""
+TURN_ANGLE = np.radians(40)
+"""A change of heading above this at a viewpoint is a turn; below it the path goes straight."""
 
 
 def heading_of(a: np.ndarray, b: np.ndarray) -> float:
@@ -49,66 +62,23 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
     return paths
 
 
-ROOM_WORDS = {"entryway": ("entryway", "foyer", "entrance"), "hallway": ("hallway", "hall", "corridor"),
-              "living room": ("living room", "lounge"), "laundry room": ("laundry room",),
-              "family room": ("family room", "tv room")}
+
+# ---------------------------------------------------------------- events of a path
 
 
-def room_word(rng, rtype: str) -> str:
-    return str(rng.choice(ROOM_WORDS.get(rtype, (rtype,))))
+@dataclass
+class Event:
+    """Something a path does, and the slot fillers its ground truth gives: (slot, role) -> value.
 
+    ``joins`` maps a (slot, role) to the index of a later event that a pattern using it also
+    says ("turn left into the kitchen" is the turn and the entering), so that one is skipped.
+    ``optional`` events may go unsaid, as annotators leave out some of what they pass.
+    """
 
-def _events(house: House, graph: NavGraph, path: list[int], heading: float):
-    pos = graph.positions
-    rooms = [graph.rooms[k] for k in path]
-    doors = [graph.doorways[k] for k in path]
-    ev = []
-    first = heading_of(pos[path[0]], pos[path[1]])
-    rel = wrap(first - heading)
-    ev.append(("start", house.rooms[rooms[0]].type, _turn_word(rel, 0.5)))
-    current = rooms[0]
-    landmarks = [o for o in house.objects if o.category in LANDMARKS]
-    goal_mark = _nearest_landmark(landmarks, pos[path[-1]], rooms[-1] if doors[-1] < 0 else -2, set())
-    named = {goal_mark.id} if goal_mark is not None else set()
-    for s in range(1, len(path)):
-        here = pos[path[s]]
-        if s < len(path) - 1:
-            turn = wrap(heading_of(here, pos[path[s + 1]]) - heading_of(pos[path[s - 1]], here))
-        else:
-            turn = 0.0
-        room_here = rooms[s] if doors[s] < 0 else None
-        if doors[s] >= 0 and s + 1 < len(path):
-            # a doorway viewpoint belongs to whichever room the path goes on into
-            room_here = rooms[s + 1] if doors[s + 1] < 0 else rooms[s]
-            ev.append(("door", None, None))
-        if room_here is not None and room_here != current:
-            ev.append(("enter", house.rooms[room_here].type, None))
-            current = room_here
-        if s < len(path) - 1:
-            move = pos[path[s + 1]] - here
-            best = _nearest_landmark(landmarks, here, current, named)
-            if best is not None:
-                to_obj = np.array([best.x, best.y]) - here[:2]
-                side = move[0] * to_obj[1] - move[1] * to_obj[0]  # > 0: object is to the left
-                named.add(best.id)
-                ev.append(("pass", best.category, "left" if side > 0 else "right"))
-            word = _turn_word(turn, np.radians(40))
-            if word != "straight":
-                ev.append(("turn", word, None))
-    ev.append(("stop", goal_mark.category if goal_mark is not None else None,
-               house.rooms[current].type if doors[-1] < 0 else "doorway"))
-    return ev
-
-
-def _nearest_landmark(objs, p, room, exclude):
-    best, bd = None, LANDMARK_RADIUS
-    for o in objs:
-        if o.room != room or o.id in exclude:
-            continue
-        d = float(np.hypot(o.x - p[0], o.y - p[1]))
-        if d < bd:
-            best, bd = o, d
-    return best
+    kind: str
+    fill: dict[tuple[str, str], object] = field(default_factory=dict)
+    joins: dict[tuple[str, str], int] = field(default_factory=dict)
+    optional: bool = False
 
 
 def _turn_word(rel: float, straight: float) -> str:
@@ -119,64 +89,176 @@ def _turn_word(rel: float, straight: float) -> str:
     return "right" if rel > 0 else "left"  # headings grow clockwise: positive is a right turn
 
 
-T_START = {
-    "straight": ["walk forward {inside}", "go straight ahead {inside}", "head forward {inside}", "move ahead {inside}"],
-    "left": ["turn left {inside}", "make a left {inside}", "turn to your left {inside}", "face left {inside}"],
-    "right": ["turn right {inside}", "make a right {inside}", "turn to your right {inside}", "face right {inside}"],
-    "around": ["turn around {inside}", "turn all the way around {inside}", "spin around {inside}"],
-}
-T_INSIDE = ["in the {room}", "inside the {room}", "from the {room}", "", ""]
-T_DOOR = ["go through the doorway", "walk through the door", "pass through the doorway", "head through the open door"]
-T_ENTER = ["enter the {room}", "walk into the {room}", "go into the {room}", "continue into the {room}", "step into the {room}"]
-T_ENTER_HALL = ["go down the {room}", "walk along the {room}", "enter the {room}", "head down the {room}"]
-T_PASS = ["walk past the {obj} on your {side}", "pass the {obj} on your {side}", "go by the {obj}",
-          "keep the {obj} on your {side}", "walk by the {obj} on your {side}", "continue past the {obj}"]
-T_TURN = {"left": ["turn left", "make a left", "go left", "take a left"], "right": ["turn right", "make a right", "go right", "take a right"],
-          "around": ["turn around", "double back"]}
-T_STOP_OBJ = ["stop next to the {obj}", "wait by the {obj}", "stop in front of the {obj}", "stop when you reach the {obj}",
-              "wait near the {obj}", "stop beside the {obj}", "stop at the {obj}"]
-T_STOP_ROOM = ["stop in the {room}", "wait in the middle of the {room}", "stop once you are inside the {room}",
-               "stop just inside the {room}"]
-T_STOP_DOOR = ["stop in the doorway", "wait at the door", "stop at the entrance"]
-JOIN = [", ", " and ", ", then ", ". ", " then ", ", and ", ". Then "]
+def _side(move: np.ndarray, to_obj: np.ndarray) -> str:
+    cross = move[0] * to_obj[1] - move[1] * to_obj[0]  # > 0: the object is to the left
+    return "left" if cross > 0 else "right"
 
 
-def realise(rng: np.random.Generator, events) -> str:
-    pick = lambda options: str(options[int(rng.integers(len(options)))])  # noqa: E731
-    clauses = []
-    for kind, a, b in events:
-        if kind == "start":
-            inside = pick(T_INSIDE).format(room=room_word(rng, a))
-            clauses.append(pick(T_START[b]).format(inside=inside).strip())
-        elif kind == "door":
-            if rng.random() < 0.5:
-                clauses.append(pick(T_DOOR))
-        elif kind == "enter":
-            clauses.append(pick(T_ENTER_HALL if a == "hallway" else T_ENTER).format(room=room_word(rng, a)))
-        elif kind == "pass":
-            if rng.random() < 0.6:
-                clauses.append(pick(T_PASS).format(obj=spoken_name(a), side=b))
-        elif kind == "turn":
-            clauses.append(pick(T_TURN[a]))
-        elif kind == "stop":
-            if a is not None:
-                clauses.append(pick(T_STOP_OBJ).format(obj=spoken_name(a)))
-            elif b == "doorway":
-                clauses.append(pick(T_STOP_DOOR))
-            else:
-                clauses.append(pick(T_STOP_ROOM).format(room=room_word(rng, b)))
-    # collapse repeats ("go through the doorway, go through the doorway")
-    dedup = [c for i, c in enumerate(clauses) if i == 0 or c != clauses[i - 1]]
-    # long paths: keep the start, the stop and a random ordered subset of the middle
-    if len(dedup) > MAX_CLAUSES:
-        keep = np.sort(rng.choice(np.arange(1, len(dedup) - 1), MAX_CLAUSES - 2, replace=False))
-        dedup = [dedup[0]] + [dedup[k] for k in keep] + [dedup[-1]]
-    text = dedup[0]
-    for c in dedup[1:]:
-        j = pick(JOIN)
-        text += j + (c[0].upper() + c[1:] if j == ". " else c)
-    text = text[0].upper() + text[1:]
-    return text + "."
+def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na == 0 or nb == 0:
+        return np.pi
+    return float(np.arccos(np.clip(np.dot(a, b) / (na * nb), -1.0, 1.0)))
+
+
+def _nearest_landmark(objs, p, room, exclude, radius=LANDMARK_RADIUS):
+    best, bd = None, radius
+    for o in objs:
+        if o.room != room or o.id in exclude:
+            continue
+        d = float(np.hypot(o.x - p[0], o.y - p[1]))
+        if d < bd:
+            best, bd = o, d
+    return best
+
+
+def path_events(house: House, graph: NavGraph, path: list[int], heading: float) -> list[Event]:
+    """The events of ``path`` (node indices) walked from ``heading``, in order."""
+    pos = graph.positions[:, :2]
+    doors = [graph.doorways[k] for k in path]
+    # A doorway viewpoint belongs to the room the path goes on into (or came from, at the end).
+    rooms = []
+    for s, k in enumerate(path):
+        if doors[s] < 0:
+            rooms.append(graph.rooms[k])
+        else:
+            nxt = next((graph.rooms[path[j]] for j in range(s + 1, len(path)) if doors[j] < 0), None)
+            rooms.append(nxt if nxt is not None else rooms[-1] if rooms else graph.rooms[k])
+    rtype = lambda r: house.rooms[r].type  # noqa: E731
+    landmarks = [o for o in house.objects if o.category in LANDMARKS]
+    moves = [pos[path[s + 1]] - pos[path[s]] for s in range(len(path) - 1)]
+    headings = [float(np.arctan2(m[0], m[1])) for m in moves]
+    goal_room = rooms[-1]
+    goal = _nearest_landmark(landmarks, pos[path[-1]], goal_room if doors[-1] < 0 else -2, set())
+    named = {goal.id} if goal is not None else set()
+    ev: list[Event] = []
+
+    start = _turn_word(wrap(headings[0] - heading), np.radians(30))
+    if start == "around":
+        ev.append(Event("around", {("room", "in"): rtype(rooms[0])}))
+    elif start != "straight":
+        ev.append(Event("turn", {("dir", "turn"): start, ("room", "in"): rtype(rooms[0])}))
+    current = rooms[0]
+    run = 0.0  # metres walked straight since the last turn or room change
+    for s in range(len(path) - 1):
+        here, move = pos[path[s]], moves[s]
+        if s > 0:
+            word = _turn_word(wrap(headings[s] - headings[s - 1]), TURN_ANGLE)
+            if word in ("left", "right"):
+                if run >= 2 * lx.STEP_M:
+                    ev.append(_straight(run, rtype(current), None))
+                run = 0.0
+                turn = Event("turn", {("dir", "turn"): word, ("room", "in"): rtype(current)})
+                at = _nearest_landmark(landmarks, here, current, named, radius=1.5)
+                if at is not None:
+                    turn.fill[("obj", "at")] = at.category
+                    named.add(at.id)
+                ev.append(turn)
+        passed = _nearest_landmark(landmarks, here, current, named)
+        if passed is not None and s > 0:
+            named.add(passed.id)
+            side = _side(move, np.array([passed.x, passed.y]) - here)
+            ev.append(Event("pass", {("obj", "pass"): passed.category, ("dir", "side"): side,
+                                     ("room", "in"): rtype(current)}, optional=True))
+        run += float(np.linalg.norm(move))
+        nxt_room = rooms[s + 1]
+        if doors[s + 1] >= 0 and s + 1 < len(path) - 1:
+            kind = house.doors[doors[s + 1]].kind
+            if nxt_room != current:
+                ev.append(Event("exit", {("room", "exit"): rtype(current)}, optional=True))
+            ev.append(Event("door", {("door", "through"): kind, ("room", "exit"): rtype(current)}))
+        if nxt_room != current:
+            if run >= 2 * lx.STEP_M and ev and ev[-1].kind not in ("door", "exit"):
+                ev.append(_straight(run, rtype(current), None))
+            run = 0.0
+            ev.append(Event("enter", {("room", "enter"): rtype(nxt_room)}))
+            stay = sum(1 for r in rooms[s + 1 :] if r == nxt_room)
+            if stay >= 2 and rtype(nxt_room) == "hallway":
+                ev.append(Event("along", {("room", "along"): rtype(nxt_room)}, optional=True))
+            current = nxt_room
+    # The stretch before the goal: straight on, towards the goal's landmark if it lies ahead.
+    ahead = goal is not None and _angle_between(moves[-1], np.array([goal.x, goal.y]) - pos[path[-2]]) < np.radians(45)
+    if run >= 2 * lx.STEP_M:
+        ev.append(_straight(run, rtype(current), goal.category if ahead else None))
+    elif ahead:
+        ev.append(Event("approach", {("obj", "approach"): goal.category, ("room", "in"): rtype(current)}, optional=True))
+    stop = Event("stop", {})
+    if goal is not None:
+        stop.fill[("obj", "at")] = goal.category
+        if ahead:
+            stop.fill[("obj", "approach")] = goal.category
+        to_goal = np.array([goal.x, goal.y]) - pos[path[-1]]
+        if _angle_between(moves[-1], to_goal) > np.radians(45) and np.linalg.norm(to_goal) > 0.3:
+            stop.fill[("dir", "side")] = _side(moves[-1], to_goal)
+    if doors[-1] >= 0:
+        stop.fill[("door", "at")] = house.doors[doors[-1]].kind
+    else:
+        stop.fill[("room", "in")] = rtype(goal_room)
+        if goal_room != rooms[0]:
+            stop.fill[("room", "enter")] = rtype(goal_room)
+    ev.append(stop)
+    # A turn straight before an entering or a doorway may say both in one clause.
+    for i, e in enumerate(ev[:-1]):
+        nxt = ev[i + 1]
+        if e.kind == "turn" and nxt.kind == "enter":
+            e.fill[("room", "enter")] = nxt.fill[("room", "enter")]
+            e.joins[("room", "enter")] = i + 1
+        if e.kind == "turn" and nxt.kind == "door":
+            e.fill[("door", "through")] = nxt.fill[("door", "through")]
+            e.joins[("door", "through")] = i + 1
+        if e.kind in ("exit", "enter") and nxt.kind == "door":
+            e.fill[("door", "through")] = nxt.fill[("door", "through")]
+            e.joins[("door", "through")] = i + 1
+        if e.kind == "door" and nxt.kind == "enter":
+            e.fill[("room", "enter")] = nxt.fill[("room", "enter")]
+            e.joins[("room", "enter")] = i + 1
+    return ev
+
+
+def _straight(metres: float, room: str, towards: str | None) -> Event:
+    e = Event("straight", {("room", "in"): room}, optional=True)
+    paces = int(round(metres / lx.STEP_M))
+    if paces in lx.STEP_WORDS:
+        e.fill[("steps", "count")] = lx.STEP_WORDS[paces]
+    if towards is not None:
+        e.fill[("obj", "approach")] = towards
+    if room == "hallway":
+        e.fill[("room", "along")] = room
+    return e
+
+
+# ---------------------------------------------------------------- realisation
+
+
+def realise(rng: np.random.Generator, events: list[Event], book: "phrasebook.Phrasebook | None" = None) -> str:
+    """One instruction for ``events``: a mined pattern per event, R2R's connectives between."""
+    book = book or phrasebook.default()
+    clauses: list[tuple[str, str]] = []  # (event kind, clause)
+    skip: set[int] = set()
+    for i, e in enumerate(events):
+        if i in skip or (e.optional and rng.random() < OPTIONAL_SKIP):
+            continue
+        said = book.say(rng, e.kind, e.fill)
+        if said is None:
+            continue
+        text, used = said
+        skip.update(e.joins[k] for k in used if k in e.joins)
+        if not clauses or text != clauses[-1][1]:
+            clauses.append((e.kind, text))
+    # Long paths: leave out what a follower can best do without (the turns and the stop stay).
+    while len(clauses) > MAX_CLAUSES:
+        least = min(PRIORITY[k] for k, _ in clauses)
+        drop = [i for i, (k, _) in enumerate(clauses) if PRIORITY[k] == least]
+        del clauses[int(drop[rng.integers(len(drop))])]
+    return book.join(rng, [c for _, c in clauses])
+
+
+OPTIONAL_SKIP = 0.3
+"""Chance that an optional event (a landmark passed, a straight stretch) goes unsaid."""
+MAX_CLAUSES = 7
+PRIORITY = {"exit": 0, "along": 0, "straight": 0, "approach": 1, "pass": 1, "door": 2, "enter": 3, "turn": 4,
+            "around": 4, "stop": 5}
+"""Which clauses a long instruction keeps: the highest; an exit is implied by the next doorway."""
 
 
 def make_episodes(house: House, graph: NavGraph, scan: str, rng: np.random.Generator, count: int, per_path: int) -> list[dict]:
@@ -184,7 +266,7 @@ def make_episodes(house: House, graph: NavGraph, scan: str, rng: np.random.Gener
     episodes = []
     for k, path in enumerate(sample_paths(graph, rng, count)):
         heading = float(rng.uniform(0, 2 * np.pi))
-        events = _events(house, graph, path, heading)
+        events = path_events(house, graph, path, heading)
         pos = graph.positions[path]
         dist = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
         episodes.append({"path_id": k, "scan": scan, "path": [graph.ids[i] for i in path], "heading": round(heading, 6),

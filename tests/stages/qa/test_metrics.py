@@ -1,4 +1,5 @@
 """QA metrics on hand-made cases."""
+import numpy as np
 import pytest
 
 from stages.qa import metrics as m
@@ -40,11 +41,27 @@ def test_key_node_fraction_counts_every_viewpoint():
 
 def test_instruction_measures():
     texts = ["Walk past the coffee table.", "walk past the  coffee table.", "Stop by the table in the kitchen."]
-    assert m.duplicate_rate(texts) == pytest.approx(1 / 3)
     top = dict(m.landmark_counts(texts, ["table", "coffee table", "kitchen"]))
     assert top == {"coffee table": 2, "table": 1, "kitchen": 1}
-    assert m.pooled_bleu(["walk past the coffee table ."], texts) == pytest.approx(1.0)
-    assert m.pooled_bleu(["turn left at the stairs now please"], texts) == 0.0
+    s = m.instruction_statistics(texts, ["table"])
+    assert s["duplicate_rate"] == pytest.approx(1 / 3) and s["mean_words"] == pytest.approx(14 / 3)
+
+
+def test_r2r_comparison_at_the_same_size():
+    ref = {"sizes": {"2": {"vocabulary": 9.0}, "10": {"vocabulary": 40.0}},
+           "unigrams": {"walk": 2, "left": 1}, "bigrams": {"walk left": 1}, "bigram_total": 2}
+    out = m.r2r_comparison(["walk left", "walk left", "walk right"], np.random.default_rng(0), ref)
+    assert out["same_size"]["n"] == 2 and out["same_size"]["r2r"] == {"vocabulary": 9.0}
+    # unigrams: corpus walk 3, left 2, right 1 against R2R walk 2, left 1
+    assert 0 < out["js_unigram"] < 1
+    assert 0 < out["js_bigram"] < 1
+
+
+def test_shipped_r2r_reference_table():
+    ref = m.r2r_language()
+    assert ref["sizes"]["14039"]["instructions"] == 14039
+    assert 2000 < ref["sizes"]["14039"]["vocabulary"] < 3500
+    assert ref["human_val_unseen"]["bleu4"] > ref["most_common_train_instruction_val_unseen"]["bleu4"]
 
 
 def test_graph_statistics():

@@ -11,11 +11,14 @@ from stages.text import Tokenizer, pad_batch
 from tests.checks import assert_is_a_plot
 
 
-def test_loss_falls_and_bleu_beats_the_most_common_instruction(models_root):
+def test_loss_falls_and_captions_beat_the_most_common_instruction(models_root):
     m = json.loads((models_root / "checkpoints" / "speaker_metrics.json").read_text())
     assert m["steps"] > 0 and m["last_loss"] < 0.6 * m["first_loss"]
     assert m["eval_paths"] >= 10
-    assert m["bleu4"] > m["bleu4_most_common_instruction"] > 0, m
+    sp, base = m["speaker"], m["most_common_instruction"]
+    assert sp["bleu4"] > base["bleu4"] > 0, m
+    assert sp["cider"] > base["cider"], m
+    assert m["diversity"]["instructions"] == m["eval_paths"]
     assert_is_a_plot(models_root / "checkpoints" / "speaker_loss.png")
 
 
@@ -25,19 +28,21 @@ def test_frozen_speaker_scores_heldout_instructions_from_real_features(models_ro
     assert torch.load(root / "checkpoints" / "speaker.pt", weights_only=True)["step"] > 0
     clip = load_clip(root / "checkpoints" / "clip.pt", "cpu")
     held = load_episodes(root, Dataset(root).houses(["heldout"]), clip)
+    n = len(held.trajectories)
     ids, lengths = pad_batch([speaker.tokenizer.encode(ts[0]) for ts in held.instructions])
-    feats = held.feats.clone().requires_grad_(True)
-    nll = speaker.nll(feats, held.angles, torch.tensor(ids), lengths, held.steps)
-    assert nll.shape == (len(held.steps),)
+    pano, view_ix, angles, steps = held.trajectories.batch(slice(None))
+    pano = pano.clone().requires_grad_(True)
+    nll = speaker.nll(pano, view_ix, angles, torch.tensor(ids), lengths, steps)
+    assert nll.shape == (n,)
     nll.mean().backward()
-    assert feats.grad.abs().sum() > 0
+    assert pano.grad.abs().sum() > 0
     # Its own instruction is likelier than another path's: it reads the trajectory.
     with torch.no_grad():
-        shift = torch.roll(torch.arange(len(held.steps)), 1)
-        other = speaker.nll(held.feats[shift], held.angles[shift], torch.tensor(ids), lengths, held.steps[shift])
+        other = speaker.nll(*held.trajectories.batch(torch.roll(torch.arange(n), 1))[:3], torch.tensor(ids), lengths,
+                            steps.roll(1))
     assert nll.mean() < other.mean()
     for method in ("greedy", "sample", "beam"):
-        out = speaker.generate(held.feats[:4], held.angles[:4], held.steps[:4], method=method,
+        out = speaker.generate(*held.trajectories.batch(slice(0, 4)), method=method, no_repeat_ngram=3,
                                generator=torch.Generator().manual_seed(0))
         assert len(out) == 4 and all(speaker.decode_texts(out))
 

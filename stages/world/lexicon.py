@@ -1,0 +1,158 @@
+"""The words of instructions, by what they refer to: one table for the miner and the realiser.
+
+``scripts/derive_r2r_language.py`` reads Room-to-Room's training instructions through this
+table: every phrase that names something a procedural house has (a room, an object, a door, a
+side) becomes a slot, every other word must be one of ``FRAME_WORDS`` (motion verbs,
+prepositions, determiners: words that are true of any path), and each slot gets the role its
+preposition gives it ("past the {obj}" passes an object, "into the {room}" enters a room). The
+seed-instruction realiser (``stages/world/instructions.py``) fills the same slots from a path's
+ground truth with the synonyms below, drawn by their R2R frequencies.
+"""
+from __future__ import annotations
+
+import re
+
+# Room type (stages.world.catalog.ROOM_TYPES) -> the words R2R uses for such a room.
+ROOM_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "living room": ("living room", "lounge", "sitting room"),
+    "kitchen": ("kitchen",),
+    "dining room": ("dining room", "dining area"),
+    "bedroom": ("bedroom", "bed room"),
+    "bathroom": ("bathroom", "restroom", "washroom"),
+    "hallway": ("hallway", "hall", "corridor"),
+    "office": ("office", "study"),
+    "laundry room": ("laundry room", "laundry"),
+    "entryway": ("entryway", "foyer", "entrance hall"),
+    "closet": ("closet",),
+    "family room": ("family room", "tv room", "den"),
+}
+
+# Object category (stages.world.catalog.CATEGORIES) -> the words R2R uses for it. Only the
+# catalogue's landmarks are named in instructions; the first word is the catalogue's own.
+OBJECT_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "bed": ("bed",),
+    "dresser": ("dresser", "chest of drawers"),
+    "wardrobe": ("wardrobe", "armoire"),
+    "sofa": ("couch", "sofa"),
+    "armchair": ("armchair", "chair"),
+    "coffee_table": ("coffee table", "table"),
+    "tv": ("television", "tv"),
+    "bookshelf": ("bookshelf", "bookcase", "shelves"),
+    "floor_lamp": ("floor lamp", "lamp"),
+    "plant": ("plant", "potted plant"),
+    "dining_table": ("dining table", "table"),
+    "counter": ("counter", "kitchen counter"),
+    "kitchen_island": ("kitchen island", "island"),
+    "refrigerator": ("fridge", "refrigerator"),
+    "stove": ("stove", "oven"),
+    "toilet": ("toilet",),
+    "bathtub": ("bathtub", "tub"),
+    "shower": ("shower",),
+    "vanity": ("sink", "vanity"),
+    "mirror": ("mirror",),
+    "desk": ("desk",),
+    "washer": ("washing machine", "washer"),
+    "dryer": ("dryer",),
+    "bench": ("bench",),
+    "fireplace": ("fireplace",),
+    "picture": ("picture", "painting"),
+    "whiteboard": ("whiteboard",),
+    "exercise_bike": ("exercise bike", "bike"),
+    "front_door": ("front door",),
+    "coat_rack": ("coat rack",),
+    "rug": ("rug", "carpet"),
+}
+
+# Door kind (stages.world.layout.Door.kind) -> the words for it.
+DOOR_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "door": ("doorway", "door", "open door"),
+    "opening": ("doorway", "archway", "opening"),
+    "front": ("front door", "door"),
+}
+
+SIDES = ("left", "right")
+STEP_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six"}
+"""Paces for "walk forward {steps} steps": a segment of d metres is about d / STEP_M paces."""
+STEP_M = 0.75
+
+# Words that say nothing about a particular house: a phrase made of these and slots is true of
+# any path whose slots are filled truthfully. Nouns of things the houses lack (stairs, pool),
+# vague positions that cannot be checked (end, corner, middle) and words that need a context
+# the realiser does not track ("again") are left out on purpose.
+FRAME_WORDS = frozenset("""
+walk go turn stop wait head move continue exit leave enter pass take make keep proceed step stand
+veer bear follow cross travel get reach face walking going turning passing passed heading moving
+continuing entering exiting stopping waiting standing enters exits walks goes turns stops waits
+a an the your you yourself it this that there here
+to into in on at of through past by towards toward down up across along around out from with
+near next front beside inside outside onto until before after once when then just immediately
+straight forward forwards ahead slight slightly sharp hard quick immediate way all room
+left right few steps is are be see reach reached and so
+""".split())
+
+PUNCTUATION = frozenset(".,;:!?")
+
+
+def phrase_pattern(phrases: dict[str, tuple[str, ...]]) -> re.Pattern:
+    """A regex matching any of the phrases (longest first, whole words, optional plural s)."""
+    words = sorted({w for ws in phrases.values() for w in ws}, key=lambda w: (-len(w), w))
+    return re.compile(r"\b(" + "|".join(re.escape(w) for w in words) + r")s?\b")
+
+
+ROOM_RE = phrase_pattern(ROOM_SYNONYMS)
+OBJECT_RE = phrase_pattern(OBJECT_SYNONYMS)
+DOOR_RE = phrase_pattern(DOOR_SYNONYMS)
+
+# Slot roles: what the words just before a slot say the path does with what it names. The
+# cue is the longest match among the (up to three) words before the slot, determiners skipped.
+ROLE_CUES: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
+    "room": (("exit", ("exit", "leave", "out of", "exiting", "leaving", "from")),
+             ("enter", ("into", "enter", "in to", "entering", "onto")),
+             ("along", ("down", "along", "through", "across")),
+             ("in", ("in", "inside"))),
+    "obj": (("pass", ("past", "passing", "passed", "pass", "by", "around")),
+            ("approach", ("towards", "toward", "to", "reach", "reached", "up to")),
+            ("at", ("at", "next to", "in front of", "beside", "near"))),
+    "door": (("through", ("through", "out", "into", "pass", "exit", "enter", "out of")),
+             ("at", ("at", "in", "near", "to", "of", "in front of", "next to", "reach"))),
+}
+DETERMINERS = frozenset({"the", "a", "an", "your"})
+TURN_VERBS = frozenset({"turn", "turning", "make", "take", "veer", "bear", "go", "head", "walk", "slight", "slightly"})
+
+
+def slot_role(kind: str, before: list[str]) -> str | None:
+    """The role of a slot of ``kind`` given the clause's words before it, or None (no cue).
+
+    A side names where something is ("on your {dir}", "to the {dir}" after an object); any
+    other direction is a turn ("turn {dir}", "make a {dir}", "go {dir}").
+    """
+    words = [w for w in before if w not in DETERMINERS]
+    if kind == "dir":
+        if words and words[-1] in ("on", "to") and not any(w in TURN_VERBS for w in words[:-1][-2:]):
+            return "side"
+        return "turn"
+    for n in (3, 2, 1):
+        if len(words) < n:
+            continue
+        tail = " ".join(words[-n:])
+        for role, cues in ROLE_CUES[kind]:
+            if tail in cues:
+                return role
+    return None
+
+
+# What each kind of event can say, as slot -> roles. The realiser offers a subset of these from
+# a path's ground truth; the miner keeps only patterns whose slots one of them can fill.
+EVENT_ROLES: dict[str, dict[str, tuple[str, ...]]] = {
+    "turn": {"dir": ("turn",), "obj": ("at",), "room": ("in", "enter"), "door": ("through",)},
+    "around": {"room": ("in",)},
+    "straight": {"room": ("in", "along"), "obj": ("approach",), "steps": ("count",)},
+    "pass": {"obj": ("pass",), "dir": ("side",), "room": ("in",)},
+    "door": {"door": ("through",), "room": ("enter", "exit")},
+    "exit": {"room": ("exit",), "door": ("through",)},
+    "enter": {"room": ("enter",), "door": ("through",)},
+    "along": {"room": ("along",)},
+    "approach": {"obj": ("approach",), "room": ("in",)},
+    "stop": {"obj": ("at", "approach"), "room": ("in", "enter"), "door": ("at",), "dir": ("side",)},
+}
+STOP_VERBS = frozenset({"stop", "wait", "stand", "stopping", "waiting", "standing", "stops", "waits"})

@@ -1,0 +1,86 @@
+"""The mined phrase table (``data/language/r2r_phrases.json``) as draws: patterns, words, joins.
+
+Patterns are drawn with weight ``count ** FLATTEN`` (R2R's frequencies, flattened so that the
+long tail of phrasings is heard too) times ``SLOT_WEIGHT`` per slot the pattern fills (a clause
+that names the room or the object tells the follower more than "walk forward"). Synonyms and
+connectives are drawn by their R2R counts.
+"""
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from stages.world import lexicon as lx
+
+PHRASES = Path(__file__).resolve().parents[2] / "data" / "language" / "r2r_phrases.json"
+FLATTEN = 0.5
+SLOT_WEIGHT = 3.0
+_SLOT = re.compile(r"\{(\w+)\}")
+
+
+@dataclass
+class Pattern:
+    text: str
+    weight: float
+    needs: frozenset[tuple[str, str]]
+    """The (slot, role) pairs the pattern fills: all must be in an event's fillers."""
+
+
+class Phrasebook:
+    def __init__(self, table: dict):
+        self.patterns: dict[str, list[Pattern]] = {
+            kind: [Pattern(p["text"], p["count"] ** FLATTEN * SLOT_WEIGHT ** len(p["roles"]),
+                           frozenset(p["roles"].items())) for p in entries]
+            for kind, entries in table["patterns"].items()}
+        self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
+                                for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
+        self.joins = ([j for j, _ in table["joins"]], np.array([c for _, c in table["joins"]], dtype=np.float64))
+
+    @staticmethod
+    def _draw(rng: np.random.Generator, items: list, weights: np.ndarray):
+        return items[int(rng.choice(len(items), p=weights / weights.sum()))]
+
+    def word(self, rng: np.random.Generator, slot: str, value) -> str:
+        """How to say a slot's value: a synonym drawn by its R2R count (sides, paces as they are)."""
+        if slot in self.synonyms:
+            words, counts = self.synonyms[slot][value]
+            return self._draw(rng, words, counts)
+        return str(value)
+
+    def say(self, rng: np.random.Generator, kind: str, fill: dict[tuple[str, str], object]):
+        """(clause, the (slot, role) pairs it used) for an event, or None when no pattern fits."""
+        have = set(fill)
+        options = [p for p in self.patterns.get(kind, ()) if p.needs <= have]
+        if not options:
+            return None
+        pat = self._draw(rng, options, np.array([p.weight for p in options]))
+        role = dict(pat.needs)
+        text = _SLOT.sub(lambda m: self.word(rng, m.group(1), fill[(m.group(1), role[m.group(1)])]), pat.text)
+        return _articles(text), pat.needs
+
+    def join(self, rng: np.random.Generator, clauses: list[str]) -> str:
+        """Clauses joined by R2R connectives (", " " and " ". " ", then " ...), as sentences."""
+        if not clauses:
+            return ""
+        words, counts = self.joins
+        text = clauses[0]
+        for c in clauses[1:]:
+            sep = self._draw(rng, words, counts).split()
+            glue = "".join(t if t in lx.PUNCTUATION else " " + t for t in sep) + " "
+            text += glue + (c[0].upper() + c[1:] if sep[-1] == "." else c)
+        return text[0].upper() + text[1:] + "."
+
+
+def _articles(text: str) -> str:
+    return re.sub(r"\ba (?=[aeiou])", "an ", text)
+
+
+@lru_cache(maxsize=1)
+def default() -> Phrasebook:
+    """The shipped phrase table (a file of the repository: the default run needs no R2R)."""
+    return Phrasebook(json.loads(PHRASES.read_text()))

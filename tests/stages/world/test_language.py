@@ -1,0 +1,131 @@
+"""The seed language: the R2R phrase miner on a handful of sentences, and the realiser's truth."""
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stages.world import lexicon as lx
+from stages.world.phrasebook import PHRASES, Phrasebook, default
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def _miner():
+    spec = importlib.util.spec_from_file_location("derive_r2r_language", REPO / "scripts" / "derive_r2r_language.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+SENTENCES = [
+    "Walk past the couch on your left and turn left into the kitchen. Stop next to the fridge.",
+    "walk past the sofa on your right, then turn right into the bedroom. Stop next to the bed.",
+    "Walk past the bed on your left and turn left into the hallway. Wait by the stairs.",
+    "Walk past the desk on your right and turn right into the office. Stop next to the desk.",
+    "walk past the table on your left and turn left into the dining room. stop next to the table.",
+    "Go up the stairs and walk past the pool table on your left.",
+]
+
+
+def test_miner_abstracts_slots_and_keeps_frequent_generic_clauses(monkeypatch):
+    miner = _miner()
+    monkeypatch.setattr(miner, "MIN_COUNT", 5)
+    out = miner.mine(SENTENCES)
+    pats = {p["text"]: p for kind in out["patterns"].values() for p in kind}
+    passing = pats["walk past the {obj} on your {dir}"]
+    assert passing["count"] == 6 and passing["roles"] == {"obj": "pass", "dir": "side"}
+    assert passing in out["patterns"]["pass"]
+    turn = pats["turn {dir} into the {room}"]
+    assert turn["count"] == 5 and turn["roles"] == {"dir": "turn", "room": "enter"}
+    assert turn in out["patterns"]["turn"]
+    # "stop next to the {obj}" is in only 4 of the sentences: under MIN_COUNT, not kept.
+    assert "stop next to the {obj}" not in pats
+    # Stairs are not a frame word: no clause about them survives.
+    assert not any("stairs" in t for t in pats)
+    assert dict(out["synonyms"]["obj"]["sofa"]) == {"couch": 1, "sofa": 1}
+    assert ["and", 5] in out["joins"] or ["and", 6] in out["joins"]
+
+
+def test_slot_roles_follow_their_prepositions():
+    assert lx.slot_role("room", ["walk", "into"]) == "enter"
+    assert lx.slot_role("room", ["exit", "the"]) == "exit"
+    assert lx.slot_role("room", ["walk", "down", "the"]) == "along"
+    assert lx.slot_role("obj", ["stop", "in", "front", "of", "the"]) == "at"
+    assert lx.slot_role("obj", ["walk", "past", "the"]) == "pass"
+    assert lx.slot_role("dir", ["walk", "past", "the", "{obj}", "on", "your"]) == "side"
+    assert lx.slot_role("dir", ["turn", "to", "your"]) == "turn"
+    assert lx.slot_role("dir", ["make", "a"]) == "turn"
+
+
+def test_shipped_phrase_table_holds_only_slots_and_frame_words():
+    table = json.loads(PHRASES.read_text())
+    assert table["min_count"] >= 5
+    for kind, entries in table["patterns"].items():
+        assert entries, f"no pattern of kind {kind}"
+        for p in entries:
+            assert p["count"] >= table["min_count"]
+            for w in p["text"].split():
+                assert w in lx.FRAME_WORDS or w.strip("{}") in ("room", "obj", "door", "dir", "steps"), (kind, p["text"])
+            for slot, role in p["roles"].items():
+                assert role in lx.EVENT_ROLES[kind][slot]
+
+
+def test_phrasebook_fills_only_what_an_event_offers():
+    book = default()
+    rng = np.random.default_rng(0)
+    fill = {("obj", "pass"): "sofa", ("dir", "side"): "left", ("room", "in"): "living room"}
+    for _ in range(50):
+        text, used = book.say(rng, "pass", fill)
+        assert used <= set(fill)
+        assert "couch" in text or "sofa" in text
+        assert "right" not in text
+    # Every passing pattern names what is passed: without an object there is nothing to say.
+    assert book.say(rng, "pass", {}) is None
+
+
+def test_phrasebook_joins_sentences_with_capitals():
+    book = Phrasebook({"patterns": {}, "synonyms": {"room": {}, "obj": {}, "door": {}}, "joins": [[".", 1]]})
+    assert book.join(np.random.default_rng(0), ["walk ahead", "stop"]) == "Walk ahead. Stop."
+
+
+@pytest.fixture(scope="module")
+def house_and_graph():
+    from stages.world.house import generate_house
+    from stages.world.navgraph import build_graph
+    from stages.world.render import Renderer
+
+    rng = np.random.default_rng(3)
+    house = generate_house(rng, 5, 6)
+    graph = build_graph(house, Renderer(house), rng, 2.0, 4.0, 0.6)
+    return house, graph
+
+
+def test_events_are_true_of_the_path(house_and_graph):
+    from stages.world.instructions import path_events, sample_paths
+
+    house, graph = house_and_graph
+    rng = np.random.default_rng(0)
+    for path in sample_paths(graph, rng, 20):
+        events = path_events(house, graph, path, heading=0.0)
+        assert events[-1].kind == "stop"
+        rooms_on_path = {house.rooms[graph.rooms[k]].type for k in path}
+        for e in events:
+            for (slot, role), value in e.fill.items():
+                if slot == "room":
+                    assert value in rooms_on_path
+                if slot == "obj":
+                    assert any(o.category == value for o in house.objects)
+        entered = [e.fill[("room", "enter")] for e in events if e.kind == "enter"]
+        assert all(r in rooms_on_path for r in entered)
+
+
+def test_episodes_vary_in_wording(house_and_graph):
+    from stages.world.instructions import make_episodes
+
+    house, graph = house_and_graph
+    eps = make_episodes(house, graph, "t0", np.random.default_rng(1), 20, 3)
+    texts = [t for e in eps for t in e["instructions"]]
+    assert len(set(texts)) / len(texts) > 0.95
+    assert all(t[0].isupper() and t.endswith(".") for t in texts)
