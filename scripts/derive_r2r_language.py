@@ -40,7 +40,7 @@ from stages.world import lexicon as lx  # noqa: E402
 
 MIN_COUNT = 5
 """Instructions a pattern must occur in to be kept (a phrase, not anyone's sentence)."""
-MAX_PATTERN_WORDS = 12
+MIN_PATTERN_WORDS, MAX_PATTERN_WORDS = 2, 12
 SIZES = (100, 300, 1000, 3000, 10000)
 SUBSETS = 5
 OUT = REPO / "data" / "language"
@@ -109,9 +109,16 @@ def roles_of(tokens: list[str]) -> dict[str, str] | None:
     return roles
 
 
+SUBORDINATORS = frozenset({"once", "when", "after", "before", "until", "then"})
+""""once in, turn left": a clause that starts from where an earlier one left the follower is
+true only after that one; kept only when it names the place (a room, object or door)."""
+
+
 def event_kind(tokens: list[str], roles: dict[str, str]) -> str | None:
     """Which kind of event a clause describes (``lexicon.EVENT_ROLES``), or None."""
     words = set(tokens)
+    if words & SUBORDINATORS and not set(roles) - {"dir", "steps"}:
+        return None
     if words & lx.STOP_VERBS:
         kind = "stop"
     elif roles.get("dir") == "turn":
@@ -154,7 +161,7 @@ def mine(instructions: list[str]) -> dict:
         joins.update(seps)
         for toks in parts:
             first_words[toks[0]] += 1
-            if len(toks) <= MAX_PATTERN_WORDS and all(t in lx.FRAME_WORDS or t.startswith("{") for t in toks):
+            if MIN_PATTERN_WORDS <= len(toks) <= MAX_PATTERN_WORDS and all(t in lx.FRAME_WORDS or t.startswith("{") for t in toks):
                 seen.setdefault(" ".join(toks), set()).add(n)
     patterns: dict[str, list] = {k: [] for k in lx.EVENT_ROLES}
     for text, where in seen.items():

@@ -28,6 +28,7 @@ speaker:
   dropout: 0.1
   warmup: 20
   save_every: 50
+  java_metrics: false   # METEOR's Java start-up takes 20-90 s; the default profile runs it
 dreamer:
   # With eq. 8's lambdas all 1, short CPU runs collapse to grey output; at 0.1 for the two
   # adversarial terms and lr 1e-3, reconstruction leads and I_C shows A's layout by step 200.

@@ -44,6 +44,7 @@ class SpeakerConfig(TrainerConfig):
     max_len: int = Field(60, description="Longest instruction, in tokens with bos and eos (longer ones are cut).")
     min_word_count: int = Field(1, description="Words seen fewer times in training become <unk>.")
     eval_decoding: Decoding = Field(default_factory=Decoding, description="Decoding of the held-out instructions the metrics score.")
+    java_metrics: bool = Field(True, description="Also METEOR (and SPICE where CoreNLP is) when a java is on the PATH (20-90 s to start).")
 
 
 @dataclass
@@ -99,7 +100,7 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
 
 
 @torch.inference_mode()
-def describe(model: Speaker, traj: TrajectoryFeatures, decoding: "Decoding", seed: int = 0, batch: int = 512) -> list[str]:
+def describe(model: Speaker, traj: TrajectoryFeatures, decoding: Decoding, seed: int = 0, batch: int = 512) -> list[str]:
     """One instruction per trajectory of ``traj``."""
     gen = torch.Generator(device=model.device).manual_seed(seed)
     out: list[str] = []
@@ -109,13 +110,15 @@ def describe(model: Speaker, traj: TrajectoryFeatures, decoding: "Decoding", see
     return out
 
 
-def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], decoding: "Decoding", seed: int) -> dict:
+def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], decoding: Decoding, seed: int,
+             java: bool = True) -> dict:
     """Caption metrics on the held-out paths, against always writing the commonest training instruction."""
     hyps = describe(model, held.trajectories, decoding, seed)
     baseline = most_common_instruction(train_texts)
+    scores = textmetrics.score_systems({"speaker": hyps, "most_common_instruction": [baseline] * len(hyps)},
+                                       held.instructions, java=None if java else False)
     return {
-        "speaker": textmetrics.caption_scores(hyps, held.instructions),
-        "most_common_instruction": textmetrics.caption_scores([baseline] * len(hyps), held.instructions),
+        **scores,
         "baseline_instruction": baseline,
         "diversity": textmetrics.diversity(hyps),
         "eval_paths": len(hyps),
@@ -153,7 +156,7 @@ class TrainSpeakerStage(Stage):
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
         resume = ctx.scratch / "resume.pt"
         model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)
-        metrics = evaluate(model, held, train.instructions, p.eval_decoding, ctx.seed)
+        metrics = evaluate(model, held, train.instructions, p.eval_decoding, ctx.seed, p.java_metrics)
         metrics.update(train_paths=len(train.trajectories), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
                        last_loss=float(np.mean(losses[-20:])) if losses else None, vocab=len(tok))
         save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))

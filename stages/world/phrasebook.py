@@ -68,12 +68,18 @@ class Phrasebook:
         if not clauses:
             return ""
         words, counts = self.joins
-        text = clauses[0]
+        out = [clauses[0]]
         for c in clauses[1:]:
-            sep = self._draw(rng, words, counts).split()
-            glue = "".join(t if t in lx.PUNCTUATION else " " + t for t in sep) + " "
-            text += glue + (c[0].upper() + c[1:] if sep[-1] == "." else c)
-        return text[0].upper() + text[1:] + "."
+            out += self._draw(rng, words, counts).split() + [c]
+        text, sentence_start = "", True
+        for piece in out:
+            if piece in lx.PUNCTUATION:
+                text += piece
+                sentence_start = sentence_start or piece == "."
+                continue
+            text += (" " if text else "") + (piece[0].upper() + piece[1:] if sentence_start else piece)
+            sentence_start = False
+        return text + "."
 
 
 def _articles(text: str) -> str:
