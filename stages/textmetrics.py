@@ -151,7 +151,7 @@ def spice_unavailable() -> str | None:
 
     lib = Path(spice_pkg.__file__).parent / "lib"
     if not any(lib.glob("stanford-corenlp-*-models.jar")):
-        return f"the Stanford CoreNLP jars are not in {lib} (pycocoevalcap downloads them; no network here)"
+        return "the Stanford CoreNLP jars are not in pycocoevalcap/spice/lib (pycocoevalcap downloads them on first use)"
     return None
 
 

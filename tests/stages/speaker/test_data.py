@@ -49,3 +49,23 @@ def test_unknown_viewpoint_is_a_data_error(tmp_path):
     (tmp_path / "connectivity" / "h1_connectivity.json").write_text(json.dumps(entries))
     with pytest.raises(DataError, match="'zz'"):
         house_trajectory_features(None, tmp_path, "h1", [(["a", "zz"], 0.0)])
+
+
+def test_trajectory_features_store_each_viewpoint_once_and_concatenate():
+    import torch
+
+    from stages.speaker.data import TrajectoryFeatures
+
+    def house(n_vp, steps, value):
+        return TrajectoryFeatures(views=torch.full((n_vp, 36, 2), float(value)) + torch.arange(n_vp)[:, None, None],
+                                  vp=torch.arange(steps)[None] % n_vp, view_ix=torch.zeros(1, steps, dtype=torch.long),
+                                  angles=torch.ones(1, steps, 4), steps=torch.tensor([steps]))
+
+    both = TrajectoryFeatures.concat([house(2, 2, 0), house(3, 3, 10)])
+    assert both.views.shape == (5, 36, 2) and both.vp.shape == (2, 3)
+    pano, view_ix, angles, steps = both.batch(torch.tensor([1]))
+    # The second house's viewpoints follow the first's: its rows index views 2, 3, 4.
+    assert pano[0, :, 0, 0].tolist() == [10.0, 11.0, 12.0]
+    assert steps.tolist() == [3]
+    first = both.batch(torch.tensor([0]))[2]
+    assert first[0, 2].tolist() == [0.0, 0.0, 0.0, 0.0]  # padding past the first house's 2 steps

@@ -35,7 +35,8 @@ def test_miner_abstracts_slots_and_keeps_frequent_generic_clauses(monkeypatch):
     out = miner.mine(SENTENCES)
     pats = {p["text"]: p for kind in out["patterns"].values() for p in kind}
     passing = pats["walk past the {obj} on your {dir}"]
-    assert passing["count"] == 6 and passing["roles"] == {"obj": "pass", "dir": "side"}
+    # Five, not six: "past the pool table" has a word ("pool") that is not true of every house.
+    assert passing["count"] == 5 and passing["roles"] == {"obj": "pass", "dir": "side"}
     assert passing in out["patterns"]["pass"]
     turn = pats["turn {dir} into the {room}"]
     assert turn["count"] == 5 and turn["roles"] == {"dir": "turn", "room": "enter"}
@@ -45,7 +46,7 @@ def test_miner_abstracts_slots_and_keeps_frequent_generic_clauses(monkeypatch):
     # Stairs are not a frame word: no clause about them survives.
     assert not any("stairs" in t for t in pats)
     assert dict(out["synonyms"]["obj"]["sofa"]) == {"couch": 1, "sofa": 1}
-    assert ["and", 5] in out["joins"] or ["and", 6] in out["joins"]
+    assert ["and", 5] in out["joins"]
 
 
 def test_slot_roles_follow_their_prepositions():
