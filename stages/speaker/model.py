@@ -96,7 +96,9 @@ class TrajectoryEncoder(nn.Module):
         seen = torch.einsum("btv,btvf->btf", scores.softmax(-1), pano)
         x = self.drop(torch.tanh(self.view_out(torch.cat([h, seen], -1))))
         ctx, state = _lstm(x, mask, self.post)
-        return self.drop(ctx), state
+        # The first LSTM's steps are added back: what the agent does at each step (its turn, the
+        # view it walks along) reaches the decoder directly, not only through the panorama LSTM.
+        return self.drop(ctx + h), state
 
 
 class Attention(nn.Module):

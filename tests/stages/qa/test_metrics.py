@@ -44,7 +44,7 @@ def test_instruction_measures():
     top = dict(m.landmark_counts(texts, ["table", "coffee table", "kitchen"]))
     assert top == {"coffee table": 2, "table": 1, "kitchen": 1}
     s = m.instruction_statistics(texts, ["table"])
-    assert s["duplicate_rate"] == pytest.approx(1 / 3) and s["mean_words"] == pytest.approx(14 / 3)
+    assert s["duplicate_rate"] == pytest.approx(1 / 3) and s["mean_words"] == pytest.approx(17 / 3)  # 5 + 5 + 7 words
 
 
 def test_r2r_comparison_at_the_same_size():

@@ -181,7 +181,7 @@ def test_generate_blocks_repeats_on_a_trained_looping_speaker():
     ids, lengths = pad_batch([tok.encode(loop)] * 4)
     ids = torch.tensor(ids)
     opt = torch.optim.Adam(m.parameters(), lr=0.02)
-    for _ in range(150):
+    for _ in range(60):  # the loss is under 0.2 after 20 steps
         loss = m.nll(*x, ids, lengths).mean()
         opt.zero_grad()
         loss.backward()
