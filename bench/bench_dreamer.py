@@ -1,4 +1,4 @@
-"""Dreamer generation throughput at the default resolution, against torch's matmul rate here.
+"""Dreamer generation throughput of the default profile's dreamer, against torch's matmul rate here.
 
 Generation is what the dream stage runs per panorama: E's semantic branch on A's view and G on
 [f_B^T, f_A^S] (texture codes of B's few source views are shared by a whole room, so they are
@@ -12,8 +12,8 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from pipeline.config import load_config
 from stages.dreamer.model import Dreamer, for_generation
-from stages.dreamer.config import DreamerConfig
 
 BATCH = 8
 
@@ -29,7 +29,7 @@ def _rate(fn, seconds: float) -> float:
 
 
 def run() -> list[dict]:
-    cfg = DreamerConfig()
+    cfg = load_config("default").dreamer  # the model and resolution `make augment` dreams with
     h, w = cfg.resolution
     torch.manual_seed(0)
     model = for_generation(Dreamer(cfg.net()))  # as load_dreamer gives it to the dream stage
@@ -56,7 +56,7 @@ def run() -> list[dict]:
     threads = torch.get_num_threads()
     return [
         {"name": "dreamer_generation_throughput", "value": round(panos_per_s, 2), "unit": "panoramas/s",
-         "target": None, "note": f"{w}x{h}, batch {BATCH}, fp32, {threads} threads"},
+         "target": None, "note": f"default profile: {w}x{h}, sem stride {cfg.sem_stride}, {cfg.upsample} upsampling, batch {BATCH}, fp32, {threads} threads"},
         {"name": "dreamer_flops_per_pano", "value": round(flops_per_pano / 1e9, 3), "unit": "GFLOP",
          "target": None, "note": "E semantic branch + G, FlopCounterMode"},
         {"name": "dreamer_matmul_rate", "value": round(matmul / 1e9, 1), "unit": "GFLOP/s",

@@ -136,7 +136,8 @@ class DreamMetadata(BaseModel):
 
     house_a: str = Field(description="Source of the semantics, graph, depth and semantic maps.")
     house_b: str = Field(description="Source of the textures.")
-    checkpoint_step: int = Field(0, description="Training step of the dreamer that dreamt the house.")
+    method: Literal["ked", "transfer"] = Field("ked", description="What dreamt the panoramas: the learned dreamer, or per-class colour transfer.")
+    checkpoint_step: int = Field(0, description="Training step of the dreamer that dreamt the house (0 for transfer).")
     room_mapping: list[RoomSource] = Field(default_factory=list, description="Per room of A, its texture source in B.")
     key_node_mapping: list[KeyNodeSource] = Field(default_factory=list, description="Per key node of A, its source key node of B.")
     vp_mapping: dict[str, str] = Field(default_factory=dict, description="New image id -> A's image id.")

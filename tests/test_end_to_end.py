@@ -68,7 +68,14 @@ def test_exports_agree_with_each_other(tiny):
     shown = {"dreamer_full_grid", "dreamer_full_losses", "dreamer_noreg_grid", "dreamer_noreg_losses"}
     assert shown <= {p.stem for p in (tiny / "qa").glob("*.png")}
     assert "full model, step 200" in (tiny / "qa" / "report.html").read_text()
-    # The dreamer's metrics were computed (an error there fails the run; it is not "could not compute").
+    # The dreamer's metrics were computed (an error there fails the run; it is not "could not compute"):
+    # on the exported houses against their ground truth, beside both baselines, and per checkpoint.
     dreamer = metrics["dreamer"]
-    assert dreamer["houses"] >= 1 and {"full", "noreg"} <= set(dreamer)
-    assert all(dreamer["full"][k] is not None for k in ("texture_gap", "semantic_mae", "frechet_clip"))
+    exported = dreamer["exported"]
+    assert exported["houses"] >= 1 and exported["method"] == "ked" and exported["truth"] == "rendered"
+    for name in ("learned", "transfer", "identity"):
+        assert all(exported[name][k] is not None for k in ("psnr", "ssim", "colour_distance", "structure", "texture_gap"))
+    assert "absent" in dreamer["heldout"]  # the tiny profile has one held-out house
+    assert {"full", "noreg"} <= set(dreamer["models"])
+    assert all(dreamer["models"]["full"][k] is not None for k in ("psnr", "texture_gap", "semantic_mae", "frechet_clip"))
+    assert "dreamer_truth_grid" in {p.stem for p in (tiny / "qa").glob("*.png")}

@@ -4,6 +4,10 @@ For a pair (A, B) of different train houses, each room of A takes the texture co
 random view of one random room of B and decodes every view of that room with it; each key
 node of A takes the texture code of a random key node of B. The new house keeps A's graph
 (poses, edges), depth and semantics under new image ids; only the RGB panoramas are dreamt.
+
+``method: transfer`` dreams the same plan without the networks: each view of A is re-coloured
+class by class with the colour statistics of its source view of B (``transfer.py``), the
+classical baseline the learned dreamer (``method: ked``) is measured against.
 """
 from __future__ import annotations
 
@@ -16,6 +20,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
@@ -25,8 +31,9 @@ from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource
 from schemas.layout import Dataset
 from schemas.rooms import RoomsFile, dump_rooms
 from stages.dreamer.data import House, load_house, read_pano, to_tensor, to_uint8
-from stages.dreamer.model import Dreamer, load_dreamer
 from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
+from stages.dreamer.model import Dreamer, load_dreamer
+from stages.dreamer.transfer import colour_transfer
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
@@ -37,6 +44,7 @@ class DreamConfig(BaseModel):
 
     num_houses: int = Field(270, ge=0, description="Generated houses (KED: 270).")
     prefix: str = Field("dream", pattern=r"^[A-Za-z][A-Za-z0-9-]*$", description="Scan ids are <prefix><4 digits>.")
+    method: Literal["ked", "transfer"] = Field("ked", description="ked: the learned dreamer; transfer: per-class colour transfer in Lab (the baseline, no checkpoint).")
     checkpoint: str = Field(DREAMER_CHECKPOINT, description="The trained dreamer, relative to the dataset.")
     batch: int = Field(8, ge=1, description="Panoramas per forward pass.")
     jpeg_quality: int = Field(95, ge=1, le=100, description="JPEG quality of the dreamt panoramas.")
@@ -131,6 +139,28 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
     return out
 
 
+def read_classes(path: Path) -> np.ndarray:
+    """A 16-bit semantic class map [H,W] (``panos/<scan>/<vp>.sem.png``)."""
+    sem = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if sem is None or sem.ndim != 2:
+        raise DataError(path, "-", None, "unreadable or not a one-channel class map")
+    return sem
+
+
+def transfer_panoramas(root: Path, a: House, b: House, plan: DreamPlan) -> dict[str, np.ndarray]:
+    """{viewpoint of A: A's panorama re-coloured per class from its source view of B}, at A's size."""
+    ds = Dataset(root)
+    sources: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    out = {}
+    for vp in [vp for vp in a.viewpoints if vp in plan.texture_source]:
+        src = plan.texture_source[vp]
+        if src not in sources:
+            sources[src] = (read_pano(ds.pano_path(b.scan, src)), read_classes(ds.pano_path(b.scan, src, "sem")))
+        out[vp] = colour_transfer(read_pano(ds.pano_path(a.scan, vp)), read_classes(ds.pano_path(a.scan, vp, "sem")),
+                                  *sources[src])
+    return out
+
+
 def generated_house_record(house_a: dict, scan: str, vp_map: dict[str, str], meta: DreamMetadata) -> dict:
     """A's ``houses/<scan>.json`` (schemas.house.HouseFile) for the generated house: same rooms,
     doors and objects, viewpoint ids mapped, split "generated", source "dream", and ``dream``."""
@@ -157,7 +187,7 @@ class DreamStage(Stage):
     name = "dream"
     config_key = "dream"
     uses_gpu = True
-    reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt"
+    reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt (method ked) or semantic maps (transfer)"
     writes = "generated houses: connectivity, panoramas (dreamt RGB, copied depth/semantics), houses/, rooms/"
     params: DreamConfig
 
@@ -178,12 +208,13 @@ class DreamStage(Stage):
         if not (ds.root / "houses").is_dir():
             return []
         a, b = self.pair(root, task)
-        files = [ds.root / self.params.checkpoint]
+        ked = self.params.method == "ked"
+        files = [ds.root / self.params.checkpoint] if ked else []
         for scan in (a, b):
             files += [ds.house_path(scan), ds.rooms_path(scan), ds.connectivity_path(scan)]
         vps_a, vps_b = ds.included_viewpoints(a), ds.included_viewpoints(b)
         files += [ds.pano_path(a, vp, kind) for vp in vps_a for kind in ("rgb", *COPIED)]
-        files += [ds.pano_path(b, vp) for vp in vps_b]
+        files += [ds.pano_path(b, vp, kind) for vp in vps_b for kind in (("rgb",) if ked else ("rgb", "sem"))]
         return files
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
@@ -191,9 +222,13 @@ class DreamStage(Stage):
         a_scan, b_scan = self.pair(root, scan)
         a, b = load_house(root, a_scan), load_house(root, b_scan)
         plan = plan_dream(a, b, np.random.default_rng(ctx.seed))
-        model, ckpt = load_dreamer(root / self.params.checkpoint, ctx.device)
-        size = tuple(ckpt["resolution"])
-        images = dream_panoramas(model, root, a, b, plan, size, self.params.batch, ctx.device)
+        step = 0
+        if self.params.method == "ked":
+            model, ckpt = load_dreamer(root / self.params.checkpoint, ctx.device)
+            step = int(ckpt.get("step", 0))
+            images = dream_panoramas(model, root, a, b, plan, tuple(ckpt["resolution"]), self.params.batch, ctx.device)
+        else:
+            images = transfer_panoramas(root, a, b, plan)
 
         new_of = new_image_ids(scan, [e.image_id for e in a.entries])
         for old, img in images.items():
@@ -207,7 +242,7 @@ class DreamStage(Stage):
         entries = [e.model_copy(update={"image_id": new_of[e.image_id]}) for e in a.entries]
         ctx.write_text(out.connectivity_path(scan), dump_connectivity(entries))
         meta = DreamMetadata(
-            house_a=a_scan, house_b=b_scan, checkpoint_step=int(ckpt.get("step", 0)),
+            house_a=a_scan, house_b=b_scan, method=self.params.method, checkpoint_step=step,
             room_mapping=plan.rooms, key_node_mapping=plan.key_nodes,
             vp_mapping={new_of[e.image_id]: e.image_id for e in a.entries},
         )

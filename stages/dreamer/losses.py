@@ -1,9 +1,17 @@
 """KED's objectives (eqs. 1-8), one function each, and the generator and discriminator steps.
 
-Conventions (see ``model.Discriminator``): D gives the logit of "generated", so KED's
--log D(x) is softplus(-logit) and -log(1 - D(x)) is softplus(logit). Eqs. 2 and 3 list only
-D's terms on generated images; the term on real images, -log(1 - D(I)), is the other half of
-the same binary cross-entropy and is what lets D tell the two apart at all, so D's loss has it.
+Conventions (see ``model.Discriminator``): D gives a score of "generated". With
+``gan_loss="bce"`` it is a logit, KED's -log D(x) is softplus(-logit) and -log(1 - D(x)) is
+softplus(logit). Eqs. 2 and 3 list only D's terms on generated images; the term on real images,
+-log(1 - D(I)), is the other half of the same binary cross-entropy and is what lets D tell the
+two apart at all, so D's loss has it. With ``gan_loss="lsgan"`` (Mao et al. 2017) the same terms
+are squared distances of the score from its target (1 for generated, 0 for real): -log(1 - D(x))
+becomes D(x)^2 and -log D(x) becomes (D(x) - 1)^2.
+
+Why both: eq. 7's alpha = 1 - (L_adv + L_dec) / 2 assumes the adversarial terms lie in [0, 1].
+Log losses do not: at the GAN's equilibrium (D unsure, D(x) = 1/2) each term is log 2, L_dec has
+two, and alpha = 1 - 3 log 2 / 2 < 0 is clamped to 0, so L_reg is off. Least-squares terms are
+1/4 each there, and alpha = 1 - 3/8 = 0.625.
 
 I_C = G([f_B^T, f_A^S]) has B's texture and A's semantics (as eqs. 4, 5 and Algorithm 1 use
 it; eq. 3 prints the labels the other way round) and I_D = G([f_A^T, f_B^S]).
@@ -37,6 +45,23 @@ class LossSettings:
     """alpha of eq. 7; off means alpha = 1."""
     sec_views: tuple[int, ...] = HORIZON_VIEWS
     """Which of the 36 perspective views L_sec compares."""
+    gan_loss: str = "bce"
+    """The adversarial terms' form: "bce" (KED's log losses) or "lsgan" (least squares)."""
+
+
+GAN_LOSSES = ("bce", "lsgan")
+
+
+def generated_loss(scores: torch.Tensor, kind: str) -> torch.Tensor:
+    """-log(1 - D(x)): how generated D finds x (what G lowers on its outputs, D on real images)."""
+    scores = scores.float()
+    return F.softplus(scores).mean() if kind == "bce" else scores.square().mean()
+
+
+def real_loss(scores: torch.Tensor, kind: str) -> torch.Tensor:
+    """-log D(x): how real D finds x (what D lowers on generated images)."""
+    scores = scores.float()
+    return F.softplus(-scores).mean() if kind == "bce" else (scores - 1).square().mean()
 
 
 @dataclass
@@ -80,21 +105,21 @@ def reconstruction_loss(images: torch.Tensor, recon: torch.Tensor) -> torch.Tens
 
 
 # eq. 2, the generator's side: -log(1 - D(G(E(I))))
-def adversarial_loss(logits_fake: torch.Tensor) -> torch.Tensor:
-    return F.softplus(logits_fake.float()).mean()
+def adversarial_loss(logits_fake: torch.Tensor, kind: str = "bce") -> torch.Tensor:
+    return generated_loss(logits_fake, kind)
 
 
 # eq. 3, the generator's side: -log(1 - D(I_C)) - log(1 - D(I_D))
-def decomposition_loss(logits_c: torch.Tensor, logits_d: torch.Tensor) -> torch.Tensor:
-    return F.softplus(logits_c.float()).mean() + F.softplus(logits_d.float()).mean()
+def decomposition_loss(logits_c: torch.Tensor, logits_d: torch.Tensor, kind: str = "bce") -> torch.Tensor:
+    return generated_loss(logits_c, kind) + generated_loss(logits_d, kind)
 
 
 # eqs. 2 and 3, D's side (plus the real-image term, see the module docstring)
 def discriminator_loss(logits_real: torch.Tensor, logits_rec: torch.Tensor,
-                       logits_c: torch.Tensor, logits_d: torch.Tensor) -> dict[str, torch.Tensor]:
-    adv = F.softplus(-logits_rec.float()).mean()
-    dec = F.softplus(-logits_c.float()).mean() + F.softplus(-logits_d.float()).mean()
-    real = F.softplus(logits_real.float()).mean()
+                       logits_c: torch.Tensor, logits_d: torch.Tensor, kind: str = "bce") -> dict[str, torch.Tensor]:
+    adv = real_loss(logits_rec, kind)
+    dec = real_loss(logits_c, kind) + real_loss(logits_d, kind)
+    real = generated_loss(logits_real, kind)
     return {"d_adv": adv, "d_dec": dec, "d_real": real, "d_total": adv + dec + 2 * real}
 
 
@@ -183,8 +208,8 @@ def generator_step(model: Dreamer, pano_a: torch.Tensor, pano_b: torch.Tensor, s
     real = torch.cat([pano_a, pano_b])
     terms = {
         "rec": reconstruction_loss(real.float(), recon.float()),
-        "adv": adversarial_loss(logits[: 2 * b]),
-        "dec": decomposition_loss(logits[2 * b : 3 * b], logits[3 * b :]),
+        "adv": adversarial_loss(logits[: 2 * b], s.gan_loss),
+        "dec": decomposition_loss(logits[2 * b : 3 * b], logits[3 * b :], s.gan_loss),
     }
     zero = terms["rec"].new_zeros(())
     terms["tex"] = texture_loss(model, f_tex_b.detach(), model.E.texture(pano_c)) if s.use_tex else zero
@@ -196,8 +221,8 @@ def generator_step(model: Dreamer, pano_a: torch.Tensor, pano_b: torch.Tensor, s
     return GeneratorStep(total_loss(terms, s), images)
 
 
-def discriminator_step(model: Dreamer, step: GeneratorStep) -> dict[str, torch.Tensor]:
+def discriminator_step(model: Dreamer, step: GeneratorStep, s: LossSettings) -> dict[str, torch.Tensor]:
     im = step.images
     b = im["A"].shape[0]
     logits = model.D(torch.cat([im["A"], im["B"], im["rec"], im["C"], im["D"]]))
-    return discriminator_loss(logits[: 2 * b], logits[2 * b : 4 * b], logits[4 * b : 5 * b], logits[5 * b :])
+    return discriminator_loss(logits[: 2 * b], logits[2 * b : 4 * b], logits[4 * b : 5 * b], logits[5 * b :], s.gan_loss)

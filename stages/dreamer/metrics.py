@@ -1,36 +1,51 @@
-"""Quality of dreamt houses, for the QA report: texture, semantic consistency and realism.
+"""Quality of dreamt houses for the QA report, against ground-truth swaps and baselines.
 
-Each model (the full dreamer, and the ablation without L_reg when it was trained) dreams the
-same few house pairs afresh with Algorithm 1 and the same seeded choices, so the numbers
-compare models rather than samples:
+Two sets of house pairs are measured:
 
-- texture consistency: mean cosine of M(E(I_C)^T) between views of the same generated room,
-  against views of different rooms (KED's claim is that the first is high, the gap positive).
-  E and M are the final full model's for every model measured: the ablation never trains its M
-  (L_tex is off) nor moves its batch-norm statistics, so its own M would score a different
-  embedding rather than different images;
-- semantic consistency: CLIP-like feature distance between A's views and C's (eq. 5's MAE, and
-  1 - cosine);
-- realism: Frechet distance between CLIP-like features of generated and source views.
+- ``exported``: the dream stage's own outputs, the first ``houses`` generated houses as they
+  are on disk (JPEG, at the source panoramas' size), with Algorithm 1's choices read back from
+  ``houses/<scan>.json``;
+- ``heldout``: pairs of held-out houses (no training stage saw either), dreamt afresh with the
+  same Algorithm 1 and seeded choices.
+
+On both, every panorama is compared at the dreamer's resolution with its ground truth
+(``truth.py``: A's geometry rendered with the materials of the room of B its texture came from),
+and so are the baselines on the same panoramas: ``identity`` (A unchanged) and ``transfer``
+(per-class colour transfer, ``transfer.py``); ``learned`` is the dreamer (the exported houses
+themselves when the dream stage ran it, else dreamt afresh). ``fidelity.py`` defines the
+measures. Texture consistency is judged by a fixed descriptor (per class group, Lab statistics
+and edge energy) that none of the models compared was trained with, on every candidate and on
+the ground truth, whose gap is what a perfect swap scores.
+
+Each dreamer checkpoint (the full model, its weights at the ablation's step, the ablation
+without L_reg) also dreams the exported pairs afresh, for the ablation's table: fidelity,
+semantic consistency (CLIP-like feature distance between A's views and the dream's, eq. 5) and
+realism (Frechet distance of CLIP-like features of dreamt and source views).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
 
+import cv2
 import numpy as np
 import scipy.linalg
 import torch
-import torch.nn.functional as F
 
 from schemas.layout import Dataset
-from stages.dreamer.data import load_house, read_pano, to_tensor
-from stages.dreamer.dream import dream_panoramas, house_pairs, plan_dream
+from stages.dreamer import fidelity
+from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION
+from stages.dreamer.data import House, load_house, read_pano, to_tensor
+from stages.dreamer.dream import DreamPlan, dream_panoramas, house_pairs, plan_dream, read_classes, transfer_panoramas
 from stages.dreamer.losses import HORIZON_VIEWS, Frozen
 from stages.dreamer.model import load_dreamer
-from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION
+from stages.dreamer.truth import GroundTruth
+from stages.world.catalog import MPCAT40_INDEX
 
 MODELS = {"full": CHECKPOINT, "full_at_ablation": FULL_AT_ABLATION, "noreg": ABLATION_CHECKPOINT}
+CANDIDATES = ("learned", "transfer", "identity")
+JUDGE_GROUPS = {"floor": (MPCAT40_INDEX["floor"],), "wall": (MPCAT40_INDEX["wall"],), "ceiling": (MPCAT40_INDEX["ceiling"],)}
 
 
 def frechet_distance(x: np.ndarray, y: np.ndarray) -> float:
@@ -43,77 +58,282 @@ def frechet_distance(x: np.ndarray, y: np.ndarray) -> float:
     return float(((mx - my) ** 2).sum() + np.trace(cx + cy - 2 * covmean))
 
 
-def room_labels(house) -> dict[str, str]:
+def room_labels(house: House) -> dict[str, str]:
     labels = {vp: f"room{i}" for i, room in enumerate(house.rooms) for vp in room}
     labels.update({vp: f"key{vp}" for vp in house.key_nodes})
     return labels
 
 
-@torch.no_grad()
-def texture_consistency(model, panos: torch.Tensor, labels: list[str]) -> dict[str, float]:
-    vec = F.normalize(model.M(model.E.texture(panos)), dim=1)
-    sim = (vec @ vec.T).cpu().numpy()
+# ---------------------------------------------------------------- the texture judge
+
+def texture_descriptor(image: np.ndarray, sem: np.ndarray) -> np.ndarray:
+    """Per class group (floor, walls, ceiling, everything else): Lab mean and spread and the
+    mean luminance gradient; NaN for a group the panorama does not show."""
+    lab = fidelity.to_lab(image)
+    grad = np.hypot(cv2.Sobel(lab[..., 0], cv2.CV_32F, 1, 0), cv2.Sobel(lab[..., 0], cv2.CV_32F, 0, 1))
+    known = np.isin(sem, [c for cs in JUDGE_GROUPS.values() for c in cs])
+    masks = [np.isin(sem, cs) for cs in JUDGE_GROUPS.values()] + [~known & (sem > 0)]
+    out = []
+    for m in masks:
+        if m.sum() < fidelity.MIN_CLASS_PIXELS:
+            out += [np.nan] * 7
+            continue
+        px = lab[m]
+        out += [*px.mean(0), *px.std(0), float(grad[m].mean())]
+    return np.asarray(out, np.float64)
+
+
+def texture_consistency(descriptors: np.ndarray, labels: list[str]) -> dict[str, float]:
+    """Mean cosine of standardised descriptors between views of one room of the dreamt house,
+    and between views of different rooms; the gap is KED's texture-consistency claim."""
+    d = np.asarray(descriptors, np.float64)
+    mean, std = np.nanmean(d, 0), np.nanstd(d, 0)
+    z = np.nan_to_num((d - mean) / np.where(std > 1e-9, std, 1.0))
+    z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-9)
+    sim = z @ z.T
     same, diff = [], []
     for i, j in combinations(range(len(labels)), 2):
         (same if labels[i] == labels[j] else diff).append(sim[i, j])
     s = float(np.mean(same)) if same else float("nan")
-    d = float(np.mean(diff)) if diff else float("nan")
-    return {"texture_same_room": s, "texture_other_room": d, "texture_gap": s - d}
+    o = float(np.mean(diff)) if diff else float("nan")
+    return {"texture_same_room": s, "texture_other_room": o, "texture_gap": s - o}
 
 
-@torch.no_grad()
-def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu") -> dict:
-    """Metrics of every dreamer checkpoint found under ``root``; {} when none was trained."""
-    root = Path(root)
-    if not (root / CHECKPOINT).is_file():
-        return {}
-    frozen = Frozen()
-    clip_path = root / "checkpoints" / "clip.pt"
-    if clip_path.is_file():
-        from stages.clip.model import load_clip
+# ---------------------------------------------------------------- the pairs measured
 
-        frozen.clip = load_clip(clip_path, device)
-    scans = Dataset(root).houses(["train"])
-    pairs = house_pairs(scans, houses, seed)
-    loaded = {scan: load_house(root, scan) for pair in pairs for scan in pair}
-    out: dict = {"houses": len(pairs)}
-    judge, judge_ckpt = load_dreamer(root / CHECKPOINT, device)  # the one texture embedding, see above
-    for name, rel in MODELS.items():
-        if not (root / rel).is_file():
+@dataclass
+class PairToMeasure:
+    a: House
+    b: House
+    plan: DreamPlan
+    exported: dict[str, Path] = field(default_factory=dict)
+    """A's viewpoint -> the exported dreamt panorama (exported pairs only)."""
+    method: str | None = None
+    """What dreamt the exported panoramas."""
+    scan: str | None = None
+
+
+def exported_pairs(root: Path, n: int) -> list[PairToMeasure]:
+    """The first ``n`` generated houses, with Algorithm 1's choices as the dream stage recorded them."""
+    ds = Dataset(root)
+    out = []
+    for scan in ds.houses(["generated"])[:n]:
+        meta = ds.house(scan).dream
+        if meta is None:
             continue
-        model, ckpt = (judge, judge_ckpt) if rel == CHECKPOINT else load_dreamer(root / rel, device)
-        size = tuple(ckpt["resolution"])
-        tex, sem_mae, sem_cos, gen_feats, src_feats = [], [], [], [], []
-        for i, (a_scan, b_scan) in enumerate(pairs):
-            a, b = loaded[a_scan], loaded[b_scan]
-            plan = plan_dream(a, b, np.random.default_rng([seed, i]))
-            dreamt = dream_panoramas(model, root, a, b, plan, size, 8, device)
-            vps = list(dreamt)
-            pano_c = to_tensor([read_pano_array(dreamt[vp], size) for vp in vps], device)
-            labels = room_labels(a)
-            tex.append(texture_consistency(judge, pano_c, [labels.get(vp, vp) for vp in vps]))
-            if frozen.clip is not None:
-                pano_a = to_tensor([read_pano(Dataset(root).pano_path(a_scan, vp), size) for vp in vps], device)
-                fa = frozen.clip.encode_image(frozen.pano_views(pano_a, HORIZON_VIEWS).flatten(0, 1))
-                fc = frozen.clip.encode_image(frozen.pano_views(pano_c, HORIZON_VIEWS).flatten(0, 1))
-                sem_mae.append(float((fa - fc).abs().mean()))
-                sem_cos.append(float(1 - (fa * fc).sum(1).mean()))
-                gen_feats.append(fc.cpu().numpy())
-                src_feats.append(fa.cpu().numpy())
-        row = {"step": int(ckpt.get("step", 0))}
-        for key in tex[0] if tex else []:
-            row[key] = float(np.nanmean([t[key] for t in tex]))
-        if sem_mae:
-            row["semantic_mae"] = float(np.mean(sem_mae))
-            row["semantic_cosine_distance"] = float(np.mean(sem_cos))
-            row["frechet_clip"] = frechet_distance(np.concatenate(gen_feats), np.concatenate(src_feats))
-        out[name] = row
+        a, b = load_house(root, meta.house_a), load_house(root, meta.house_b)
+        plan = DreamPlan(rooms=list(meta.room_mapping), key_nodes=list(meta.key_node_mapping))
+        for src in meta.room_mapping:
+            for vp in a.rooms[src.room]:
+                plan.texture_source[vp] = src.source_viewpoint
+        for k in meta.key_node_mapping:
+            plan.texture_source[k.viewpoint] = k.source_viewpoint
+        exported = {old: ds.pano_path(scan, new) for new, old in meta.vp_mapping.items() if old in plan.texture_source}
+        out.append(PairToMeasure(a, b, plan, exported, meta.method, scan))
     return out
 
 
-def read_pano_array(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    import cv2
+def heldout_pairs(root: Path, n: int, seed: int) -> list[PairToMeasure]:
+    scans = Dataset(root).houses(["heldout"])
+    loaded = {s: load_house(root, s) for s in scans}
+    return [PairToMeasure(loaded[a], loaded[b], plan_dream(loaded[a], loaded[b], np.random.default_rng([seed, i])))
+            for i, (a, b) in enumerate(house_pairs(scans, n, seed))]
 
-    if img.shape[:2] == tuple(size):
-        return img
-    return cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+
+def resize_to(img: np.ndarray, size: tuple[int, int], interpolation=cv2.INTER_AREA) -> np.ndarray:
+    """``img`` at ``size`` = (H, W): area filter for images, nearest for class maps."""
+    return img if img.shape[:2] == tuple(size) else cv2.resize(img, (size[1], size[0]), interpolation=interpolation)
+
+
+# ---------------------------------------------------------------- measuring
+
+@dataclass
+class Example:
+    """One dreamt panorama beside what it is compared with, for the report's figure."""
+
+    label: str
+    images: dict[str, np.ndarray]
+    """"A", "B" (the texture source), each candidate, "truth": uint8 RGB at A's size."""
+
+
+@dataclass
+class DreamerEvaluation:
+    metrics: dict
+    examples: list[Example] = field(default_factory=list)
+
+
+def _image_scores(image: np.ndarray, truth: np.ndarray | None, sem: np.ndarray) -> dict[str, float]:
+    row = fidelity.spectral_peaks(image)
+    if truth is not None:
+        row.update(psnr=fidelity.psnr(image, truth), ssim=fidelity.ssim(image, truth),
+                   colour_distance=fidelity.colour_distance(image, truth, sem),
+                   structure=fidelity.structure_score(image, truth))
+    return row
+
+
+def _summary(rows: list[dict[str, float]]) -> dict[str, float]:
+    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]} if rows else {}
+
+
+class Measurer:
+    """Dreams, renders the truth and scores; one per report (houses are rebuilt once each)."""
+
+    def __init__(self, root: Path, device: str, seed: int, models: dict | None = None):
+        """``models``: {name: (frozen dreamer, checkpoint)}, by default the dataset's checkpoints."""
+        self.root, self.ds, self.device, self.seed = Path(root), Dataset(root), device, seed
+        self.truth = GroundTruth(root)
+        if models is None:
+            models = {name: load_dreamer(self.root / rel, device) for name, rel in MODELS.items() if (self.root / rel).is_file()}
+        self.models = models
+        self.size = tuple(self.models["full"][1]["resolution"]) if "full" in self.models else None
+        self._truths: dict[tuple, dict[str, np.ndarray]] = {}
+
+    def truths(self, pair: PairToMeasure) -> dict[str, np.ndarray]:
+        """{A's viewpoint: its ground-truth swap, uint8 RGB at A's size}, rendered once per pair."""
+        key = (pair.a.scan, pair.b.scan, tuple(sorted(pair.plan.texture_source.items())))
+        if key not in self._truths:
+            frames = self.truth.swaps(pair.a.scan, pair.b.scan, pair.plan.texture_source)
+            self._truths[key] = {vp: f.rgb for vp, f in frames.items()}
+        return self._truths[key]
+
+    def eval_size(self, pair: PairToMeasure) -> tuple[int, int]:
+        """The dreamer's resolution (A's own when no dreamer was trained)."""
+        if self.size is not None:
+            return self.size
+        first = read_pano(self.ds.pano_path(pair.a.scan, pair.a.viewpoints[0]))
+        return first.shape[:2]
+
+    def dream(self, name: str, pair: PairToMeasure) -> dict[str, np.ndarray]:
+        model, ckpt = self.models[name]
+        return dream_panoramas(model, self.root, pair.a, pair.b, pair.plan, tuple(ckpt["resolution"]), 8, self.device)
+
+    def candidates(self, pair: PairToMeasure) -> dict[str, dict[str, np.ndarray]]:
+        """{candidate: {A's viewpoint: uint8 RGB at A's size}} (learned only with a dreamer)."""
+        vps = list(pair.plan.texture_source)
+        out = {"identity": {vp: read_pano(self.ds.pano_path(pair.a.scan, vp)) for vp in vps}}
+        exported = {vp: read_pano(p) for vp, p in pair.exported.items()}
+        out["transfer"] = exported if pair.method == "transfer" else transfer_panoramas(self.root, pair.a, pair.b, pair.plan)
+        if pair.method == "ked":
+            out["learned"] = exported
+        elif "full" in self.models:
+            out["learned"] = self.dream("full", pair)
+        return out
+
+    def measure(self, pairs: list[PairToMeasure], why_no_truth: str | None, examples: int = 0) -> tuple[dict, list[Example]]:
+        rows: dict[str, list] = {}
+        judged: dict[str, list] = {}
+        labels: list[str] = []
+        shown = []
+        for k, pair in enumerate(pairs):
+            size = self.eval_size(pair)
+            cands = self.candidates(pair)
+            truth = self.truths(pair) if why_no_truth is None else None
+            vps = list(pair.plan.texture_source)
+            sems = {vp: resize_to(read_classes(self.ds.pano_path(pair.a.scan, vp, "sem")), size, cv2.INTER_NEAREST) for vp in vps}
+            names = dict(cands) | ({"truth": truth} if truth is not None else {})
+            for name, images in names.items():
+                for vp in vps:
+                    img = resize_to(images[vp], size)
+                    if name != "truth":
+                        rows.setdefault(name, []).append(_image_scores(img, resize_to(truth[vp], size) if truth else None, sems[vp]))
+                    else:
+                        rows.setdefault(name, []).append(fidelity.spectral_peaks(img))
+                    judged.setdefault(name, []).append((texture_descriptor(img, sems[vp]), k))
+            house_labels = room_labels(pair.a)
+            labels += [f"{k}/{house_labels.get(vp, vp)}" for vp in vps]
+            if k < examples:
+                vp = pair.a.key_nodes[0] if pair.a.key_nodes else vps[0]
+                images = {"A": names["identity"][vp], "B": read_pano(self.ds.pano_path(pair.b.scan, pair.plan.texture_source[vp]))}
+                images |= {name: imgs[vp] for name, imgs in names.items() if name != "identity"}
+                shown.append(Example(f"{pair.scan or pair.a.scan} ({pair.a.scan} dressed by {pair.b.scan})", images))
+        out = {}
+        for name, scored in rows.items():
+            out[name] = _summary(scored)
+            out[name].update(self._judge(judged[name], labels))
+        return out, shown
+
+    @staticmethod
+    def _judge(descriptors: list, labels: list[str]) -> dict[str, float]:
+        """Texture consistency within each house (views of different houses are not compared)."""
+        per_house: dict[int, list] = {}
+        for (d, k), label in zip(descriptors, labels):
+            per_house.setdefault(k, []).append((d, label))
+        scores = [texture_consistency(np.stack([d for d, _ in items]), [lab for _, lab in items])
+                  for items in per_house.values() if len(items) > 1]
+        return {key: float(np.nanmean([s[key] for s in scores])) for key in scores[0]} if scores else {}
+
+    @torch.no_grad()
+    def model_rows(self, pairs: list[PairToMeasure], why_no_truth: str | None, frozen: Frozen) -> dict:
+        """Per checkpoint, its dreams of the exported pairs afresh: the ablation's table."""
+        out = {}
+        for name, (_, ckpt) in self.models.items():
+            scored, judged, labels, sem_mae, sem_cos, gen_feats, src_feats = [], [], [], [], [], [], []
+            size = tuple(ckpt["resolution"])
+            for k, pair in enumerate(pairs):
+                dreamt = self.dream(name, pair)
+                vps = list(dreamt)
+                truth = self.truths(pair) if why_no_truth is None else None
+                house_labels = room_labels(pair.a)
+                for vp in vps:
+                    img = resize_to(dreamt[vp], size)
+                    sem = resize_to(read_classes(self.ds.pano_path(pair.a.scan, vp, "sem")), size, cv2.INTER_NEAREST)
+                    scored.append(_image_scores(img, resize_to(truth[vp], size) if truth else None, sem))
+                    judged.append((texture_descriptor(img, sem), k))
+                    labels.append(f"{k}/{house_labels.get(vp, vp)}")
+                if frozen.clip is not None:
+                    pano_c = to_tensor([resize_to(dreamt[vp], size) for vp in vps], self.device)
+                    pano_a = to_tensor([read_pano(self.ds.pano_path(pair.a.scan, vp), size) for vp in vps], self.device)
+                    fa = frozen.clip.encode_image(frozen.pano_views(pano_a, HORIZON_VIEWS).flatten(0, 1))
+                    fc = frozen.clip.encode_image(frozen.pano_views(pano_c, HORIZON_VIEWS).flatten(0, 1))
+                    sem_mae.append(float((fa - fc).abs().mean()))
+                    sem_cos.append(float(1 - (fa * fc).sum(1).mean()))
+                    gen_feats.append(fc.cpu().numpy())
+                    src_feats.append(fa.cpu().numpy())
+            row = {"step": int(ckpt.get("step", 0)), **_summary(scored), **self._judge(judged, labels)}
+            if sem_mae:
+                row["semantic_mae"] = float(np.mean(sem_mae))
+                row["semantic_cosine_distance"] = float(np.mean(sem_cos))
+                row["frechet_clip"] = frechet_distance(np.concatenate(gen_feats), np.concatenate(src_feats))
+            out[name] = row
+        return out
+
+
+@torch.no_grad()
+def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu", examples: int = 3) -> DreamerEvaluation:
+    """Swap fidelity of the exported dreamt houses and of held-out pairs, with baselines, and the
+    ablation's table; {} when there is nothing dreamt and no dreamer."""
+    root = Path(root)
+    ds = Dataset(root)
+    m = Measurer(root, device, seed)
+    exported = exported_pairs(root, houses)
+    if not exported and not m.models:
+        return DreamerEvaluation({})
+    metrics: dict = {"resolution": list(m.size) if m.size else None}
+    shown: list[Example] = []
+    for key, pairs in (("exported", exported), ("heldout", heldout_pairs(root, houses, seed) if m.models else [])):
+        if not pairs:
+            metrics[key] = {"absent": "no generated houses" if key == "exported" else
+                            f"needs 2 or more held-out houses with rooms, found {len(ds.houses(['heldout']))}"}
+            continue
+        scans = sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})
+        why = m.truth.available(scans)
+        values, ex = m.measure(pairs, why, examples if key == "exported" else 0)
+        shown += ex
+        metrics[key] = {"houses": len(pairs), "panoramas": sum(len(p.plan.texture_source) for p in pairs),
+                        "method": pairs[0].method if key == "exported" else "ked (dreamt afresh)",
+                        "truth": "rendered" if why is None else f"absent: {why}", **values}
+    if m.models:
+        frozen = Frozen()
+        clip_path = root / "checkpoints" / "clip.pt"
+        if clip_path.is_file():
+            from stages.clip.model import load_clip
+
+            frozen.clip = load_clip(clip_path, device)
+        pairs = exported or heldout_pairs(root, houses, seed)
+        why = m.truth.available(sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})) if pairs else "no pairs"
+        metrics["models"] = m.model_rows(pairs, why, frozen) if pairs else {}
+    return DreamerEvaluation(metrics, shown)
+
+
+def compute_dreamer_metrics(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu") -> dict:
+    return evaluate_dreamer(root, houses, seed, device, examples=0).metrics

@@ -3,8 +3,8 @@
 E splits an equirectangular panorama into a texture code f^T and a semantic code f^S. f^T is
 shallow and wide: a few convolutions, many channels, pooled over azimuth into a handful of
 elevation bands (floor, walls, ceiling), so that it carries no layout and one code can dress
-every view of a room whatever the camera heading. f^S is deep and narrow: a stride-8 map with a
-few channels after residual blocks. G decodes the concatenation [f^T, f^S]; D is a patch
+every view of a room whatever the camera heading. f^S is deep and narrow: a stride-8 (or 4) map
+with a few channels after residual blocks. G decodes the concatenation [f^T, f^S]; D is a patch
 discriminator; M maps f^T to the global texture vector of eq. 4.
 
 Panoramas wrap around horizontally, so every convolution pads circularly along the width
@@ -20,7 +20,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 STRIDE = 8
-"""Downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE (the texture branch goes one stride further)."""
+"""The deepest downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE
+(the texture branch goes one stride further)."""
 
 
 @dataclass
@@ -43,6 +44,11 @@ class DreamerNetConfig:
     """Size of M's global texture vector."""
     disc_channels: tuple[int, int, int] = (32, 64, 128)
     """Channels of D's stride-2 stages."""
+    sem_stride: int = 8
+    """Downsampling of f^S: 8 (three stride-2 stages) or 4 (two, a code at twice the resolution)."""
+    upsample: str = "shuffle"
+    """How G doubles its resolution: "shuffle" (a convolution to 4x the channels, then pixel
+    shuffle) or "resize" (bilinear upsampling, wrapping the width, then a convolution)."""
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -107,13 +113,13 @@ class Encoder(nn.Module):
     def __init__(self, cfg: DreamerNetConfig):
         super().__init__()
         t1, t2, t3 = cfg.tex_branch
-        c1, c2, c3 = cfg.channels
         self.tex_convs = nn.ModuleList([PanoConv(3, t1, stride=2), PanoConv(t1, t2, stride=2),
                                         PanoConv(t2, t3, stride=2), PanoConv(t3, cfg.tex_channels, stride=2)])
         self.tex_rows = cfg.tex_rows
-        self.sem_convs = nn.ModuleList([PanoConv(1, c1, stride=2), PanoConv(c1, c2, stride=2), PanoConv(c2, c3, stride=2)])
-        self.sem_blocks = nn.Sequential(*(ResBlock(c3) for _ in range(cfg.sem_blocks)))
-        self.sem_head = nn.Conv2d(c3, cfg.sem_channels, 1)
+        widths = semantic_widths(cfg)
+        self.sem_convs = nn.ModuleList([PanoConv(cin, cout, stride=2) for cin, cout in zip((1, *widths), widths)])
+        self.sem_blocks = nn.Sequential(*(ResBlock(widths[-1]) for _ in range(cfg.sem_blocks)))
+        self.sem_head = nn.Conv2d(widths[-1], cfg.sem_channels, 1)
         self.register_buffer("luma", torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1), persistent=False)
 
     def texture(self, images: torch.Tensor) -> torch.Tensor:
@@ -125,7 +131,7 @@ class Encoder(nn.Module):
         return F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
 
     def semantic(self, images: torch.Tensor) -> torch.Tensor:
-        """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/8,W/8]."""
+        """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``."""
         x = F.instance_norm((images * self.luma.to(images.dtype)).sum(1, keepdim=True))
         for conv in self.sem_convs:
             x = F.relu(conv(x), inplace=True)
@@ -137,32 +143,69 @@ class Encoder(nn.Module):
 
 
 class Decoder(nn.Module):
+    """G: [f^T, f^S] at the semantic code's stride, doubled in resolution until the image's.
+
+    With ``upsample="shuffle"`` each doubling is a convolution to four times the channels and a
+    pixel shuffle; each of the four pixels of a 2x2 cell then has weights of its own, which
+    shows as a checkerboard (a spectral peak at the Nyquist frequency) until training evens
+    them out. With ``"resize"`` each doubling is bilinear upsampling (whose response is zero
+    at the new Nyquist frequency) followed by a 3x3 convolution, the same at every pixel.
+    """
+
     def __init__(self, cfg: DreamerNetConfig):
         super().__init__()
-        c1, c2, c3 = cfg.channels
+        widths = semantic_widths(cfg)[::-1]  # deepest first, e.g. (c3, c2, c1)
+        top = widths[0]
         # G's first layer is a 1x1 convolution of [f^T, f^S]. It is linear, so it splits into
         # a map of f^T (applied on its few rows, then broadcast) plus a map of f^S: the same
         # function as convolving the broadcast concatenation, at a fraction of the cost.
-        self.mix_tex = nn.Conv2d(cfg.tex_channels, c3, 1)
-        self.mix_sem = nn.Conv2d(cfg.sem_channels, c3, 1, bias=False)
-        self.blocks = nn.Sequential(*(ResBlock(c3) for _ in range(cfg.dec_blocks)))
-        self.up1 = nn.Conv2d(c3, 4 * c2, 1)
-        self.conv1 = PanoConv(c2, c2)
-        self.up2 = nn.Conv2d(c2, 4 * c1, 1)
-        self.conv2 = PanoConv(c1, c1)
-        # The output layer works at half resolution and unshuffles to RGB: a 3-channel
-        # convolution at full resolution would run far below the machine's matmul rate.
-        self.out = PanoConv(c1, 12)
+        self.mix_tex = nn.Conv2d(cfg.tex_channels, top, 1)
+        self.mix_sem = nn.Conv2d(cfg.sem_channels, top, 1, bias=False)
+        self.blocks = nn.Sequential(*(ResBlock(top) for _ in range(cfg.dec_blocks)))
+        self.resize = cfg.upsample == "resize"
+        if cfg.upsample not in ("shuffle", "resize"):
+            raise ValueError(f"upsample must be 'shuffle' or 'resize', not {cfg.upsample!r}")
+        pairs = list(zip(widths, widths[1:]))
+        if self.resize:
+            self.convs = nn.ModuleList([PanoConv(cin, cout) for cin, cout in pairs])
+            self.out = PanoConv(widths[-1], 3)
+        else:
+            self.ups = nn.ModuleList([nn.Conv2d(cin, 4 * cout, 1) for cin, cout in pairs])
+            self.convs = nn.ModuleList([PanoConv(cout, cout) for _, cout in pairs])
+            # The output layer works at half resolution and unshuffles to RGB: a 3-channel
+            # convolution at full resolution would run far below the machine's matmul rate.
+            self.out = PanoConv(widths[-1], 12)
 
     def forward(self, f_tex: torch.Tensor, f_sem: torch.Tensor) -> torch.Tensor:
-        """G([f^T, f^S]) -> [B,3,8h,8w] in [0,1]; f^T may have batch 1 (one code for all)."""
+        """G([f^T, f^S]) -> [B,3,H,W] in [0,1]; f^T may have batch 1 (one code for all)."""
         h, w = f_sem.shape[-2:]
         t = F.interpolate(self.mix_tex(f_tex), size=(h, 1), mode="bilinear", align_corners=False)
         x = F.relu(self.mix_sem(f_sem) + t, inplace=True)
         x = self.blocks(x)
-        x = F.relu(self.conv1(F.pixel_shuffle(self.up1(x), 2)), inplace=True)
-        x = F.relu(self.conv2(F.pixel_shuffle(self.up2(x), 2)), inplace=True)
+        for i, conv in enumerate(self.convs):
+            x = upsample_wrapped(x) if self.resize else F.pixel_shuffle(self.ups[i](x), 2)
+            x = F.relu(conv(x), inplace=True)
+        if self.resize:
+            return torch.sigmoid(self.out(upsample_wrapped(x)))
         return torch.sigmoid(F.pixel_shuffle(self.out(x), 2))
+
+
+def upsample_wrapped(x: torch.Tensor) -> torch.Tensor:
+    """Bilinear 2x upsampling that wraps around the width (the panorama's heading) like PanoConv.
+
+    One wrapped column each side, upsample, crop: the first and last output columns then
+    interpolate towards the far side of the panorama, as every other column does.
+    """
+    padded = torch.cat([x[..., -1:], x, x[..., :1]], dim=-1)
+    return F.interpolate(padded, scale_factor=2, mode="bilinear", align_corners=False)[..., 2:-2]
+
+
+def semantic_widths(cfg: DreamerNetConfig) -> tuple[int, ...]:
+    """Channels of E's semantic stages (and, reversed, G's) down to ``sem_stride``."""
+    stages = {4: 2, 8: 3}.get(cfg.sem_stride)
+    if stages is None:
+        raise ValueError(f"sem_stride must be 4 or 8, not {cfg.sem_stride}")
+    return tuple(cfg.channels[:stages])
 
 
 class Discriminator(nn.Module):

@@ -108,7 +108,7 @@ def fit(params: DreamerConfig, run: Run, sampler: PanoSampler, frozen: Frozen, s
 
         # Discriminator side: real panoramas against the reconstructions and both swaps.
         with _autocast(dev):
-            d = discriminator_step(model, g)
+            d = discriminator_step(model, g, run.settings)
         opt_d.zero_grad(set_to_none=True)
         d["d_total"].backward()
         opt_d.step()

@@ -2,15 +2,23 @@
 colour statistics towards B's while the structure (edges) stays A's."""
 from __future__ import annotations
 
+import copy
 import logging
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
+from schemas.layout import Dataset
+from stages.dreamer import fidelity
+from stages.dreamer.data import load_house
+from stages.dreamer.dream import dream_panoramas, plan_dream, read_classes
 from stages.dreamer.losses import Frozen
+from stages.dreamer.metrics import resize_to
+from stages.dreamer.truth import GroundTruth
 from stages.dreamer.model import dreamer_from_checkpoint
 from stages.dreamer.config import DreamerConfig
 from stages.dreamer.sampler import PanoSampler
@@ -79,37 +87,37 @@ def test_swap_takes_texture_from_b_and_structure_from_a(trained):
     assert like_a > like_b + 0.1, f"C's edges follow A ({like_a:.3f}) no better than B ({like_b:.3f})"
 
 
-def test_texture_metric_scores_the_images_with_one_embedding(trained):
-    """QA's texture consistency encodes every model's dreamt views with the full model's E and M:
-    an ablation that dreams the same panoramas scores the same, whatever its own M (L_tex off
-    leaves it untrained, its batch-norm statistics at their start)."""
-    from stages.dreamer.metrics import compute_dreamer_metrics
-    from stages.dreamer.model import Dreamer, checkpoint_dict
-    from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT
-    from stages.training import save_checkpoint
+def swap_fidelity(model, root, size) -> dict[str, float]:
+    """Mean PSNR and colour distance of ``model``'s dreams of every ordered pair of train houses
+    against their ground-truth swaps, at the dreamer's resolution."""
+    ds, truth = Dataset(root), GroundTruth(root)
+    scores = []
+    scans = ds.houses(["train"])
+    for i, (a_scan, b_scan) in enumerate([(a, b) for a in scans for b in scans if a != b]):
+        a, b = load_house(root, a_scan), load_house(root, b_scan)
+        plan = plan_dream(a, b, np.random.default_rng(i))
+        dreamt = dream_panoramas(model, root, a, b, plan, size, 8, "cpu")
+        gt = truth.swaps(a_scan, b_scan, plan.texture_source)
+        for vp, img in dreamt.items():
+            sem = resize_to(read_classes(ds.pano_path(a_scan, vp, "sem")), size, cv2.INTER_NEAREST)
+            want = resize_to(gt[vp].rgb, size)
+            scores.append((fidelity.psnr(resize_to(img, size), want), fidelity.colour_distance(resize_to(img, size), want, sem)))
+    psnr, colour = np.mean(scores, axis=0)
+    return {"psnr": float(psnr), "colour_distance": float(colour)}
 
-    _, _, final, pano_a, _, root = trained
+
+def test_a_dreamer_that_ignores_the_texture_code_is_further_from_the_truth(trained):
+    """The same trained dreamer, once with f^T of B's view (Algorithm 1) and once with one fixed
+    code for every view (the mean code of real panoramas): against the ground-truth swaps, the
+    one that reads f^T is closer in colour and in pixels."""
+    model, _, _, pano_a, pano_b, root = trained
     run_pipeline(load_config("tiny", overrides=WORLD), root, ["partition"], RunOptions(progress=False, workers=1),
                  echo=lambda *_: None)
-    full = dreamer_from_checkpoint(final)
-    full.M.norm.momentum = None  # statistics as L_tex's training would leave them: of real views
+    size = tuple(PARAMS["resolution"])
     with torch.no_grad():
-        full.M.train()(full.E.texture(pano_a))
-    ablation = Dreamer(full.cfg)
-    ablation.load_state_dict({**full.state_dict(), **{f"M.{k}": v for k, v in ablation.M.state_dict().items()}})
-    for model, rel in ((full, CHECKPOINT), (ablation, ABLATION_CHECKPOINT)):
-        (root / rel).parent.mkdir(parents=True, exist_ok=True)
-        save_checkpoint(checkpoint_dict(model, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])), root / rel)
-    metrics = compute_dreamer_metrics(root, houses=1)
-    assert metrics["full"]["texture_other_room"] < 0.99  # the embedding tells the rooms apart
-    for key in ("texture_same_room", "texture_other_room", "texture_gap"):
-        assert metrics["noreg"][key] == pytest.approx(metrics["full"][key], abs=1e-6), key
-    # And it does score the ablation's own dreams: one whose G differs scores differently.
-    with torch.no_grad():
-        for p in ablation.G.parameters():
-            p.add_(0.05 * torch.randn_like(p))
-    save_checkpoint(checkpoint_dict(ablation, step=PARAMS["steps"], resolution=list(PARAMS["resolution"])),
-                    root / ABLATION_CHECKPOINT)
-    changed = compute_dreamer_metrics(root, houses=1)
-    assert changed["full"] == metrics["full"]
-    assert abs(changed["noreg"]["texture_gap"] - metrics["full"]["texture_gap"]) > 1e-3
+        mean_code = model.E.texture(torch.cat([pano_a, pano_b])).mean(0, keepdim=True)
+    ignoring = copy.deepcopy(model)
+    ignoring.E.texture = lambda images: mean_code.expand(len(images), -1, -1, -1)
+    uses, ignores = swap_fidelity(model, root, size), swap_fidelity(ignoring, root, size)
+    assert uses["colour_distance"] < 0.9 * ignores["colour_distance"], (uses, ignores)
+    assert uses["psnr"] > ignores["psnr"], (uses, ignores)

@@ -1,0 +1,163 @@
+"""Image measures of a dreamt panorama against its ground truth, and of periodic artefacts.
+
+All take uint8 RGB panoramas [H,W,3] of one size (and, where a measure is per class, the
+semantic map [H,W] the two share: A's, which a ground-truth swap keeps exactly).
+
+- ``psnr``: peak signal-to-noise ratio in dB over RGB (higher is better);
+- ``ssim``: the structural similarity of Wang et al. (2004) on luminance, an 11-tap Gaussian
+  window of sigma 1.5 and the usual constants (1 is identical);
+- ``colour_distance``: per semantic class, the 2-Wasserstein distance between Gaussians fitted
+  to the class's pixels in CIE Lab, averaged over classes by pixel count (0 is identical). It
+  compares colour distributions, not pixels, so a texture whose planks lie elsewhere but have
+  the right colours scores well, and it is in Lab units (a difference of about 2 is visible);
+- ``structure_score``: the F1 score of the image's Canny edges against the ground truth's,
+  an edge counting as found within one pixel (1 is every edge, and only those);
+- ``nyquist_peak``: how far the power at a period of 2 pixels (the Nyquist frequency) and of 4
+  stands out from the frequencies around it: the signature of a checkerboard, which a stride-2
+  transposed convolution or pixel shuffle leaves. About 1 or less for a rendered image.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import scipy.linalg
+
+EDGE_LOW, EDGE_HIGH = 40, 100
+"""Canny hysteresis thresholds on 8-bit luminance (after a 3x3 Gaussian blur)."""
+EDGE_TOLERANCE = 1
+"""Pixels an edge may be off and still count as found."""
+MIN_CLASS_PIXELS = 16
+"""Classes covering fewer pixels of a panorama are left out of the colour distance."""
+
+
+def _check(a: np.ndarray, b: np.ndarray) -> None:
+    if a.shape != b.shape or a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f"images must be RGB of one size, got {a.shape} and {b.shape}")
+
+
+def psnr(image: np.ndarray, truth: np.ndarray) -> float:
+    """dB; infinite for identical images."""
+    _check(image, truth)
+    mse = float(np.mean((image.astype(np.float64) - truth.astype(np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
+
+
+def _luma(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float64)
+
+
+def ssim(image: np.ndarray, truth: np.ndarray) -> float:
+    """Mean SSIM on luminance; panoramas wrap around, so the window wraps along the width."""
+    _check(image, truth)
+    x, y = _luma(image), _luma(truth)
+    c1, c2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
+
+    def blur(z):
+        # Wrap the width by padding, reflect at the poles; then crop the padding back off.
+        pad = cv2.copyMakeBorder(z, 0, 0, 5, 5, cv2.BORDER_WRAP)
+        return cv2.GaussianBlur(pad, (11, 11), 1.5, borderType=cv2.BORDER_REFLECT)[:, 5:-5]
+
+    mx, my = blur(x), blur(y)
+    sxx, syy, sxy = blur(x * x) - mx**2, blur(y * y) - my**2, blur(x * y) - mx * my
+    num = (2 * mx * my + c1) * (2 * sxy + c2)
+    den = (mx**2 + my**2 + c1) * (sxx + syy + c2)
+    return float(np.mean(num / den))
+
+
+def to_lab(image: np.ndarray) -> np.ndarray:
+    """uint8 RGB -> float32 CIE Lab (L in 0..100)."""
+    return cv2.cvtColor(image.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
+
+
+def gaussian_w2(x: np.ndarray, y: np.ndarray) -> float:
+    """2-Wasserstein distance between Gaussians fitted to the rows of x and of y ([N,3] each)."""
+    mx, my = x.mean(0), y.mean(0)
+    cx, cy = np.cov(x, rowvar=False), np.cov(y, rowvar=False)
+    root_y = scipy.linalg.sqrtm(cy).real
+    cross = scipy.linalg.sqrtm(root_y @ cx @ root_y).real
+    w2 = float(((mx - my) ** 2).sum() + np.trace(cx + cy - 2 * cross))
+    return float(np.sqrt(max(w2, 0.0)))
+
+
+def colour_distance(image: np.ndarray, truth: np.ndarray, sem: np.ndarray) -> float:
+    """Per-class Lab distribution distance, weighted by class area (Lab units)."""
+    _check(image, truth)
+    if sem.shape != image.shape[:2]:
+        raise ValueError(f"semantic map {sem.shape} does not match the images {image.shape[:2]}")
+    lab_i, lab_t = to_lab(image).reshape(-1, 3), to_lab(truth).reshape(-1, 3)
+    labels = sem.reshape(-1)
+    total, weight = 0.0, 0
+    for cls, count in zip(*np.unique(labels, return_counts=True)):
+        if count < MIN_CLASS_PIXELS:
+            continue
+        sel = labels == cls
+        total += count * gaussian_w2(lab_i[sel].astype(np.float64), lab_t[sel].astype(np.float64))
+        weight += count
+    return total / weight if weight else float("nan")
+
+
+def edges(image: np.ndarray) -> np.ndarray:
+    """Boolean Canny edge map of the image's luminance."""
+    g = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), (3, 3), 0)
+    return cv2.Canny(g, EDGE_LOW, EDGE_HIGH) > 0
+
+
+def edge_f1(found: np.ndarray, truth: np.ndarray, tolerance: int = EDGE_TOLERANCE) -> float:
+    """F1 of edge map ``found`` against ``truth``, each edge pixel matched within ``tolerance``."""
+    kernel = np.ones((2 * tolerance + 1, 2 * tolerance + 1), np.uint8)
+    near_truth = cv2.dilate(truth.astype(np.uint8), kernel) > 0
+    near_found = cv2.dilate(found.astype(np.uint8), kernel) > 0
+    n_found, n_truth = int(found.sum()), int(truth.sum())
+    if n_found == 0 and n_truth == 0:
+        return 1.0
+    if n_found == 0 or n_truth == 0:
+        return 0.0
+    precision = float((found & near_truth).sum()) / n_found
+    recall = float((truth & near_found).sum()) / n_truth
+    return 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
+
+
+def structure_score(image: np.ndarray, truth: np.ndarray) -> float:
+    _check(image, truth)
+    return edge_f1(edges(image), edges(truth))
+
+
+def _power_1d(x: np.ndarray, axis: int, window: bool) -> np.ndarray:
+    """Mean power spectrum along ``axis`` (rfft bins 0..N/2), mean removed per line."""
+    x = x - x.mean(axis=axis, keepdims=True)
+    if window:
+        shape = [1, 1]
+        shape[axis] = x.shape[axis]
+        x = x * np.hanning(x.shape[axis]).reshape(shape)
+    p = np.abs(np.fft.rfft(x, axis=axis)) ** 2
+    return p.mean(axis=1 - axis)
+
+
+def _peak(power: np.ndarray, period: int) -> float:
+    """Power at 1/period cycles per pixel over the median power of the bins around it."""
+    n = 2 * (len(power) - 1)  # signal length
+    k = n // period
+    lo, hi = max(1, int(k * 0.8)), min(len(power) - 1, int(np.ceil(k * 1.2)))
+    around = np.r_[power[lo : max(lo, k - 1)], power[k + 2 : hi + 1]]
+    if k >= len(power) - 1:  # the Nyquist bin: compare with the band just below it
+        around = power[int(k * 0.75) : k - 1]
+    return float(power[k] / max(np.median(around), 1e-12))
+
+
+def spectral_peaks(image: np.ndarray) -> dict[str, float]:
+    """Peaks at periods 2 (Nyquist) and 4 pixels, the larger of the horizontal and vertical one.
+
+    Horizontally the panorama is periodic and needs no window; vertically a Hann window keeps
+    the poles from leaking into every bin.
+    """
+    y = _luma(image)
+    out = {}
+    for period, key in ((2, "nyquist_peak"), (4, "period4_peak")):
+        h = _peak(_power_1d(y, 1, window=False), period)
+        v = _peak(_power_1d(y, 0, window=True), period)
+        out[key] = max(h, v)
+    return out
+
+
+def nyquist_peak(image: np.ndarray) -> float:
+    return spectral_peaks(image)["nyquist_peak"]
