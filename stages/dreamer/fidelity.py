@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import scipy.linalg
 
 EDGE_LOW, EDGE_HIGH = 40, 100
 """Canny hysteresis thresholds on 8-bit luminance (after a 3x3 Gaussian blur)."""
@@ -69,12 +68,18 @@ def to_lab(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
 
 
+def _psd_sqrt(m: np.ndarray) -> np.ndarray:
+    """Square root of a symmetric positive semi-definite matrix (a flat class has a singular one)."""
+    w, v = np.linalg.eigh((m + m.T) / 2)
+    return (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+
+
 def gaussian_w2(x: np.ndarray, y: np.ndarray) -> float:
     """2-Wasserstein distance between Gaussians fitted to the rows of x and of y ([N,3] each)."""
     mx, my = x.mean(0), y.mean(0)
     cx, cy = np.cov(x, rowvar=False), np.cov(y, rowvar=False)
-    root_y = scipy.linalg.sqrtm(cy).real
-    cross = scipy.linalg.sqrtm(root_y @ cx @ root_y).real
+    root_y = _psd_sqrt(cy)
+    cross = _psd_sqrt(root_y @ cx @ root_y)
     w2 = float(((mx - my) ** 2).sum() + np.trace(cx + cy - 2 * cross))
     return float(np.sqrt(max(w2, 0.0)))
 

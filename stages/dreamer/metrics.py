@@ -162,17 +162,33 @@ class DreamerEvaluation:
     examples: list[Example] = field(default_factory=list)
 
 
-def _image_scores(image: np.ndarray, truth: np.ndarray | None, sem: np.ndarray) -> dict[str, float]:
-    row = fidelity.spectral_peaks(image)
-    if truth is not None:
-        row.update(psnr=fidelity.psnr(image, truth), ssim=fidelity.ssim(image, truth),
-                   colour_distance=fidelity.colour_distance(image, truth, sem),
-                   structure=fidelity.structure_score(image, truth))
-    return row
+class Scores:
+    """Per-panorama scores of one candidate over several houses, and its texture consistency."""
 
+    def __init__(self):
+        self.rows: list[dict[str, float]] = []
+        self.judged: dict[int, list] = {}
 
-def _summary(rows: list[dict[str, float]]) -> dict[str, float]:
-    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]} if rows else {}
+    def add(self, image: np.ndarray, truth: np.ndarray | None, sem: np.ndarray | None, house: int, label: str,
+            peaks_only: bool = False) -> None:
+        """``image``, ``truth`` and ``sem`` at the size compared; ``house`` groups the texture judge."""
+        row = fidelity.spectral_peaks(image)
+        if truth is not None and not peaks_only:
+            row.update(psnr=fidelity.psnr(image, truth), ssim=fidelity.ssim(image, truth),
+                       colour_distance=fidelity.colour_distance(image, truth, sem),
+                       structure=fidelity.structure_score(image, truth))
+        self.rows.append(row)
+        if sem is not None:
+            self.judged.setdefault(house, []).append((texture_descriptor(image, sem), label))
+
+    def summary(self) -> dict[str, float]:
+        out = {k: float(np.mean([r[k] for r in self.rows])) for k in self.rows[0]} if self.rows else {}
+        # Texture consistency within each house (views of different houses are not compared).
+        per_house = [texture_consistency(np.stack([d for d, _ in items]), [lab for _, lab in items])
+                     for items in self.judged.values() if len(items) > 1]
+        if per_house:
+            out.update({k: float(np.nanmean([h[k] for h in per_house])) for k in per_house[0]})
+        return out
 
 
 class Measurer:
@@ -219,67 +235,47 @@ class Measurer:
             out["learned"] = self.dream("full", pair)
         return out
 
+    def classes(self, pair: PairToMeasure, vp: str, size: tuple[int, int]) -> np.ndarray:
+        return resize_to(read_classes(self.ds.pano_path(pair.a.scan, vp, "sem")), size, cv2.INTER_NEAREST)
+
     def measure(self, pairs: list[PairToMeasure], why_no_truth: str | None, examples: int = 0) -> tuple[dict, list[Example]]:
-        rows: dict[str, list] = {}
-        judged: dict[str, list] = {}
-        labels: list[str] = []
+        """Every candidate (and the truth's own spectral peaks and texture consistency) on ``pairs``."""
+        scores: dict[str, Scores] = {}
         shown = []
         for k, pair in enumerate(pairs):
             size = self.eval_size(pair)
-            cands = self.candidates(pair)
             truth = self.truths(pair) if why_no_truth is None else None
-            vps = list(pair.plan.texture_source)
-            sems = {vp: resize_to(read_classes(self.ds.pano_path(pair.a.scan, vp, "sem")), size, cv2.INTER_NEAREST) for vp in vps}
-            names = dict(cands) | ({"truth": truth} if truth is not None else {})
-            for name, images in names.items():
-                for vp in vps:
-                    img = resize_to(images[vp], size)
-                    if name != "truth":
-                        rows.setdefault(name, []).append(_image_scores(img, resize_to(truth[vp], size) if truth else None, sems[vp]))
-                    else:
-                        rows.setdefault(name, []).append(fidelity.spectral_peaks(img))
-                    judged.setdefault(name, []).append((texture_descriptor(img, sems[vp]), k))
-            house_labels = room_labels(pair.a)
-            labels += [f"{k}/{house_labels.get(vp, vp)}" for vp in vps]
+            named = self.candidates(pair) | ({"truth": truth} if truth is not None else {})
+            labels = room_labels(pair.a)
+            for vp in pair.plan.texture_source:
+                sem, want = self.classes(pair, vp, size), resize_to(truth[vp], size) if truth else None
+                for name, images in named.items():
+                    scores.setdefault(name, Scores()).add(resize_to(images[vp], size), want, sem, k,
+                                                          labels.get(vp, vp), peaks_only=name == "truth")
             if k < examples:
-                vp = pair.a.key_nodes[0] if pair.a.key_nodes else vps[0]
-                images = {"A": names["identity"][vp], "B": read_pano(self.ds.pano_path(pair.b.scan, pair.plan.texture_source[vp]))}
-                images |= {name: imgs[vp] for name, imgs in names.items() if name != "identity"}
+                vp = pair.a.key_nodes[0] if pair.a.key_nodes else next(iter(pair.plan.texture_source))
+                images = {"A": named["identity"][vp], "B": read_pano(self.ds.pano_path(pair.b.scan, pair.plan.texture_source[vp]))}
+                images |= {name: imgs[vp] for name, imgs in named.items() if name != "identity"}
                 shown.append(Example(f"{pair.scan or pair.a.scan} ({pair.a.scan} dressed by {pair.b.scan})", images))
-        out = {}
-        for name, scored in rows.items():
-            out[name] = _summary(scored)
-            out[name].update(self._judge(judged[name], labels))
-        return out, shown
-
-    @staticmethod
-    def _judge(descriptors: list, labels: list[str]) -> dict[str, float]:
-        """Texture consistency within each house (views of different houses are not compared)."""
-        per_house: dict[int, list] = {}
-        for (d, k), label in zip(descriptors, labels):
-            per_house.setdefault(k, []).append((d, label))
-        scores = [texture_consistency(np.stack([d for d, _ in items]), [lab for _, lab in items])
-                  for items in per_house.values() if len(items) > 1]
-        return {key: float(np.nanmean([s[key] for s in scores])) for key in scores[0]} if scores else {}
+        return {name: sc.summary() for name, sc in scores.items()}, shown
 
     @torch.no_grad()
-    def model_rows(self, pairs: list[PairToMeasure], why_no_truth: str | None, frozen: Frozen) -> dict:
-        """Per checkpoint, its dreams of the exported pairs afresh: the ablation's table."""
+    def model_rows(self, pairs: list[PairToMeasure], why_no_truth: str | None, frozen: Frozen, classes: bool = True) -> dict:
+        """Per checkpoint, its dreams of the exported pairs afresh: the ablation's table (without
+        class maps, only its spectral peaks and the CLIP-like measures)."""
         out = {}
         for name, (_, ckpt) in self.models.items():
-            scored, judged, labels, sem_mae, sem_cos, gen_feats, src_feats = [], [], [], [], [], [], []
+            scores, sem_mae, sem_cos, gen_feats, src_feats = Scores(), [], [], [], []
             size = tuple(ckpt["resolution"])
             for k, pair in enumerate(pairs):
                 dreamt = self.dream(name, pair)
                 vps = list(dreamt)
                 truth = self.truths(pair) if why_no_truth is None else None
-                house_labels = room_labels(pair.a)
+                labels = room_labels(pair.a)
                 for vp in vps:
-                    img = resize_to(dreamt[vp], size)
-                    sem = resize_to(read_classes(self.ds.pano_path(pair.a.scan, vp, "sem")), size, cv2.INTER_NEAREST)
-                    scored.append(_image_scores(img, resize_to(truth[vp], size) if truth else None, sem))
-                    judged.append((texture_descriptor(img, sem), k))
-                    labels.append(f"{k}/{house_labels.get(vp, vp)}")
+                    sem = self.classes(pair, vp, size) if classes else None
+                    scores.add(resize_to(dreamt[vp], size), resize_to(truth[vp], size) if truth else None, sem, k,
+                               labels.get(vp, vp))
                 if frozen.clip is not None:
                     pano_c = to_tensor([resize_to(dreamt[vp], size) for vp in vps], self.device)
                     pano_a = to_tensor([read_pano(self.ds.pano_path(pair.a.scan, vp), size) for vp in vps], self.device)
@@ -289,13 +285,24 @@ class Measurer:
                     sem_cos.append(float(1 - (fa * fc).sum(1).mean()))
                     gen_feats.append(fc.cpu().numpy())
                     src_feats.append(fa.cpu().numpy())
-            row = {"step": int(ckpt.get("step", 0)), **_summary(scored), **self._judge(judged, labels)}
+            row = {"step": int(ckpt.get("step", 0)), **scores.summary()}
             if sem_mae:
                 row["semantic_mae"] = float(np.mean(sem_mae))
                 row["semantic_cosine_distance"] = float(np.mean(sem_cos))
                 row["frechet_clip"] = frechet_distance(np.concatenate(gen_feats), np.concatenate(src_feats))
             out[name] = row
         return out
+
+
+def missing_classes(ds: Dataset, pairs: list[PairToMeasure]) -> str | None:
+    """Why the per-class measures cannot run (a panorama without its class map), or None."""
+    for p in pairs:
+        for scan, vps in ((p.a.scan, p.plan.texture_source), (p.b.scan, set(p.plan.texture_source.values()))):
+            absent = [vp for vp in vps if not ds.pano_path(scan, vp, "sem").is_file()]
+            if absent:
+                return (f"{ds.pano_path(scan, absent[0], 'sem')} is missing: the per-class measures and the colour "
+                        "transfer need the panoramas' class maps")
+    return None
 
 
 @torch.no_grad()
@@ -315,6 +322,10 @@ def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "
             metrics[key] = {"absent": "no generated houses" if key == "exported" else
                             f"needs 2 or more held-out houses with rooms, found {len(ds.houses(['heldout']))}"}
             continue
+        no_classes = missing_classes(ds, pairs)
+        if no_classes:
+            metrics[key] = {"absent": no_classes}
+            continue
         scans = sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})
         why = m.truth.available(scans)
         values, ex = m.measure(pairs, why, examples if key == "exported" else 0)
@@ -330,8 +341,9 @@ def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "
 
             frozen.clip = load_clip(clip_path, device)
         pairs = exported or heldout_pairs(root, houses, seed)
-        why = m.truth.available(sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})) if pairs else "no pairs"
-        metrics["models"] = m.model_rows(pairs, why, frozen) if pairs else {}
+        classes = missing_classes(ds, pairs) is None
+        why = m.truth.available(sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})) if classes else "no class maps"
+        metrics["models"] = m.model_rows(pairs, why, frozen, classes) if pairs else {}
     return DreamerEvaluation(metrics, shown)
 
 

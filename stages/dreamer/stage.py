@@ -89,10 +89,11 @@ class TrainDreamerStage(Stage):
                 ctx.write_bytes(rel, data)
             hist = final["history"]
             stats[f"{run.tag}_steps"] = run.steps
-            for k in ("rec", "total"):
+            for k in ("rec", "total", "alpha"):
                 tail = hist[k][-max(1, run.steps // 10):]
                 stats[f"{run.tag}_{k}_last"] = round(float(np.mean(tail)), 4)
-            stats[f"{run.tag}_rec_first"] = round(float(np.mean(hist["rec"][: max(1, run.steps // 10)])), 4)
+            for k in ("rec", "alpha"):
+                stats[f"{run.tag}_{k}_first"] = round(float(np.mean(hist[k][: max(1, run.steps // 10)])), 4)
         ctx.write_json(f"{FIGURES}/history.json", {"note": "per-step losses are inside the checkpoints"} | stats)
         return stats
 

@@ -64,7 +64,10 @@ def _grid(pano_w: int, size: tuple[int, int], device, dtype) -> torch.Tensor:
     grid = _GRIDS.get(key)
     if grid is None:
         g = directions_to_pano_grid(view_rays(size), pano_w)  # (36, h, w, 2)
-        grid = torch.from_numpy(g.reshape(1, N_VIEWS * size[0], size[1], 2)).to(device=device, dtype=dtype)
+        # A grid first made under inference mode (a model's evaluation) would be an inference
+        # tensor, which a later training step cannot save for backward: make it a normal one.
+        with torch.inference_mode(False):
+            grid = torch.from_numpy(g.reshape(1, N_VIEWS * size[0], size[1], 2)).to(device=device, dtype=dtype)
         _GRIDS[key] = grid
     return grid
 

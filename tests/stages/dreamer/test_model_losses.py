@@ -5,24 +5,30 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from stages.dreamer.losses import LossSettings, reweighting, total_loss
+from dataclasses import replace
+
+from stages.dreamer.fidelity import nyquist_peak
+from stages.dreamer.data import to_uint8
+from stages.dreamer.losses import LossSettings, discriminator_loss, generated_loss, real_loss, reweighting, total_loss
 from stages.dreamer.model import Dreamer, DreamerNetConfig, PanoConv, checkpoint_dict, load_dreamer
 
 SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,
                          disc_channels=(8, 8, 16))
 
 
-def test_heading_rotation_rolls_semantics_and_keeps_texture():
+@pytest.mark.parametrize("sem_stride, upsample", [(8, "shuffle"), (8, "resize"), (4, "resize"), (4, "shuffle")])
+def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample):
     torch.manual_seed(0)
-    model = Dreamer(SMALL).eval()
+    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample)).eval()
     pano = torch.rand(2, 3, 32, 64)
     rolled = pano.roll(16, dims=3)  # two stride-8 cells
     with torch.no_grad():
         t, s = model.E(pano)
         t2, s2 = model.E(rolled)
         out, out2 = model.G(t, s), model.G(t2, s2)
+    assert s.shape[-2:] == (32 // sem_stride, 64 // sem_stride)
     assert torch.allclose(t, t2, atol=1e-5)
-    assert torch.allclose(s.roll(2, dims=3), s2, atol=1e-4)
+    assert torch.allclose(s.roll(16 // sem_stride, dims=3), s2, atol=1e-4)
     assert torch.allclose(out.roll(16, dims=3), out2, atol=1e-4)
     assert out.shape == pano.shape and 0 <= out.min() and out.max() <= 1
 
@@ -55,6 +61,36 @@ def test_alpha_is_eq7_clamped_and_constant():
     gadv, gdec = torch.autograd.grad(out["total"], [adv, dec])
     # alpha carries no gradient: d total / d L_adv is lambda_2 alone, not lambda_2 - lambda_4 * reg / 2.
     assert torch.isclose(gadv, torch.tensor(1.0)) and torch.isclose(gdec, torch.tensor(2.0))
+
+
+def test_alpha_at_the_gan_equilibrium_is_off_with_log_losses_and_not_with_least_squares():
+    """D unsure of everything: a logit of 0 (BCE), a score of 1/2 (LSGAN)."""
+    unsure = {"bce": torch.zeros(4, 1, 2, 2), "lsgan": torch.full((4, 1, 2, 2), 0.5)}
+    alphas = {}
+    for kind, scores in unsure.items():
+        adv, dec = generated_loss(scores, kind), generated_loss(scores, kind) + generated_loss(scores, kind)
+        alphas[kind] = float(reweighting(adv, dec))
+    assert alphas["bce"] == 0.0  # 1 - 3 log 2 / 2 < 0, clamped
+    assert alphas["lsgan"] == pytest.approx(1 - 3 * 0.25 / 2)
+    # Least squares: generated images are pushed to 1 by D and to 0 by G; real ones to 0.
+    x = torch.tensor([0.0, 1.0])
+    assert torch.allclose(torch.stack([generated_loss(v, "lsgan") for v in x]), torch.tensor([0.0, 1.0]))
+    assert torch.allclose(torch.stack([real_loss(v, "lsgan") for v in x]), torch.tensor([1.0, 0.0]))
+    d = discriminator_loss(torch.zeros(2), torch.ones(2), torch.ones(2), torch.ones(2), "lsgan")
+    assert float(d["d_total"]) == 0.0, "a perfect D has no loss"
+
+
+def test_resize_upsampling_leaves_no_checkerboard_at_initialisation():
+    """A pixel-shuffle G has four sets of weights per 2x2 cell and paints a checkerboard before
+    training; bilinear upsampling then a convolution does not."""
+    peaks = {}
+    for upsample in ("shuffle", "resize"):
+        torch.manual_seed(0)
+        model = Dreamer(replace(SMALL, upsample=upsample)).eval()
+        with torch.no_grad():
+            out = model.swap(torch.rand(2, 3, 64, 128), torch.rand(2, 3, 64, 128))
+        peaks[upsample] = max(nyquist_peak(img) for img in to_uint8(out))
+    assert peaks["shuffle"] > 5 and peaks["resize"] < 2, peaks
 
 
 def test_switches_drop_their_term():

@@ -172,3 +172,17 @@ def test_png16_round_trips_through_cv2_and_pillow():
             np.testing.assert_array_equal(np.array(decoded), img)
     with pytest.raises(ValueError, match="uint16"):
         png16(np.zeros((2, 2), np.uint8), True)
+
+
+def test_views_cut_first_under_inference_mode_still_train():
+    """A model's evaluation (inference mode) may cut views first; its cached sampling grid must
+    not be an inference tensor that a later training step cannot save for backward."""
+    from stages.world import views
+
+    size = (7, 9)  # a size no other test caches
+    views._GRIDS.clear()
+    with torch.inference_mode():
+        pano_to_views(torch.rand(1, 3, 16, 32), size)
+    panos = torch.rand(1, 3, 16, 32, requires_grad=True)
+    pano_to_views(panos, size).sum().backward()
+    assert panos.grad is not None
