@@ -47,8 +47,9 @@ class DreamerConfig(BaseModel):
     dec_blocks: int = Field(1, ge=0, description="Residual blocks of G at stride 8.")
     tex_dim: int = Field(128, ge=2, description="Size of M's global texture vector.")
     disc_channels: tuple[int, int, int] = Field((32, 64, 128), description="Channels of D's three stride-2 stages.")
-    sem_stride: Literal[4, 8] = Field(8, description="Downsampling of the semantic code f^S (4: twice the resolution of 8).")
+    sem_stride: Literal[2, 4, 8] = Field(8, description="Downsampling of the semantic code f^S (4, 2: two, four times the resolution of 8).")
     upsample: Literal["shuffle", "resize"] = Field("shuffle", description="G's upsampling: pixel shuffle, or bilinear then a convolution (no checkerboard).")
+    tex_every_stage: bool = Field(False, description="f^T also biases every later stage of G and its RGB output, per elevation band.")
     gan_loss: Literal["bce", "lsgan"] = Field("bce", description="Adversarial terms: KED's log losses, or least squares (keeps eq. 7's alpha in [0, 1]).")
     clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
     speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
@@ -58,7 +59,7 @@ class DreamerConfig(BaseModel):
             channels=tuple(self.channels), sem_channels=self.sem_channels, sem_blocks=self.sem_blocks,
             tex_branch=tuple(self.tex_branch), tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
             tex_dim=self.tex_dim, disc_channels=tuple(self.disc_channels), sem_stride=self.sem_stride,
-            upsample=self.upsample,
+            upsample=self.upsample, tex_every_stage=self.tex_every_stage,
         )
 
     def settings(self, regularise: bool = True) -> LossSettings:

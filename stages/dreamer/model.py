@@ -3,7 +3,7 @@
 E splits an equirectangular panorama into a texture code f^T and a semantic code f^S. f^T is
 shallow and wide: a few convolutions, many channels, pooled over azimuth into a handful of
 elevation bands (floor, walls, ceiling), so that it carries no layout and one code can dress
-every view of a room whatever the camera heading. f^S is deep and narrow: a stride-8 (or 4) map
+every view of a room whatever the camera heading. f^S is deep and narrow: a stride-8 (4, 2) map
 with a few channels after residual blocks. G decodes the concatenation [f^T, f^S]; D is a patch
 discriminator; M maps f^T to the global texture vector of eq. 4.
 
@@ -45,10 +45,12 @@ class DreamerNetConfig:
     disc_channels: tuple[int, int, int] = (32, 64, 128)
     """Channels of D's stride-2 stages."""
     sem_stride: int = 8
-    """Downsampling of f^S: 8 (three stride-2 stages) or 4 (two, a code at twice the resolution)."""
+    """Downsampling of f^S: 8 (three stride-2 stages), 4 or 2 (a code at 2 or 4 times the resolution)."""
     upsample: str = "shuffle"
     """How G doubles its resolution: "shuffle" (a convolution to 4x the channels, then pixel
     shuffle) or "resize" (bilinear upsampling, wrapping the width, then a convolution)."""
+    tex_every_stage: bool = False
+    """f^T enters every stage of G and its output (a per-band bias), not only its first layer."""
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -166,6 +168,10 @@ class Decoder(nn.Module):
         if cfg.upsample not in ("shuffle", "resize"):
             raise ValueError(f"upsample must be 'shuffle' or 'resize', not {cfg.upsample!r}")
         pairs = list(zip(widths, widths[1:]))
+        # Each later stage (and the RGB output) gets a bias per elevation band from f^T too, so
+        # colour has a short path from B's code to the image instead of one through every layer.
+        self.tex_stages = nn.ModuleList([nn.Conv2d(cfg.tex_channels, cout, 1) for _, cout in pairs]
+                                        + [nn.Conv2d(cfg.tex_channels, 3, 1)]) if cfg.tex_every_stage else None
         if self.resize:
             self.convs = nn.ModuleList([PanoConv(cin, cout) for cin, cout in pairs])
             self.out = PanoConv(widths[-1], 3)
@@ -178,16 +184,23 @@ class Decoder(nn.Module):
 
     def forward(self, f_tex: torch.Tensor, f_sem: torch.Tensor) -> torch.Tensor:
         """G([f^T, f^S]) -> [B,3,H,W] in [0,1]; f^T may have batch 1 (one code for all)."""
-        h, w = f_sem.shape[-2:]
-        t = F.interpolate(self.mix_tex(f_tex), size=(h, 1), mode="bilinear", align_corners=False)
-        x = F.relu(self.mix_sem(f_sem) + t, inplace=True)
+        x = F.relu(self.mix_sem(f_sem) + bands(self.mix_tex(f_tex), f_sem.shape[-2]), inplace=True)
         x = self.blocks(x)
         for i, conv in enumerate(self.convs):
-            x = upsample_wrapped(x) if self.resize else F.pixel_shuffle(self.ups[i](x), 2)
-            x = F.relu(conv(x), inplace=True)
-        if self.resize:
-            return torch.sigmoid(self.out(upsample_wrapped(x)))
-        return torch.sigmoid(F.pixel_shuffle(self.out(x), 2))
+            x = conv(upsample_wrapped(x) if self.resize else F.pixel_shuffle(self.ups[i](x), 2))
+            if self.tex_stages is not None:
+                x = x + bands(self.tex_stages[i](f_tex), x.shape[-2])
+            x = F.relu(x, inplace=True)
+        x = self.out(upsample_wrapped(x)) if self.resize else F.pixel_shuffle(self.out(x), 2)
+        if self.tex_stages is not None:
+            x = x + bands(self.tex_stages[-1](f_tex), x.shape[-2])
+        return torch.sigmoid(x)
+
+
+def bands(t: torch.Tensor, height: int) -> torch.Tensor:
+    """A map of f^T's few elevation rows [B,C,rows,1] stretched to ``height`` rows (it broadcasts
+    over the width: f^T knows no heading)."""
+    return F.interpolate(t, size=(height, 1), mode="bilinear", align_corners=False)
 
 
 def upsample_wrapped(x: torch.Tensor) -> torch.Tensor:
@@ -202,9 +215,9 @@ def upsample_wrapped(x: torch.Tensor) -> torch.Tensor:
 
 def semantic_widths(cfg: DreamerNetConfig) -> tuple[int, ...]:
     """Channels of E's semantic stages (and, reversed, G's) down to ``sem_stride``."""
-    stages = {4: 2, 8: 3}.get(cfg.sem_stride)
+    stages = {2: 1, 4: 2, 8: 3}.get(cfg.sem_stride)
     if stages is None:
-        raise ValueError(f"sem_stride must be 4 or 8, not {cfg.sem_stride}")
+        raise ValueError(f"sem_stride must be 2, 4 or 8, not {cfg.sem_stride}")
     return tuple(cfg.channels[:stages])
 
 

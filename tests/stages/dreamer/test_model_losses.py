@@ -16,10 +16,11 @@ SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channe
                          disc_channels=(8, 8, 16))
 
 
-@pytest.mark.parametrize("sem_stride, upsample", [(8, "shuffle"), (8, "resize"), (4, "resize"), (4, "shuffle")])
-def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample):
+@pytest.mark.parametrize("sem_stride, upsample, every", [(8, "shuffle", False), (8, "resize", False), (4, "resize", True),
+                                                         (4, "shuffle", True), (2, "resize", True)])
+def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample, every):
     torch.manual_seed(0)
-    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample)).eval()
+    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample, tex_every_stage=every)).eval()
     pano = torch.rand(2, 3, 32, 64)
     rolled = pano.roll(16, dims=3)  # two stride-8 cells
     with torch.no_grad():
