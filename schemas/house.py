@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Literal
 
@@ -163,7 +162,7 @@ class HouseFile(BaseModel):
     def _scan(cls, v):
         return check_plain_id(v, "scan")
 
-    def check(self, path: str | Path) -> "HouseFile":
+    def check(self, path: str | Path) -> HouseFile:
         """Cross-record rules; raises DataError naming the record and field."""
         room_ids = {r.id for r in self.rooms}
         if len(room_ids) != len(self.rooms):
@@ -193,7 +192,7 @@ class HouseFile(BaseModel):
         return self
 
     @classmethod
-    def load(cls, path: str | Path) -> "HouseFile":
+    def load(cls, path: str | Path) -> HouseFile:
         path = Path(path)
         raw = read_json(path)
         if not isinstance(raw, dict):
@@ -207,27 +206,3 @@ class HouseFile(BaseModel):
     def dumps(self) -> str:
         return json.dumps(self.model_dump(mode="json"), separators=(",", ":"))
 
-    def save(self, path: str | Path) -> Path:
-        """Atomic write: a temporary file in the same folder, then a rename."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.dumps(), encoding="utf-8")
-        os.replace(tmp, path)
-        return path
-
-
-def house_split(root: str | Path, scan: str) -> str:
-    """The split (train, heldout, generated) that ``houses/<scan>.json`` gives its house."""
-    path = Path(root) / "houses" / f"{scan}.json"
-    rec = read_json(path)
-    split = rec.get("split") if isinstance(rec, dict) else None
-    if not isinstance(split, str) or not split:
-        raise DataError(path, scan, "split", "missing or not a string")
-    return split
-
-
-def houses_in_splits(root: str | Path, splits) -> list[str]:
-    """Scan ids of ``houses/*.json`` whose split is one of ``splits``, sorted."""
-    wanted = set(splits)
-    return [p.stem for p in sorted((Path(root) / "houses").glob("*.json")) if house_split(root, p.stem) in wanted]

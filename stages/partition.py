@@ -15,7 +15,7 @@ from pipeline.files import atomic_write_bytes
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import SUFFIX, dataset_scans
 from schemas.errors import DataError
-from schemas.house import house_split
+from schemas.layout import Dataset
 from schemas.rooms import RoomsFile, dump_rooms, key_node_count
 from stages.graphlib import Graph, betweenness_centrality, read_graph
 
@@ -108,7 +108,7 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
         for row, rooms in zip(rows, results):
             row.update(region_purity(rooms, truth[rooms.scan]) if rooms.scan in truth else {"purity": None})
     for rooms in results:
-        atomic_write_bytes(Path(out) / "rooms" / f"{rooms.scan}.json", dump_rooms(rooms).encode())
+        atomic_write_bytes(Dataset(out).rooms_path(rooms.scan), dump_rooms(rooms).encode())
     if regions is not None:
         atomic_write_bytes(Path(out) / "partition_purity.json", json.dumps(rows, indent=1).encode())
     return rows
@@ -121,14 +121,14 @@ class PartitionStage(Stage):
     writes = "rooms/<scan>.json"
 
     def tasks(self, root: Path) -> list[str]:
-        scans = dataset_scans(root / "connectivity")
+        data = Dataset(root)
         # A generated house keeps its source house's rooms: the dream stage writes them, mapped
         # to the new viewpoint ids, since Algorithm 1 dresses exactly those rooms.
-        return [s for s in scans
-                if not (root / "houses" / f"{s}.json").is_file() or house_split(root, s) != "generated"]
+        return [s for s in data.scans()
+                if not data.house_path(s).is_file() or data.split_of(s) != "generated"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        return [root / "connectivity" / f"{task}{SUFFIX}"]
+        return [Dataset(root).connectivity_path(task)]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         scan, graph = read_graph(self.inputs(ctx.root, ctx.task)[0])

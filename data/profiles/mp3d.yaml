@@ -38,7 +38,6 @@ features:
   dtype: float16
 export:
   shard_episodes: 2000
-  usd_grid_width: 64
 qa:
   panorama_houses: 6
   bleu_hypotheses: 5000

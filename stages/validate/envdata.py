@@ -264,7 +264,6 @@ def candidate_views(graphs: NavGraphs) -> dict[str, dict[str, list[float]]]:
     rel_e = elevation[:, None] - VIEW_ELEVATION[None, :]
     dist = np.hypot(rel_h, rel_e)
     best = dist.argmin(axis=1)
-    rows = np.arange(len(src))
     scans = np.asarray(g.scans)[g.node_scan]
     out: dict[str, dict[str, list[float]]] = {f"{scans[n]}_{g.vp_ids[n]}": {} for n in range(g.num_nodes)}
     for e, (a, b, v) in enumerate(zip(src.tolist(), dst.tolist(), best.tolist())):

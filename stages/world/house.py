@@ -125,7 +125,7 @@ def _wall_pieces(room: Room, doors: list[Door], height: float):
     out = []
     for ax, coord, a0, a1, s0, s1 in sides:
         holes = sorted((d.s0, d.s1) for d in doors if room.id in d.rooms and d.axis == ax and abs(d.coord - coord) < EPS)
-        spans, z_spans, cur = [], [], s0
+        spans, cur = [], s0
         for h0, h1 in holes:
             spans.append((cur, h0, 0.0, height))
             spans.append((h0, h1, DOOR_H, height))

@@ -141,7 +141,6 @@ def _carve_small(rng, rects: list, n_small: int, keep: int | None) -> list:
 def _assign_types(rng, rects: list, hallway_index: int | None, n_small: int) -> list[str]:
     """Types by size: the last ``n_small`` rects are the carved small rooms."""
     others = [i for i in range(len(rects)) if i != hallway_index]
-    n = len(others)
     small_order = [SMALL_TYPES[0]] + [str(t) for t in rng.permutation(SMALL_TYPES[1:4])] + list(SMALL_TYPES[4:])
     big = [i for i in others if i < len(rects) - n_small]
     areas = {i: (rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1]) for i in big}

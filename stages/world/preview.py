@@ -6,8 +6,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from schemas.connectivity import load_connectivity
 from schemas.house import HouseFile
+from schemas.layout import Dataset
 from stages.world.catalog import MPCAT40
 
 ROOM_COLOURS = {
@@ -28,9 +28,10 @@ def write_previews(root: Path, out: Path, panoramas: int = 3) -> list[Path]:
     root, out = Path(root), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for house_path in sorted((root / "houses").glob("*.json")):
-        house = HouseFile.load(house_path)
-        _, conn = load_connectivity(root / "connectivity" / f"{house.scan}_connectivity.json")
+    data = Dataset(root)
+    for scan in data.houses():
+        house = data.house(scan)
+        conn = data.connectivity(scan)
         fig = plt.figure(figsize=(14, 6 + 1.8 * panoramas), dpi=90)
         grid = fig.add_gridspec(2 + panoramas, 2, height_ratios=[3, 3] + [1.4] * panoramas)
         ax = fig.add_subplot(grid[:2, :])
@@ -65,7 +66,7 @@ def write_previews(root: Path, out: Path, panoramas: int = 3) -> list[Path]:
         picks = _spread(house, panoramas)
         for k, i in enumerate(picks):
             vp = house.viewpoints[i]
-            img = cv2.imread(str(root / "panos" / house.scan / f"{vp.id}.rgb.jpg"))[:, :, ::-1]
+            img = cv2.imread(str(data.pano_path(house.scan, vp.id)))[:, :, ::-1]
             a = fig.add_subplot(grid[2 + k, :])
             a.imshow(img, aspect="auto")
             a.set_axis_off()

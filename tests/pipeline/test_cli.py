@@ -97,3 +97,14 @@ def test_a_stage_module_that_fails_to_import_raises_its_own_error(tmp_path, monk
 def test_unknown_stage_name_is_one_line_and_nonzero():
     res = envdream("run", "--profile", "tiny", "--stages", "world,bogus", "--out", "/nonexistent/x")
     assert res.returncode == 2 and "unknown stage 'bogus'" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_every_shipped_profile_is_a_valid_config():
+    # A profile keeping a field a stage no longer has is refused (extra="forbid") only when
+    # someone runs it; this catches it when the field is removed.
+    from pipeline.config import PROFILES_DIR, load_config
+
+    names = sorted(p.stem for p in PROFILES_DIR.glob("*.yaml"))
+    assert {"default", "tiny"} <= set(names)
+    for name in names:
+        assert load_config(name).profile == name

@@ -31,7 +31,7 @@ from schemas.mp3d_house import (
     REGION_TYPES, Category, HouseSegmentation, Image, Level, Object, Panorama, Portal, Region, Segment, Surface,
     Vertex, dump_house,
 )
-from stages.world.catalog import CATEGORIES, MPCAT40, MPCAT40_INDEX
+from stages.world.catalog import CATEGORIES, MPCAT40_INDEX
 from stages.world.furnish import DOOR_H
 from stages.world.house import House, _wall_pieces, generate_house
 from stages.world.instructions import make_episodes

@@ -95,7 +95,7 @@ def test_house_schema_round_trip_and_errors(tmp_path):
     path = tmp_path / "h.json"
     path.write_text(json.dumps(_minimal()))
     house = HouseFile.load(path)
-    house.save(tmp_path / "again.json")
+    (tmp_path / "again.json").write_text(house.dumps())
     assert HouseFile.load(tmp_path / "again.json") == house
     for mutate, field in [(lambda d: d["viewpoints"][0].update(views=[[]] * 35), "views"),
                           (lambda d: d["viewpoints"][0].update(id="a_b"), "id"),

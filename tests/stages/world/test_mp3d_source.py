@@ -24,7 +24,7 @@ from schemas.mp3d_download import DepthCamera
 from schemas.mp3d_house import REGION_TYPES
 from schemas.r2r import load_r2r
 from stages.world.render import Renderer
-from stages.world.skybox import faces_to_pano, pose_rotation
+from stages.world.skybox import faces_to_pano
 from stages.world.sources.mp3d import HEADING0, locate_room
 from stages.world.sources.mp3d_depth import undistorted_depth_pano
 from tests.stages.world.mp3d_download import real_like_rotation, render_faces
