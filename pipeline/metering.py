@@ -11,7 +11,9 @@ import time
 
 import psutil
 
-SAMPLE_S = 0.05
+SAMPLE_S = 0.2
+"""Seconds between RSS samples. A tree sample lists every process (psutil scans /proc), so it is
+not free; a peak shorter than this can be missed, which stages that hold memory for seconds do not."""
 
 
 class _Sampler:

@@ -9,6 +9,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.registry import ENTRIES
+from schemas.connectivity import PROBE_SCAN
 from schemas.house import HouseFile
 from schemas.r2r import load_r2r
 from schemas.rooms import load_rooms
@@ -50,7 +51,9 @@ def test_generated_houses_are_complete_and_follow_their_sources(tiny):
 
 
 def test_exports_agree_with_each_other(tiny):
-    scans = (tiny / "connectivity" / "scans.txt").read_text().split()
+    listed = (tiny / "connectivity" / "scans.txt").read_text().split()
+    assert PROBE_SCAN in listed  # the one-viewpoint graph every trainer opens first
+    scans = [s for s in listed if s != PROBE_SCAN]
     assert len(scans) == 3 + 4
     generated = load_r2r(tiny / "annotations" / "R2R_generated.json")
     assert {e.scan for e in generated} <= {s for s in scans if s.startswith("dream")}
@@ -72,7 +75,7 @@ def test_exports_agree_with_each_other(tiny):
     # on the exported houses against their ground truth, beside both baselines, and per checkpoint.
     dreamer = metrics["dreamer"]
     exported = dreamer["exported"]
-    assert exported["houses"] >= 1 and exported["method"] == "ked" and exported["truth"] == "rendered"
+    assert exported["houses"] >= 1 and exported["method"] == "ked" and exported["ground_truth"] == "rendered"
     for name in ("learned", "transfer", "identity"):
         assert all(exported[name][k] is not None for k in ("psnr", "ssim", "colour_distance", "structure", "texture_gap"))
     assert "absent" in dreamer["heldout"]  # the tiny profile has one held-out house

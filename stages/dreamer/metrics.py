@@ -300,7 +300,8 @@ def missing_classes(ds: Dataset, pairs: list[PairToMeasure]) -> str | None:
         for scan, vps in ((p.a.scan, p.plan.texture_source), (p.b.scan, set(p.plan.texture_source.values()))):
             absent = [vp for vp in vps if not ds.pano_path(scan, vp, "sem").is_file()]
             if absent:
-                return (f"{ds.pano_path(scan, absent[0], 'sem')} is missing: the per-class measures and the colour "
+                missing = ds.pano_path(scan, absent[0], "sem").relative_to(ds.root)  # not the run's own folder name
+                return (f"{missing} is missing: the per-class measures and the colour "
                         "transfer need the panoramas' class maps")
     return None
 
@@ -332,7 +333,7 @@ def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "
         shown += ex
         metrics[key] = {"houses": len(pairs), "panoramas": sum(len(p.plan.texture_source) for p in pairs),
                         "method": pairs[0].method if key == "exported" else "ked (dreamt afresh)",
-                        "truth": "rendered" if why is None else f"absent: {why}", **values}
+                        "ground_truth": "rendered" if why is None else f"absent: {why}", **values}
     if m.models:
         frozen = Frozen()
         clip_path = root / "checkpoints" / "clip.pt"

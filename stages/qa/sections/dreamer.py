@@ -56,8 +56,8 @@ def build(r: Report) -> dict:
             notes.append(f"Fidelity on {title}: not measured ({block['absent']}).")
             continue
         caption = (f"Swap fidelity on the {title}: {block['houses']} houses, {block['panoramas']} panoramas, "
-                   f"dreamt by {block['method']}; ground truth {block['truth']}")
-        cols = [c for c in (*CANDIDATES, "truth") if c in block]
+                   f"dreamt by {block['method']}; ground truth {block['ground_truth']}")
+        cols = [c for c in (*CANDIDATES, "truth") if isinstance(block.get(c), dict)]
         rows = [[label, better, *[block[c].get(k) for c in cols]] for k, label, better in FIDELITY_ROWS
                 if any(k in block[c] for c in cols)]
         tables.append(table(["measure", "better", *cols], rows, caption))

@@ -121,8 +121,14 @@ def test_rerun_does_nothing_and_a_fresh_run_is_byte_identical(exported, tmp_path
     rels = sorted(p.relative_to(exported).as_posix() for p in exported.rglob("*")
                   if p.is_file() and ".state" not in p.parts and p.name != "manifest.json")
     assert any(r.endswith(".mcap") for r in rels) and any(r.endswith(".usdc") for r in rels)
-    differ = [r for r in rels if sha256_file(exported / r) != sha256_file(fresh / r)]
+    # The QA report also records what the run cost (wall and CPU time), which no two runs share;
+    # everything else in it must agree.
+    costs = {"qa/timing.png", "qa/report.html", "qa/metrics.json"}
+    differ = [r for r in rels if r not in costs and sha256_file(exported / r) != sha256_file(fresh / r)]
     assert differ == []
+    without_costs = [{k: v for k, v in json.loads((d / "qa" / "metrics.json").read_text()).items() if k != "timing"}
+                     for d in (exported, fresh)]
+    assert without_costs[0] == without_costs[1]
     before = {r: sha256_file(fresh / r) for r in rels}
     fx.run_stages(fresh, ["features", "export", "qa"])
     manifest = json.loads((fresh / "manifest.json").read_text())
