@@ -50,6 +50,7 @@ class DreamerConfig(BaseModel):
     sem_stride: Literal[2, 4, 8] = Field(8, description="Downsampling of the semantic code f^S (4, 2: two, four times the resolution of 8).")
     upsample: Literal["shuffle", "resize"] = Field("shuffle", description="G's upsampling: pixel shuffle, or bilinear then a convolution (no checkerboard).")
     tex_every_stage: bool = Field(False, description="f^T also biases every later stage of G and its RGB output, per elevation band.")
+    decoder: Literal["synth", "modulate"] = Field("synth", description="G's output: the image, or per-pixel affine colour on A's standardised luminance (f^S carries it), so edges stay A's.")
     gan_loss: Literal["bce", "lsgan"] = Field("bce", description="Adversarial terms: KED's log losses, or least squares (keeps eq. 7's alpha in [0, 1]).")
     clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
     speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
@@ -59,7 +60,7 @@ class DreamerConfig(BaseModel):
             channels=tuple(self.channels), sem_channels=self.sem_channels, sem_blocks=self.sem_blocks,
             tex_branch=tuple(self.tex_branch), tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
             tex_dim=self.tex_dim, disc_channels=tuple(self.disc_channels), sem_stride=self.sem_stride,
-            upsample=self.upsample, tex_every_stage=self.tex_every_stage,
+            upsample=self.upsample, tex_every_stage=self.tex_every_stage, decoder=self.decoder,
         )
 
     def settings(self, regularise: bool = True) -> LossSettings:

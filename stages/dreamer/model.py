@@ -51,6 +51,10 @@ class DreamerNetConfig:
     shuffle) or "resize" (bilinear upsampling, wrapping the width, then a convolution)."""
     tex_every_stage: bool = False
     """f^T enters every stage of G and its output (a per-band bias), not only its first layer."""
+    decoder: str = "synth"
+    """What G outputs: "synth" (the RGB image itself) or "modulate" (per-pixel affine colour
+    parameters applied to the structure map f^S carries: A's standardised luminance, so that
+    layout and edges come from A and colour only from f^T)."""
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -122,6 +126,7 @@ class Encoder(nn.Module):
         self.sem_convs = nn.ModuleList([PanoConv(cin, cout, stride=2) for cin, cout in zip((1, *widths), widths)])
         self.sem_blocks = nn.Sequential(*(ResBlock(widths[-1]) for _ in range(cfg.sem_blocks)))
         self.sem_head = nn.Conv2d(widths[-1], cfg.sem_channels, 1)
+        self.modulate, self.sem_stride = modulating(cfg), cfg.sem_stride
         self.register_buffer("luma", torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1), persistent=False)
 
     def texture(self, images: torch.Tensor) -> torch.Tensor:
@@ -133,11 +138,18 @@ class Encoder(nn.Module):
         return F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
 
     def semantic(self, images: torch.Tensor) -> torch.Tensor:
-        """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``."""
-        x = F.instance_norm((images * self.luma.to(images.dtype)).sum(1, keepdim=True))
+        """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``; with the modulating
+        decoder, [B,Cs+s*s,H/s,W/s]: the code, then the structure map (``structure_map``)."""
+        luma = F.instance_norm((images * self.luma.to(images.dtype)).sum(1, keepdim=True))
+        x = luma
         for conv in self.sem_convs:
             x = F.relu(conv(x), inplace=True)
-        return F.instance_norm(self.sem_head(self.sem_blocks(x)))
+        code = F.instance_norm(self.sem_head(self.sem_blocks(x)))
+        if not self.modulate:
+            return code
+        # The full-resolution luminance rides along as s*s channels at the code's stride
+        # (space to depth), so f^S stays one tensor that batches, splits and indexes as before.
+        return torch.cat([code, F.pixel_unshuffle(luma, self.sem_stride).to(code.dtype)], dim=1)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """E(I) = (f^T, f^S)."""
@@ -152,12 +164,20 @@ class Decoder(nn.Module):
     shows as a checkerboard (a spectral peak at the Nyquist frequency) until training evens
     them out. With ``"resize"`` each doubling is bilinear upsampling (whose response is zero
     at the new Nyquist frequency) followed by a 3x3 convolution, the same at every pixel.
+
+    With ``decoder="modulate"`` the last layer also reads the structure map of f^S (A's
+    standardised luminance L at full resolution) and outputs, per pixel and RGB channel, a
+    gain a and an offset b: the image is sigmoid(a * L + b). Edges and layout are then A's by
+    construction (they are L's), and what G learns is which colour and contrast each part of
+    the layout takes from f^T; L has no hue, tone or contrast of its own to leak.
     """
 
     def __init__(self, cfg: DreamerNetConfig):
         super().__init__()
         widths = semantic_widths(cfg)[::-1]  # deepest first, e.g. (c3, c2, c1)
         top = widths[0]
+        self.sem_channels, self.sem_stride = cfg.sem_channels, cfg.sem_stride
+        self.modulate = modulating(cfg)
         # G's first layer is a 1x1 convolution of [f^T, f^S]. It is linear, so it splits into
         # a map of f^T (applied on its few rows, then broadcast) plus a map of f^S: the same
         # function as convolving the broadcast concatenation, at a fraction of the cost.
@@ -168,33 +188,61 @@ class Decoder(nn.Module):
         if cfg.upsample not in ("shuffle", "resize"):
             raise ValueError(f"upsample must be 'shuffle' or 'resize', not {cfg.upsample!r}")
         pairs = list(zip(widths, widths[1:]))
-        # Each later stage (and the RGB output) gets a bias per elevation band from f^T too, so
+        out_ch = 6 if self.modulate else 3
+        # Each later stage (and the output) gets a bias per elevation band from f^T too, so
         # colour has a short path from B's code to the image instead of one through every layer.
         self.tex_stages = nn.ModuleList([nn.Conv2d(cfg.tex_channels, cout, 1) for _, cout in pairs]
-                                        + [nn.Conv2d(cfg.tex_channels, 3, 1)]) if cfg.tex_every_stage else None
+                                        + [nn.Conv2d(cfg.tex_channels, out_ch, 1)]) if cfg.tex_every_stage else None
         if self.resize:
             self.convs = nn.ModuleList([PanoConv(cin, cout) for cin, cout in pairs])
-            self.out = PanoConv(widths[-1], 3)
+            self.out = PanoConv(widths[-1] + self.modulate, out_ch)
         else:
             self.ups = nn.ModuleList([nn.Conv2d(cin, 4 * cout, 1) for cin, cout in pairs])
             self.convs = nn.ModuleList([PanoConv(cout, cout) for _, cout in pairs])
             # The output layer works at half resolution and unshuffles to RGB: a 3-channel
             # convolution at full resolution would run far below the machine's matmul rate.
-            self.out = PanoConv(widths[-1], 12)
+            self.out = PanoConv(widths[-1] + 4 * self.modulate, 4 * out_ch)
+        if self.modulate:
+            # Start as sigmoid(L + b): A's luminance in grey, which training then colours (with
+            # a gain near 0 the first steps would show no structure and have none to learn from).
+            # The gain's channels come first: 3 at full resolution, 3 x 4 before a pixel shuffle.
+            with torch.no_grad():
+                self.out.bias[: out_ch // 2 * (1 if self.resize else 4)] = 1.0
 
     def forward(self, f_tex: torch.Tensor, f_sem: torch.Tensor) -> torch.Tensor:
         """G([f^T, f^S]) -> [B,3,H,W] in [0,1]; f^T may have batch 1 (one code for all)."""
-        x = F.relu(self.mix_sem(f_sem) + bands(self.mix_tex(f_tex), f_sem.shape[-2]), inplace=True)
+        code = f_sem[:, : self.sem_channels]
+        x = F.relu(self.mix_sem(code) + bands(self.mix_tex(f_tex), code.shape[-2]), inplace=True)
         x = self.blocks(x)
         for i, conv in enumerate(self.convs):
             x = conv(upsample_wrapped(x) if self.resize else F.pixel_shuffle(self.ups[i](x), 2))
             if self.tex_stages is not None:
                 x = x + bands(self.tex_stages[i](f_tex), x.shape[-2])
             x = F.relu(x, inplace=True)
-        x = self.out(upsample_wrapped(x)) if self.resize else F.pixel_shuffle(self.out(x), 2)
+        luma = structure_map(f_sem, self.sem_channels, self.sem_stride) if self.modulate else None
+        if self.resize:
+            x = upsample_wrapped(x)
+            x = self.out(torch.cat([x, luma.to(x.dtype)], 1) if self.modulate else x)
+        else:
+            x = self.out(torch.cat([x, F.pixel_unshuffle(luma, 2).to(x.dtype)], 1) if self.modulate else x)
+            x = F.pixel_shuffle(x, 2)
         if self.tex_stages is not None:
             x = x + bands(self.tex_stages[-1](f_tex), x.shape[-2])
+        if self.modulate:
+            gain, offset = x.chunk(2, dim=1)
+            x = gain * luma.to(x.dtype) + offset
         return torch.sigmoid(x)
+
+
+def modulating(cfg: DreamerNetConfig) -> bool:
+    if cfg.decoder not in ("synth", "modulate"):
+        raise ValueError(f"decoder must be 'synth' or 'modulate', not {cfg.decoder!r}")
+    return cfg.decoder == "modulate"
+
+
+def structure_map(f_sem: torch.Tensor, sem_channels: int, stride: int) -> torch.Tensor:
+    """The full-resolution structure map [B,1,H,W] a modulating dreamer's f^S carries after its code."""
+    return F.pixel_shuffle(f_sem[:, sem_channels:], stride)
 
 
 def bands(t: torch.Tensor, height: int) -> torch.Tensor:

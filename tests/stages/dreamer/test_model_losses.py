@@ -7,20 +7,22 @@ import torch.nn.functional as F
 
 from dataclasses import replace
 
-from stages.dreamer.fidelity import nyquist_peak
+from stages.dreamer.fidelity import nyquist_peak, structure_score
 from stages.dreamer.data import to_uint8
 from stages.dreamer.losses import LossSettings, discriminator_loss, generated_loss, real_loss, reweighting, total_loss
-from stages.dreamer.model import Dreamer, DreamerNetConfig, PanoConv, checkpoint_dict, load_dreamer
+from stages.dreamer.model import Dreamer, DreamerNetConfig, PanoConv, checkpoint_dict, load_dreamer, structure_map
 
 SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,
                          disc_channels=(8, 8, 16))
 
 
-@pytest.mark.parametrize("sem_stride, upsample, every", [(8, "shuffle", False), (8, "resize", False), (4, "resize", True),
-                                                         (4, "shuffle", True), (2, "resize", True)])
-def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample, every):
+@pytest.mark.parametrize("sem_stride, upsample, every, decoder", [(8, "shuffle", False, "synth"), (8, "resize", False, "synth"), (4, "resize", True, "synth"),
+                                                         (4, "shuffle", True, "synth"), (2, "resize", True, "synth"),
+                                                         (8, "resize", False, "modulate"), (4, "shuffle", False, "modulate"),
+                                                         (4, "resize", True, "modulate")])
+def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample, every, decoder):
     torch.manual_seed(0)
-    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample, tex_every_stage=every)).eval()
+    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample, tex_every_stage=every, decoder=decoder)).eval()
     pano = torch.rand(2, 3, 32, 64)
     rolled = pano.roll(16, dims=3)  # two stride-8 cells
     with torch.no_grad():
@@ -92,6 +94,37 @@ def test_resize_upsampling_leaves_no_checkerboard_at_initialisation():
             out = model.swap(torch.rand(2, 3, 64, 128), torch.rand(2, 3, 64, 128))
         peaks[upsample] = max(nyquist_peak(img) for img in to_uint8(out))
     assert peaks["shuffle"] > 5 and peaks["resize"] < 2, peaks
+
+
+def test_a_modulating_decoder_paints_a_s_edges_before_any_training():
+    """G(decoder="modulate") colours A's own standardised luminance, which f^S carries at full
+    resolution: the edges of the swap are A's from the first step, whatever f^T is; a
+    synthesising G's untrained output has none of them."""
+    a = torch.zeros(2, 3, 64, 128)
+    a[:, :, :, 40:90] = 0.8  # a bright door in a dark wall
+    a[:, :, 44:, :] += 0.35  # and a lighter floor
+    b = torch.rand(2, 3, 64, 128)
+    scores = {}
+    for decoder in ("synth", "modulate"):
+        torch.manual_seed(0)
+        model = Dreamer(replace(SMALL, upsample="resize", decoder=decoder)).eval()
+        with torch.no_grad():
+            out = model.swap(b, a)
+        scores[decoder] = min(structure_score(img, ref) for img, ref in zip(to_uint8(out), to_uint8(a)))
+    assert scores["modulate"] > 0.9 and scores["synth"] < 0.5, scores
+
+
+def test_the_structure_map_survives_f_s_round_trip():
+    """The modulating f^S is the code, then A's standardised luminance packed space-to-depth."""
+    torch.manual_seed(0)
+    cfg = replace(SMALL, decoder="modulate", sem_stride=4)
+    model = Dreamer(cfg).eval()
+    pano = torch.rand(2, 3, 32, 64)
+    with torch.no_grad():
+        f_sem = model.E.semantic(pano)
+    assert f_sem.shape == (2, cfg.sem_channels + 16, 8, 16)
+    luma = F.instance_norm((pano * torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1)).sum(1, keepdim=True))
+    assert torch.allclose(structure_map(f_sem, cfg.sem_channels, 4), luma, atol=1e-5)
 
 
 def test_switches_drop_their_term():
