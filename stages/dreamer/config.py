@@ -51,6 +51,7 @@ class DreamerConfig(BaseModel):
     upsample: Literal["shuffle", "resize"] = Field("shuffle", description="G's upsampling: pixel shuffle, or bilinear then a convolution (no checkerboard).")
     tex_every_stage: bool = Field(False, description="f^T also biases every later stage of G and its RGB output, per elevation band.")
     decoder: Literal["synth", "modulate"] = Field("synth", description="G's output: the image, or per-pixel affine colour on A's standardised luminance (f^S carries it), so edges stay A's.")
+    colour_stats: bool = Field(False, description="f^T also carries each elevation band's RGB mean and spread, and a modulating G matches its output's to them.")
     gan_loss: Literal["bce", "lsgan"] = Field("bce", description="Adversarial terms: KED's log losses, or least squares (keeps eq. 7's alpha in [0, 1]).")
     clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
     speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
@@ -61,6 +62,7 @@ class DreamerConfig(BaseModel):
             tex_branch=tuple(self.tex_branch), tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
             tex_dim=self.tex_dim, disc_channels=tuple(self.disc_channels), sem_stride=self.sem_stride,
             upsample=self.upsample, tex_every_stage=self.tex_every_stage, decoder=self.decoder,
+            colour_stats=self.colour_stats,
         )
 
     def settings(self, regularise: bool = True) -> LossSettings:

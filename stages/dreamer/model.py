@@ -19,6 +19,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+STATS = 6
+"""Colour statistics per elevation band with ``colour_stats``: RGB mean, then RGB spread."""
+
 STRIDE = 8
 """The deepest downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE
 (the texture branch goes one stride further)."""
@@ -55,6 +58,14 @@ class DreamerNetConfig:
     """What G outputs: "synth" (the RGB image itself) or "modulate" (per-pixel affine colour
     parameters applied to the structure map f^S carries: A's standardised luminance, so that
     layout and edges come from A and colour only from f^T)."""
+    colour_stats: bool = False
+    """f^T also carries each elevation band's RGB mean and spread, and a modulating G matches
+    its output's to them band by band (AdaIN on the image): B's colours then have a direct path
+    into the swap, and what G learns is the layout-dependent remainder."""
+
+    def tex_width(self) -> int:
+        """Channels of f^T: the learned code, then 6 colour statistics with ``colour_stats``."""
+        return self.tex_channels + STATS * self.colour_stats
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -122,6 +133,7 @@ class Encoder(nn.Module):
         self.tex_convs = nn.ModuleList([PanoConv(3, t1, stride=2), PanoConv(t1, t2, stride=2),
                                         PanoConv(t2, t3, stride=2), PanoConv(t3, cfg.tex_channels, stride=2)])
         self.tex_rows = cfg.tex_rows
+        self.colour_stats = cfg.colour_stats
         widths = semantic_widths(cfg)
         self.sem_convs = nn.ModuleList([PanoConv(cin, cout, stride=2) for cin, cout in zip((1, *widths), widths)])
         self.sem_blocks = nn.Sequential(*(ResBlock(widths[-1]) for _ in range(cfg.sem_blocks)))
@@ -135,7 +147,10 @@ class Encoder(nn.Module):
         for conv in self.tex_convs:
             x = F.relu(conv(x), inplace=True)
         # Mean over azimuth first: a heading rotation of the panorama leaves f^T unchanged.
-        return F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
+        code = F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
+        if not self.colour_stats:
+            return code
+        return torch.cat([code, band_stats(images, self.tex_rows).to(code.dtype)], dim=1)
 
     def semantic(self, images: torch.Tensor) -> torch.Tensor:
         """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``; with the modulating
@@ -178,10 +193,13 @@ class Decoder(nn.Module):
         top = widths[0]
         self.sem_channels, self.sem_stride = cfg.sem_channels, cfg.sem_stride
         self.modulate = modulating(cfg)
+        self.colour_stats = cfg.colour_stats
+        if self.colour_stats and not self.modulate:
+            raise ValueError("colour_stats needs decoder 'modulate'")
         # G's first layer is a 1x1 convolution of [f^T, f^S]. It is linear, so it splits into
         # a map of f^T (applied on its few rows, then broadcast) plus a map of f^S: the same
         # function as convolving the broadcast concatenation, at a fraction of the cost.
-        self.mix_tex = nn.Conv2d(cfg.tex_channels, top, 1)
+        self.mix_tex = nn.Conv2d(cfg.tex_width(), top, 1)
         self.mix_sem = nn.Conv2d(cfg.sem_channels, top, 1, bias=False)
         self.blocks = nn.Sequential(*(ResBlock(top) for _ in range(cfg.dec_blocks)))
         self.resize = cfg.upsample == "resize"
@@ -191,8 +209,8 @@ class Decoder(nn.Module):
         out_ch = 6 if self.modulate else 3
         # Each later stage (and the output) gets a bias per elevation band from f^T too, so
         # colour has a short path from B's code to the image instead of one through every layer.
-        self.tex_stages = nn.ModuleList([nn.Conv2d(cfg.tex_channels, cout, 1) for _, cout in pairs]
-                                        + [nn.Conv2d(cfg.tex_channels, out_ch, 1)]) if cfg.tex_every_stage else None
+        self.tex_stages = nn.ModuleList([nn.Conv2d(cfg.tex_width(), cout, 1) for _, cout in pairs]
+                                        + [nn.Conv2d(cfg.tex_width(), out_ch, 1)]) if cfg.tex_every_stage else None
         if self.resize:
             self.convs = nn.ModuleList([PanoConv(cin, cout) for cin, cout in pairs])
             self.out = PanoConv(widths[-1] + self.modulate, out_ch)
@@ -231,7 +249,33 @@ class Decoder(nn.Module):
         if self.modulate:
             gain, offset = x.chunk(2, dim=1)
             x = gain * luma.to(x.dtype) + offset
+            if self.colour_stats:
+                return match_bands(x, f_tex[:, -STATS:].to(x.dtype)).clamp(0, 1)
         return torch.sigmoid(x)
+
+
+def band_stats(images: torch.Tensor, rows: int) -> torch.Tensor:
+    """[B,3,H,W] -> [B,6,rows,1]: per elevation band (rows of equal height), the RGB mean and
+    standard deviation over the band's pixels."""
+    mean = F.adaptive_avg_pool2d(images.mean(3, keepdim=True), (rows, 1))
+    square = F.adaptive_avg_pool2d(images.square().mean(3, keepdim=True), (rows, 1))
+    return torch.cat([mean, (square - mean.square()).clamp_min(0).add(STD_EPS).sqrt()], dim=1)
+
+
+STD_EPS = 1e-4
+"""Added to a band's variance: a flat band is matched in its mean, not divided by zero."""
+
+
+def match_bands(x: torch.Tensor, stats: torch.Tensor) -> torch.Tensor:
+    """``x`` [B,3,H,W] shifted and scaled per channel so that each elevation band has the mean and
+    spread ``stats`` [B,6,rows,1] gives. The statistics of both are per band, then stretched over
+    the rows (``bands``), so band edges leave no seam."""
+    rows = stats.shape[-2]
+    own = band_stats(x, rows)
+    h = x.shape[-2]
+    mean_x, std_x = bands(own[:, :3], h), bands(own[:, 3:], h)
+    mean_t, std_t = bands(stats[:, :3], h), bands(stats[:, 3:], h)
+    return (x - mean_x) / std_x * std_t + mean_t
 
 
 def modulating(cfg: DreamerNetConfig) -> bool:
@@ -299,7 +343,7 @@ class Mapping(nn.Module):
     def __init__(self, cfg: DreamerNetConfig):
         super().__init__()
         self.net = nn.Sequential(
-            nn.Flatten(), nn.Linear(cfg.tex_channels * cfg.tex_rows, 256), nn.ReLU(inplace=True),
+            nn.Flatten(), nn.Linear(cfg.tex_width() * cfg.tex_rows, 256), nn.ReLU(inplace=True),
             nn.Linear(256, cfg.tex_dim),
         )
         self.norm = nn.BatchNorm1d(cfg.tex_dim, affine=False)

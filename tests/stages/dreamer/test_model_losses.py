@@ -19,10 +19,12 @@ SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channe
 @pytest.mark.parametrize("sem_stride, upsample, every, decoder", [(8, "shuffle", False, "synth"), (8, "resize", False, "synth"), (4, "resize", True, "synth"),
                                                          (4, "shuffle", True, "synth"), (2, "resize", True, "synth"),
                                                          (8, "resize", False, "modulate"), (4, "shuffle", False, "modulate"),
-                                                         (4, "resize", True, "modulate")])
+                                                         (4, "resize", True, "modulate"), (4, "resize", False, "stats")])
 def test_heading_rotation_rolls_semantics_and_keeps_texture(sem_stride, upsample, every, decoder):
     torch.manual_seed(0)
-    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample, tex_every_stage=every, decoder=decoder)).eval()
+    stats = decoder == "stats"
+    model = Dreamer(replace(SMALL, sem_stride=sem_stride, upsample=upsample, tex_every_stage=every,
+                            decoder="modulate" if stats else decoder, colour_stats=stats)).eval()
     pano = torch.rand(2, 3, 32, 64)
     rolled = pano.roll(16, dims=3)  # two stride-8 cells
     with torch.no_grad():
