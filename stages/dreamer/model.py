@@ -7,6 +7,11 @@ every view of a room whatever the camera heading. f^S is deep and narrow: a stri
 with a few channels after residual blocks. G decodes the concatenation [f^T, f^S]; D is a patch
 discriminator; M maps f^T to the global texture vector of eq. 4.
 
+With ``decoder="modulate"`` f^S also carries A's standardised luminance at full resolution and G
+outputs per-pixel colour gains and offsets for it instead of the image, so the swap keeps A's
+edges by construction; with ``colour_stats`` f^T also carries each elevation band's colour
+statistics, which G's output is matched to (see ``Decoder``).
+
 Panoramas wrap around horizontally, so every convolution pads circularly along the width
 (zeros along the height), which makes the whole model equivariant to heading rotations by a
 multiple of its stride.
