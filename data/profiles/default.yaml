@@ -11,10 +11,12 @@ world:
 partition:
   key_node_fraction: 0.1   # KED: the top 10% by betweenness are key nodes
 dreamer:
-  # Sized for a 2-core CPU (about 2.3 s a step, 80 min): trains and dreams at 256x128. At 512x256
-  # the same CPU takes about 4.7 s a step. With a GPU,
+  # Sized for a 2-core CPU: trains and dreams at 256x128. The modulating decoder (the default,
+  # issue 18) costs about 1.6x the CPU of the old synthesising one a step (4.1 against 2.6 CPU s
+  # at one thread, measured on a shared machine), so 1000 steps, not 2000, keep it near an hour;
+  # it reconstructs better at step 100 than the old one did at 300. With a GPU,
   # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
-  steps: 2000
+  steps: 1000
   batch: 4
   lambda_adv: 0.1   # see tiny.yaml: at 1.0 short CPU runs collapse to grey
   lambda_dec: 0.1
