@@ -56,6 +56,11 @@ class TaskContext:
 
     def output(self, rel: str | Path) -> Path:
         """A path to write the output ``rel`` to: relative to the dataset root, or a path of ``out``."""
+        rel = Path(rel)
+        if rel.is_relative_to(self.staging):
+            # A path of ``out`` already starts with the staging folder; when the run's --out is a
+            # relative path so is it, and joining it again would nest a second copy inside.
+            rel = rel.relative_to(self.staging)
         path = self.staging / rel
         if not path.resolve().is_relative_to(self.staging.resolve()):
             raise ValueError(f"{path} is outside the task's staging folder {self.staging}")

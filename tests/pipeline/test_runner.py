@@ -279,3 +279,16 @@ def test_scratch_survives_a_change_of_the_fields_a_task_resumes_across(tmp_path)
     make = toy_stages.run(tmp_path, workers=1)[0]
     assert make.stats["resumed"] == 1  # house01 found its state; the other five started afresh
     assert read_marker(tmp_path, "make", "house01")["stats"]["resumed"] == 1
+
+
+def test_outputs_named_by_the_staging_layout_land_in_place_under_a_relative_out(tmp_path, monkeypatch):
+    """`make augment` passes a relative --out: a path of ctx.out is then relative too and must
+    not be joined to the staging folder a second time."""
+    from pipeline.stage import TaskContext
+
+    monkeypatch.chdir(tmp_path)
+    staging = Path("data/runs/x/.state/staging/t")
+    ctx = TaskContext(stage="s", task="t", root=Path("data/runs/x"), staging=staging, seed=0)
+    written = ctx.write_text(ctx.out.rooms_path("h1"), "{}")
+    assert written == staging / "rooms" / "h1.json" and (tmp_path / staging / "rooms" / "h1.json").is_file()
+    assert ctx.write_text("rooms/h2.json", "{}") == staging / "rooms" / "h2.json"
