@@ -17,8 +17,10 @@ def default_out(profile: str) -> Path:
 
 
 def _stage_names(arg: str | None) -> list[str]:
+    from stages import OPT_IN
+
     if not arg:
-        return [e.name for e in ENTRIES]
+        return [e.name for e in ENTRIES if e.name not in OPT_IN]
     names = [s.strip() for s in arg.split(",") if s.strip()]
     for n in names:
         entry(n)  # unknown names fail here with the list of stages

@@ -17,5 +17,9 @@ REGISTRY: list[tuple[str, str, str, str]] = [
     ("caption", "caption", "stages.caption:CaptionStage", "stages.caption:CaptionConfig"),
     ("features", "features", "stages.features:FeaturesStage", "stages.features:FeaturesConfig"),
     ("export", "export", "stages.export:ExportStage", "stages.export:ExportConfig"),
+    ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidationConfig"),
     ("qa", "qa", "stages.qa:QAStage", "stages.qa:QAConfig"),
 ]
+OPT_IN = frozenset({"validate"})
+"""Stages a run without ``--stages`` leaves out: ``validate`` trains agents for tens of minutes
+(``make validate`` runs it, then ``qa`` again for its report section)."""

@@ -9,6 +9,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.registry import ENTRIES
+from stages import OPT_IN
 from schemas.connectivity import PROBE_SCAN
 from schemas.house import HouseFile
 from schemas.r2r import load_r2r
@@ -24,7 +25,7 @@ def tiny(tmp_path_factory) -> Path:
 
 def test_every_stage_ran_and_a_rerun_does_nothing(tiny, capsys):
     manifest = json.loads((tiny / "manifest.json").read_text())
-    assert sorted(manifest["stages"]) == sorted(e.name for e in ENTRIES)
+    assert sorted(manifest["stages"]) == sorted(e.name for e in ENTRIES if e.name not in OPT_IN)
     assert all(s["state"] == "done" and s["tasks"] > 0 for s in manifest["stages"].values())
     capsys.readouterr()
     assert main(["run", "--profile", "tiny", "--out", str(tiny), "--no-progress"]) == 0

@@ -14,6 +14,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.registry import ENTRIES
+from stages import OPT_IN
 from schemas.house import HouseFile
 from schemas.rooms import load_rooms
 
@@ -34,7 +35,7 @@ def dataset(mp3d_download, tmp_path_factory) -> Path:
 
 def test_every_stage_ran_and_every_export_check_passes(dataset):
     manifest = json.loads((dataset / "manifest.json").read_text())
-    assert sorted(manifest["stages"]) == sorted(e.name for e in ENTRIES)
+    assert sorted(manifest["stages"]) == sorted(e.name for e in ENTRIES if e.name not in OPT_IN)
     assert all(s["state"] == "done" and s["tasks"] > 0 for s in manifest["stages"].values())
     metrics = json.loads((dataset / "qa" / "metrics.json").read_text())
     checks = {c["name"]: c["status"] for c in metrics["checks"]}

@@ -411,6 +411,11 @@ class GraphNavEnv:
 
     # -- teachers ------------------------------------------------------------------------------
 
+    def goal_distance(self, rows: np.ndarray) -> np.ndarray:
+        """Shortest-path distance (m) from where episodes ``rows`` stand now to their nearest goal."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return self._goal_dist(self.node[rows], rows)
+
     def _goal_dist(self, nodes: np.ndarray, rows: np.ndarray, flat: np.ndarray | None = None) -> np.ndarray:
         """min over each row's goals of d(nodes, goal); ``nodes`` is (A,) or (A, K)."""
         g = self.graphs

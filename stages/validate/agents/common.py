@@ -1,0 +1,177 @@
+"""What every panoramic-space agent shares: feature dropout, rollouts and the IL + A2C losses.
+
+An agent is a ``Policy``: ``start`` reads the instructions of a freshly reset batch and returns
+its recurrent state, ``act`` scores the candidates of one observation (slot 0 is STOP) and
+returns the critic's value and the next state, ``select`` keeps the rows of the state that are
+still navigating (``Observation.keep``). ``rollout`` drives a ``GraphNavEnv`` with one of three
+feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
+
+* ``teacher``: the shortest-path teacher's action is taken and the cross-entropy to it is the
+  imitation (IL) loss;
+* ``sample``: actions are sampled from the policy; the A2C loss uses EnvDrop's reward (+2 / -2
+  at STOP within / beyond 3 m of the goal, +1 / -1 per move by the sign of the distance it
+  gained), returns discounted by ``gamma``, the critic's value as the baseline;
+* ``argmax``: greedy evaluation.
+
+Feature dropout is drawn once per batch (VALIDATION.md 3.7: a per-step ``bernoulli_`` was a
+quarter of a step): ``feature`` draws a channel mask per episode, ``environment`` one mask for
+the whole batch (EnvDrop's environmental dropout: the batch sees one "new" environment).
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from stages.validate.env import STOP, GraphNavEnv, NavEpisode, Observation
+
+Feedback = Literal["teacher", "sample", "argmax"]
+DropMode = Literal["none", "feature", "environment"]
+
+SUCCESS_M = 3.0
+"""R2R's success radius: the reward at STOP and SR use it."""
+
+
+def feature_mask(mode: DropMode, p: float, batch: int, dim: int, generator: torch.Generator | None) -> torch.Tensor | None:
+    """(B or 1, D) inverted-dropout mask over feature channels, or None for no dropout."""
+    if mode == "none" or p <= 0:
+        return None
+    rows = 1 if mode == "environment" else batch
+    keep = torch.rand((rows, dim), generator=generator) >= p
+    return keep.float() / (1.0 - p)
+
+
+def masked(feats: torch.Tensor, mask: torch.Tensor | None, rows: torch.Tensor) -> torch.Tensor:
+    """``feats`` (A, N, D) of the observation's rows with their batch's dropout mask applied."""
+    if mask is None:
+        return feats
+    m = mask if mask.shape[0] == 1 else mask[rows]
+    return feats * m[:, None, :]
+
+
+class Policy(nn.Module):
+    """The interface ``rollout`` drives (see the module docstring)."""
+
+    def start(self, obs: Observation):
+        raise NotImplementedError
+
+    def act(self, state, obs: Observation, mask: torch.Tensor | None):
+        """(logits (A, 1 + K) before masking, value (A,), next state)."""
+        raise NotImplementedError
+
+    def remember(self, state, obs: Observation, action: torch.Tensor):
+        """The state after choosing ``action`` (the agents keep the chosen candidate's angle)."""
+        raise NotImplementedError
+
+    def select(self, state, keep: torch.Tensor):
+        raise NotImplementedError
+
+
+@dataclass
+class Rollout:
+    il_loss: torch.Tensor        # summed cross-entropy to the teacher / episodes (teacher feedback)
+    rl_loss: torch.Tensor        # A2C loss / decisions (sample feedback)
+    decisions: int               # decisions taken by all episodes together
+    reward: float                # mean return per episode (sample feedback)
+
+
+def _move_rewards(before: torch.Tensor, after: torch.Tensor, stop: torch.Tensor) -> torch.Tensor:
+    """EnvDrop's reward: at STOP +2 / -2 by success, else the sign of the distance gained."""
+    at_stop = torch.where(after < SUCCESS_M, 2.0, -2.0)
+    move = torch.sign(before - after)
+    return torch.where(stop, at_stop, move.to(at_stop.dtype))
+
+
+def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
+            mask: torch.Tensor | None = None, gamma: float = 0.9, entropy_weight: float = 0.01,
+            critic_weight: float = 0.5, generator: torch.Generator | None = None) -> Rollout:
+    """Run one batch of episodes to the end (see the module docstring)."""
+    obs = env.reset(episodes)
+    B = len(episodes)
+    state = policy.start(obs)
+    il = torch.zeros(())
+    steps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = []
+    decisions = 0
+    while len(obs):
+        logits, value, state = policy.act(state, obs, mask)
+        logits = logits.masked_fill(~obs.cand_mask, float("-inf"))
+        rows = obs.rows
+        if feedback == "teacher":
+            action = obs.teacher
+            il = il + F.cross_entropy(logits, action, reduction="sum")
+        elif feedback == "sample":
+            dist = torch.distributions.Categorical(logits=logits)
+            action = torch.multinomial(dist.probs, 1, generator=generator).squeeze(1)
+        else:
+            action = logits.argmax(dim=1)
+        before = obs.dist_to_goal
+        state = policy.remember(state, obs, action)
+        decisions += len(rows)
+        obs = env.step(action)
+        if feedback == "sample":
+            after = torch.as_tensor(env.goal_distance(rows.numpy()), dtype=before.dtype)
+            reward = _move_rewards(before, after, action == STOP).float()
+            steps.append((rows, reward, value, dist.log_prob(action), dist.entropy()))
+        if len(obs):
+            state = policy.select(state, obs.keep)
+    rl = torch.zeros(())
+    mean_return = 0.0
+    if steps:
+        ret = torch.zeros(B)
+        for rows, reward, value, logp, ent in reversed(steps):
+            # A row that ended at this step has no later step, so its entry of ``ret`` is 0.
+            ret[rows] = reward + gamma * ret[rows]
+            r = ret[rows]
+            adv = (r - value).detach()
+            rl = rl + (-(logp * adv).sum() + critic_weight * 0.5 * ((r - value) ** 2).sum()
+                       - entropy_weight * ent.sum())
+        mean_return = float(ret.mean())
+    # EnvDrop's normalize_loss='total': the A2C loss per decision, so that long sampled walks
+    # do not outweigh the imitation term.
+    return Rollout(il / B, rl / max(1, decisions), decisions, mean_return)
+
+
+@torch.no_grad()
+def predict(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], batch_size: int = 256):
+    """Greedy trajectories of ``episodes``: (flat global nodes, lengths) in their order."""
+    import numpy as np
+
+    was = policy.training
+    policy.eval()
+    flats, lens = [], []
+    for lo in range(0, len(episodes), batch_size):
+        rollout(policy, env, episodes[lo:lo + batch_size], "argmax")
+        f, n = env.paths()
+        flats.append(f)
+        lens.append(n)
+    policy.train(was)
+    if not flats:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(flats), np.concatenate(lens)
+
+
+class SoftDotAttention(nn.Module):
+    """EnvDrop's ``SoftDotAttention``: query -> weighted context (and, with ``output``, the
+    tanh of the query and the context combined, the "h tilde")."""
+
+    def __init__(self, query_dim: int, ctx_dim: int, output: bool = True):
+        super().__init__()
+        self.linear_in = nn.Linear(query_dim, ctx_dim, bias=False)
+        self.linear_out = nn.Linear(query_dim + ctx_dim, query_dim, bias=False) if output else None
+
+    def scores(self, h: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
+        return torch.bmm(ctx, self.linear_in(h).unsqueeze(2)).squeeze(2)
+
+    def forward(self, h: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor | None = None):
+        logits = self.scores(h, ctx)
+        if mask is not None:
+            logits = logits.masked_fill(~mask, float("-inf"))
+        attn = torch.softmax(logits, dim=1)
+        weighted = torch.bmm(attn.unsqueeze(1), ctx).squeeze(1)
+        if self.linear_out is None:
+            return weighted
+        return torch.tanh(self.linear_out(torch.cat([weighted, h], dim=1))), weighted

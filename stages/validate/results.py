@@ -1,0 +1,145 @@
+"""The validation runs gathered: means with 95% intervals, paired differences, sanity rows.
+
+Per (agent, condition, split): every metric's mean over seeds with a hierarchical bootstrap
+interval (seeds, then houses as clusters) and the seed-only t interval. Per agent and split:
+the paired differences S+G - S and S+G - S+B (houses resampled jointly for both conditions),
+with bootstrap p. The verdict sentence says whether S+G beat S on val_unseen by intervals
+that exclude 0 (VALIDATION.md section 5).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from schemas.layout import Dataset
+from stages.validate.metrics import METRICS, RATES, hierarchical_bootstrap, paired_difference, seed_t_interval
+
+SPLITS = ("val_seen", "val_unseen")
+PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"))
+
+
+def _stack(runs: list[dict], split: str, metric: str) -> np.ndarray:
+    return np.array([r["splits"][split]["scores"][metric] for r in runs], dtype=np.float64)
+
+
+def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
+    """``validate/metrics.json``: see the module docstring."""
+    n_boot = params.bootstrap
+    table: dict = {}
+    for r in runs:
+        table.setdefault(r["agent"], {}).setdefault(r["condition"], []).append(r)
+    results: dict = {}
+    differences: dict = {}
+    for agent, by_cond in table.items():
+        results[agent] = {}
+        for cond, rs in by_cond.items():
+            rs = sorted(rs, key=lambda r: r["seed"])
+            entry = {"seeds": [r["seed"] for r in rs], "updates": rs[0]["updates"],
+                     "train_episodes": rs[0]["train_episodes"], "pool_episodes": rs[0]["pool_episodes"],
+                     "parameters": rs[0]["parameters"],
+                     "train_seconds": [r["seconds"]["train"] for r in rs], "splits": {}}
+            for split in SPLITS:
+                houses = rs[0]["splits"][split]["houses"]
+                entry["splits"][split] = {
+                    "episodes": len(houses),
+                    "per_seed": {m: [r["splits"][split]["summary"][m] for r in rs] for m in METRICS},
+                    "mean": {m: hierarchical_bootstrap(_stack(rs, split, m), houses, n_boot).as_dict() for m in METRICS},
+                    "seed_t": {m: seed_t_interval([r["splits"][split]["summary"][m] for r in rs]).as_dict()
+                               for m in METRICS},
+                }
+            results[agent][cond] = entry
+        differences[agent] = {}
+        for a, b in PAIRS:
+            if a not in by_cond or b not in by_cond:
+                continue
+            ra, rb = by_cond[a], by_cond[b]
+            differences[agent][f"{a} - {b}"] = {
+                split: {m: paired_difference(_stack(ra, split, m), _stack(rb, split, m),
+                                             ra[0]["splits"][split]["houses"], n_boot).as_dict()
+                        for m in ("SR", "SPL", "NE", "nDTW")}
+                for split in SPLITS}
+    return {"results": results, "differences": differences, "sanity": sanity_rows(ds, params),
+            "verdict": verdict(differences),
+            "notes": ["The recurrent VLN-BERT is trained from scratch (no PREVALENT / OSCAR pre-training): "
+                      "the largest deviation from the paper's agent.",
+                      "Both agents use EnvDrop's reward (VLN-BERT's nDTW-shaped reward is not built)."]}
+
+
+def sanity_rows(ds: Dataset, params) -> dict:
+    """Random walk (the R2R paper's) and stop-at-start on both splits."""
+    from stages.validate.baselines import random_walk_predictions, stop_predictions
+    from stages.validate.data import split_val_seen
+    from stages.validate.envdata import EnvData
+    from stages.validate.env import r2r_episodes
+    from stages.validate.evaluate import R2REvaluation
+
+    _, val_seen = split_val_seen(ds.episodes("train"), params.val_seen_paths)
+    splits = {"val_seen": val_seen, "val_unseen": ds.episodes("heldout")}
+    out: dict = {"random_walk": {}, "stop_at_start": {}}
+    for split, eps in splits.items():
+        data = EnvData.from_dataset(ds, sorted({e.scan for e in eps}), encoder=None)
+        ev = R2REvaluation(eps, data.graphs)
+        nav = r2r_episodes(eps)
+        for name, preds in (("random_walk", random_walk_predictions(data, nav)), ("stop_at_start", stop_predictions(nav))):
+            res = ev.score(preds)
+            out[name][split] = {m: hierarchical_bootstrap(res.scores[m], res.houses, params.bootstrap).as_dict()
+                                for m in METRICS}
+    return out
+
+
+def verdict(differences: dict) -> dict[str, str]:
+    """One plain sentence per agent: did S+G beat S on val_unseen, by how much?"""
+    out = {}
+    for agent, pairs in differences.items():
+        d = pairs.get("S+G - S", {}).get("val_unseen")
+        if d is None:
+            out[agent] = f"{agent}: S and S+G were not both run, so there is no verdict."
+            continue
+        sr, spl = d["SR"], d["SPL"]
+        helped = sr["lo"] > 0 and spl["lo"] > 0
+        hurt = sr["hi"] < 0 and spl["hi"] < 0
+        size = (f"SR {100 * sr['mean']:+.1f} points [{100 * sr['lo']:+.1f}, {100 * sr['hi']:+.1f}], "
+                f"SPL {100 * spl['mean']:+.1f} [{100 * spl['lo']:+.1f}, {100 * spl['hi']:+.1f}]")
+        if helped:
+            out[agent] = f"{agent}: the generated data helped on val_unseen at this size: {size}."
+        elif hurt:
+            out[agent] = f"{agent}: the generated data hurt on val_unseen at this size: {size}."
+        else:
+            out[agent] = (f"{agent}: no clear effect of the generated data on val_unseen at this size "
+                          f"(the 95% intervals include 0): {size}.")
+    return out
+
+
+def write_curves(runs: list[dict], path: Path) -> None:
+    """Learning curves per agent: IL loss per decision and val_unseen SR, one line per condition."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    agents = sorted({r["agent"] for r in runs})
+    fig, axes = plt.subplots(len(agents), 2, figsize=(10, 3.2 * len(agents)), squeeze=False)
+    colours = {"S": "tab:blue", "S+B": "tab:orange", "S+G": "tab:green"}
+    for row, agent in zip(axes, agents):
+        for r in sorted((r for r in runs if r["agent"] == agent), key=lambda r: (r["condition"], r["seed"])):
+            c = r["curves"]
+            label = r["condition"] if r["seed"] == 0 else None
+            loss = np.asarray(c["il_loss"])
+            k = max(1, len(loss) // 50)  # a running mean, so that the trend shows through the batch noise
+            smooth = np.convolve(loss, np.ones(k) / k, mode="valid")
+            row[0].plot(np.asarray(c["update"])[k - 1:], smooth, color=colours.get(r["condition"]), alpha=0.7, label=label)
+            if c["evals"]:
+                row[1].plot([e["update"] for e in c["evals"]], [100 * e["val_unseen"] for e in c["evals"]],
+                            color=colours.get(r["condition"]), alpha=0.7, marker="o", ms=3, label=label)
+        row[0].set_title(f"{agent}: IL loss per decision")
+        row[1].set_title(f"{agent}: val_unseen SR (%) on a subset")
+        for ax in row:
+            ax.set_xlabel("update")
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def shown(metric: str, value: float) -> str:
+    return f"{100 * value:.1f}" if metric in RATES else f"{value:.2f}"

@@ -1,0 +1,188 @@
+"""Stage ``validate``: does the generated data help? (VALIDATION.md sections 3 and 5)
+
+One task per (agent, condition, seed): train the agent for the agent's fixed number of
+updates on the condition's data and score it on ``val_seen`` (paths of the training houses held
+out of training) and ``val_unseen`` (the held-out houses). Conditions:
+
+* ``S``   source only (``R2R_train`` minus val_seen);
+* ``S+G`` source + generated houses (KED), batches alternating 1:1;
+* ``S+B`` source + speaker-captioned new paths in the source houses (EnvDrop's back-translation).
+
+Every task writes its per-episode scores, so ``finish`` can bootstrap over seeds and houses:
+``validate/metrics.json`` (``results``), the learning curves figure, and the sanity rows (random
+walk, stop at the start). The stage is opt-in (``make validate``): ``envdream run`` without
+``--stages`` leaves it out, since it trains agents for tens of minutes.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.progress import step_range
+from pipeline.stage import CheckFailed, Stage, TaskContext
+from schemas.layout import Dataset
+from stages.validate import data as vdata
+from stages.validate.agents import agent_config, make_policy
+from stages.validate.metrics import METRICS
+
+Condition = Literal["S", "S+G", "S+B"]
+RUNS = "validate/runs"
+METRICS_FILE = "validate/metrics.json"
+CURVES_PNG = "validate/learning_curves.png"
+
+
+class ValidationConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    agents: list[Literal["envdrop", "vlnbert"]] = Field(["envdrop", "vlnbert"], description="Agents to train.")
+    conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
+    seeds: int = Field(3, ge=1, description="Training seeds per (agent, condition).")
+    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300},
+                                    description="IL + A2C updates per agent, the same for every condition "
+                                                "(VALIDATION.md 3.7: about 4 min a run on one core; bench_validate times them).")
+    batch_size: int = Field(32, description="Episodes per update.")
+    rl: bool = Field(True, description="A2C on sampled actions besides IL (EnvDrop's and VLN-BERT's training).")
+    agent: dict[str, dict] = Field({}, description="Per-agent setting overrides, e.g. {envdrop: {envdrop: none}} "
+                                                   "removes environmental dropout.")
+    episodes_from: Literal["mcap", "r2r"] = Field("mcap", description="Read training episodes from the MCAP "
+                                                                      "shards (McapEpisodes) or R2R JSON.")
+    val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
+    backtranslate_paths: int = Field(3000, description="New paths in the train houses the speaker captions (S+B).")
+    backtranslate_dropout: float = Field(0.4, description="Environmental dropout of the S+B speaker and follower.")
+    curve_every: int = Field(100, description="Updates between learning-curve evaluations (0: none).")
+    curve_episodes: int = Field(200, description="Episodes of each split a learning-curve point scores.")
+    bootstrap: int = Field(10_000, description="Bootstrap replicates of the intervals.")
+
+
+def task_name(agent: str, condition: str, seed: int) -> str:
+    return f"{agent}_{condition}_seed{seed}"
+
+
+def parse_task(task: str) -> tuple[str, str, int]:
+    agent, condition, seed = task.split("_")
+    return agent, condition, int(seed.removeprefix("seed"))
+
+
+def run_path(task: str) -> str:
+    return f"{RUNS}/{task}.json"
+
+
+class ValidateStage(Stage):
+    name = "validate"
+    config_key = "validation"
+    reads = "features/clip.hdf5, annotations/, shards/, connectivity/, checkpoints/speaker.pt"
+    writes = f"{RUNS}/<agent>_<condition>_seed<k>.json, {METRICS_FILE}, {CURVES_PNG}"
+    threads = 1  # one single-threaded run per core (VALIDATION.md 3.7)
+
+    def tasks(self, root: Path) -> list[str]:
+        p = self.params
+        vdata.check_dataset(root, p.conditions, p.episodes_from)
+        return [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)]
+
+    def inputs(self, root: Path, task: str) -> list[Path]:
+        ds = Dataset(root)
+        _, condition, _ = parse_task(task)
+        files = [ds.root / rel for rel in vdata.REQUIRED] + sorted(ds.connectivity_dir.glob("*_connectivity.json"))
+        files += [ds.root / rel for rel in vdata.FOR_CONDITION.get(condition, {})]
+        if self.params.episodes_from == "mcap":
+            files += sorted((ds.root / "shards").glob("*.mcap"))
+        return sorted(set(files))
+
+    # -- one run -------------------------------------------------------------------------------
+
+    def run(self, ctx: TaskContext) -> dict[str, float]:
+        from stages.validate.envdata import EnvData, speaker_tokenizer
+        from stages.validate.env import GraphNavEnv, r2r_episodes
+        from stages.validate.evaluate import R2REvaluation
+        from stages.validate.agents.common import predict
+        from stages.validate.train import Pool, train
+
+        p = self.params
+        agent, condition, seed = parse_task(ctx.task)
+        ds = ctx.data
+        train_r2r, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
+        unseen_r2r = ds.episodes("heldout")
+        held = {e.path_id for e in val_seen_r2r}
+        source = [e for e in vdata.training_episodes(ds.root, "train", p.episodes_from)
+                  if int(e.instr_id.rsplit("_", 1)[0]) not in held]
+        generated = vdata.training_episodes(ds.root, "generated", p.episodes_from) if condition == "S+G" else []
+        scans = {e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated}
+        data = EnvData.from_dataset(ds, sorted(scans))
+        tokenizer = speaker_tokenizer(ds)
+        env = GraphNavEnv(data, "panoramic", tokenizer=tokenizer)
+        cfg = agent_config(agent, p.agent.get(agent))
+        torch.manual_seed(ctx.seed)
+        policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile)
+
+        t0 = time.perf_counter()
+        pool = None
+        if condition == "S+G":
+            pool = Pool.plain(generated)
+        elif condition == "S+B":
+            records = vdata.backtranslation_paths(ds, ds.houses(["train"]), ds.episodes("train"),
+                                                  p.backtranslate_paths, ctx.seed)
+            pool = Pool(vdata.backtranslate(ds, records, p.batch_size, p.backtranslate_dropout, ctx.seed))
+        pool_s = time.perf_counter() - t0
+
+        splits = {"val_seen": val_seen_r2r, "val_unseen": unseen_r2r}
+        evals = {s: R2REvaluation(eps, data.graphs) for s, eps in splits.items()}
+        episodes = {s: r2r_episodes(eps) for s, eps in splits.items()}
+
+        def curve_point(policy) -> dict:
+            """SR on an evenly spaced subset of each split (a learning-curve point)."""
+            out = {}
+            for s, eps in episodes.items():
+                few = eps[:: max(1, len(eps) // p.curve_episodes)][:p.curve_episodes]
+                out[s] = _success_rate(data, few, *predict(policy, env, few))
+            return out
+
+        updates = p.updates.get(agent)
+        if updates is None:
+            raise CheckFailed(f"validation.updates has no count for agent {agent!r}")
+        bar_steps = iter(step_range(0, updates, f"{ctx.task}"))
+        t1 = time.perf_counter()
+        curves = train(policy, cfg, env, source, pool, updates, p.batch_size, ctx.seed, rl=p.rl,
+                       curve_every=p.curve_every, evaluate=curve_point, progress=lambda _: next(bar_steps, None))
+        train_s = time.perf_counter() - t1
+        result = {"agent": agent, "condition": condition, "seed": seed, "updates": updates,
+                  "config": {k: v for k, v in vars(cfg).items()},
+                  "parameters": sum(x.numel() for x in policy.parameters()),
+                  "train_episodes": len(source), "pool_episodes": len(pool) if pool is not None else 0,
+                  "seconds": {"pool": round(pool_s, 2), "train": round(train_s, 2)},
+                  "curves": curves.as_dict(), "splits": {}}
+        for s, eps in episodes.items():
+            flat, lens = predict(policy, env, eps)
+            res = evals[s].score_arrays(flat, lens)
+            result["splits"][s] = {"instr_ids": res.instr_ids, "houses": res.houses,
+                                   "scores": {m: np.round(res.scores[m], 5).tolist() for m in METRICS},
+                                   "summary": res.summary}
+        ctx.write_json(run_path(ctx.task), result)
+        return {"runs": 1, "updates": updates}
+
+    def finish(self, ctx: TaskContext) -> dict[str, float]:
+        from stages.validate.results import summarise_runs, write_curves
+
+        runs = [json.loads((ctx.root / run_path(t)).read_text()) for t in self.tasks(ctx.root)]
+        metrics = summarise_runs(ctx.data, runs, self.params)
+        ctx.write_json(METRICS_FILE, metrics, indent=1)
+        write_curves(runs, ctx.output(CURVES_PNG))
+        return {}
+
+    def verify(self, root: Path) -> None:
+        path = Path(root) / METRICS_FILE
+        if not path.exists():
+            raise CheckFailed(f"{METRICS_FILE} missing after the validate stage")
+
+
+def _success_rate(data, episodes, flat, lens) -> float:
+    """SR of greedy trajectories (a learning-curve point): final viewpoint within 3 m of the goal."""
+    g = data.graphs
+    ends = flat[np.cumsum(lens) - 1]
+    goals = np.array([g.node(e.scan, e.path[-1]) for e in episodes])
+    return float(np.mean(g.dist(ends, goals) < 3.0)) if len(episodes) else float("nan")
