@@ -25,9 +25,10 @@ augment: setup
 qa: setup
 	$(PY) -m pipeline.cli qa --out $(OUT)
 
+# Trains the agents on a finished dataset (make augment first), then redoes the QA report with
+# its validation section.
 validate: setup
-	@echo "make validate: the validation stage (training the included agents with and without the generated data) is not built yet" >&2
-	@exit 2
+	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages validate,qa $(ARGS)
 
 test: setup
 	@bash scripts/system-deps.sh test

@@ -30,7 +30,7 @@ def test_every_stage_ran_and_a_rerun_does_nothing(tiny, capsys):
     capsys.readouterr()
     assert main(["run", "--profile", "tiny", "--out", str(tiny), "--no-progress"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if " tasks, " in line]
-    assert len(lines) == len(ENTRIES) and all(" 0 run, " in line for line in lines), lines
+    assert len(lines) == len(ENTRIES) - len(OPT_IN) and all(" 0 run, " in line for line in lines), lines
 
 
 def test_generated_houses_are_complete_and_follow_their_sources(tiny):

@@ -105,9 +105,12 @@ def verdict(differences: dict) -> dict[str, str]:
             out[agent] = f"{agent}: the generated data helped on val_unseen at this size: {size}."
         elif hurt:
             out[agent] = f"{agent}: the generated data hurt on val_unseen at this size: {size}."
-        else:
+        elif sr["lo"] <= 0 <= sr["hi"] and spl["lo"] <= 0 <= spl["hi"]:
             out[agent] = (f"{agent}: no clear effect of the generated data on val_unseen at this size "
-                          f"(the 95% intervals include 0): {size}.")
+                          f"(both 95% intervals include 0): {size}.")
+        else:
+            out[agent] = (f"{agent}: mixed evidence on val_unseen at this size (one of the two 95% intervals "
+                          f"excludes 0, the other does not): {size}.")
     return out
 
 

@@ -1,0 +1,62 @@
+"""Does the generated data help? The validate stage's results (``validate/metrics.json``).
+
+A table shaped like KED's Table 1 (val seen / val unseen: TL, NE, SR, SPL, means over seeds with
+95% bootstrap intervals), the paired differences S+G - S and S+G - S+B, the sanity rows, the
+learning curves and one plain sentence per agent. Absent until ``make validate`` has run.
+"""
+from __future__ import annotations
+
+from schemas.errors import read_json
+from stages.qa.builder import Report, section, table
+
+METRICS_FILE = "validate/metrics.json"
+CURVES_PNG = "validate/learning_curves.png"
+KED = {"envdrop": "RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
+       "vlnbert": "VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1"}
+"""KED's Table 1 (SR / SPL), for comparison."""
+
+
+def _cell(iv: dict, rate: bool) -> str:
+    k = 100.0 if rate else 1.0
+    return f"{k * iv['mean']:.1f} [{k * iv['lo']:.1f}, {k * iv['hi']:.1f}]"
+
+
+def build(r: Report) -> dict:
+    path = r.data.ds.root / METRICS_FILE
+    if not path.is_file():
+        return section("validation", "Validation: agents trained with and without the generated data",
+                       absent="Not run: `make validate` trains the agents (S, S+B, S+G) and writes this section.")
+    m = read_json(path)
+    r.metrics["validation"] = {"verdict": m["verdict"], "differences": m["differences"],
+                               "means": {a: {c: {s: {k: v["mean"] for k, v in e["splits"][s]["mean"].items()}
+                                                 for s in e["splits"]} for c, e in conds.items()}
+                                         for a, conds in m["results"].items()}}
+    cols = [("TL", False), ("NE", False), ("SR", True), ("SPL", True)]
+    headers = ["agent", "condition", "seeds", "updates"] + [f"{s} {k}" for s in ("seen", "unseen") for k, _ in cols]
+    rows = []
+    for agent, conds in m["results"].items():
+        for cond, e in conds.items():
+            rows.append([agent, cond, len(e["seeds"]), e["updates"]]
+                        + [_cell(e["splits"][s]["mean"][k], rate) for s in ("val_seen", "val_unseen") for k, rate in cols])
+    for name, splits in m["sanity"].items():
+        rows.append([name.replace("_", " "), "-", "-", "-"]
+                    + [_cell(splits[s][k], rate) for s in ("val_seen", "val_unseen") for k, rate in cols])
+    main = table(headers, rows, "Means over seeds with 95% intervals (hierarchical bootstrap: seeds, then houses as "
+                 "clusters); TL and NE in metres, SR and SPL in %. KED's Table 1 for the same backbones: "
+                 + "; ".join(f"{a}: {t}" for a, t in KED.items() if a in m["results"]) + ".")
+    drows = []
+    for agent, pairs in m["differences"].items():
+        for pair, splits in pairs.items():
+            for split, d in splits.items():
+                drows.append([agent, pair, split, _cell(d["SR"], True), f"{d['SR']['p']:.3f}",
+                              _cell(d["SPL"], True), _cell(d["NE"], False)])
+    diffs = table(["agent", "difference", "split", "SR (points)", "SR p", "SPL (points)", "NE (m)"], drows,
+                  "Paired differences: the same evaluation episodes, houses resampled jointly for both conditions.")
+    images = []
+    png = r.data.ds.root / CURVES_PNG
+    if png.is_file():
+        images.append(r.plot("validation_curves", png.read_bytes(),
+                             "IL loss per decision (running mean) and val_unseen SR on a subset, per condition and seed."))
+    notes = list(m["verdict"].values()) + m.get("notes", [])
+    return section("validation", "Validation: agents trained with and without the generated data",
+                   notes=notes, tables=[main, diffs], images=images)
