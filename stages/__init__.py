@@ -16,6 +16,7 @@ REGISTRY: list[tuple[str, str, str, str]] = [
     ("sample", "sample", "stages.sample:SampleStage", "stages.sample:SampleConfig"),
     ("caption", "caption", "stages.caption:CaptionStage", "stages.caption:CaptionConfig"),
     ("features", "features", "stages.features:FeaturesStage", "stages.features:FeaturesConfig"),
+    ("filter", "flywheel", "stages.flywheel:FilterStage", "stages.flywheel:FlywheelConfig"),
     ("export", "export", "stages.export:ExportStage", "stages.export:ExportConfig"),
     ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidationConfig"),
     ("qa", "qa", "stages.qa:QAStage", "stages.qa:QAConfig"),

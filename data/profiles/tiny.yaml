@@ -71,3 +71,6 @@ validation:
   curve_every: 20
   curve_episodes: 30
   bootstrap: 2000
+flywheel:
+  follower_updates: 60
+  speaker_steps: 30

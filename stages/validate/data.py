@@ -33,6 +33,7 @@ REQUIRED = {
 FOR_CONDITION = {
     "S+G": {"annotations/R2R_generated.json": "caption", "shards/index.json": "export"},
     "S+B": {"checkpoints/speaker.pt": "train-speaker", "checkpoints/clip.pt": "train-clip"},
+    "S+Gf": {"annotations/R2R_generated_filtered.json": "filter"},
 }
 VAL_SEEN_SEED = 20190601
 """Fixed: every condition and seed holds out the same val_seen paths."""

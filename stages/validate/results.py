@@ -16,7 +16,7 @@ from schemas.layout import Dataset
 from stages.validate.metrics import METRICS, RATES, hierarchical_bootstrap, paired_difference, seed_t_interval
 
 SPLITS = ("val_seen", "val_unseen")
-PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"))
+PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"))
 
 
 def _stack(runs: list[dict], split: str, metric: str) -> np.ndarray:
@@ -122,7 +122,7 @@ def write_curves(runs: list[dict], path: Path) -> None:
 
     agents = sorted({r["agent"] for r in runs})
     fig, axes = plt.subplots(len(agents), 2, figsize=(10, 3.2 * len(agents)), squeeze=False)
-    colours = {"S": "tab:blue", "S+B": "tab:orange", "S+G": "tab:green"}
+    colours = {"S": "tab:blue", "S+B": "tab:orange", "S+G": "tab:green", "S+Gf": "tab:red"}
     for row, agent in zip(axes, agents):
         for r in sorted((r for r in runs if r["agent"] == agent), key=lambda r: (r["condition"], r["seed"])):
             c = r["curves"]

@@ -6,7 +6,9 @@ out of training) and ``val_unseen`` (the held-out houses). Conditions:
 
 * ``S``   source only (``R2R_train`` minus val_seen);
 * ``S+G`` source + generated houses (KED), batches alternating 1:1;
-* ``S+B`` source + speaker-captioned new paths in the source houses (EnvDrop's back-translation).
+* ``S+B`` source + speaker-captioned new paths in the source houses (EnvDrop's back-translation);
+* ``S+Gf`` source + the generated pairs the ``filter`` stage's follower kept (the data flywheel;
+  read from ``annotations/R2R_generated_filtered.json``).
 
 Every task writes its per-episode scores, so ``finish`` can bootstrap over seeds and houses:
 ``validate/metrics.json`` (``results``), the learning curves figure, and the sanity rows (random
@@ -31,7 +33,7 @@ from stages.validate import data as vdata
 from stages.validate.agents import agent_config, make_policy
 from stages.validate.metrics import METRICS
 
-Condition = Literal["S", "S+G", "S+B"]
+Condition = Literal["S", "S+G", "S+B", "S+Gf"]
 RUNS = "validate/runs"
 METRICS_FILE = "validate/metrics.json"
 CURVES_PNG = "validate/learning_curves.png"
@@ -111,7 +113,11 @@ class ValidateStage(Stage):
         held = {e.path_id for e in val_seen_r2r}
         source = [e for e in vdata.training_episodes(ds.root, "train", p.episodes_from)
                   if int(e.instr_id.rsplit("_", 1)[0]) not in held]
-        generated = vdata.training_episodes(ds.root, "generated", p.episodes_from) if condition == "S+G" else []
+        generated = []
+        if condition == "S+G":
+            generated = vdata.training_episodes(ds.root, "generated", p.episodes_from)
+        elif condition == "S+Gf":  # the filtered pairs are not in the MCAP shards
+            generated = vdata.json_episodes(ds.root, "generated_filtered")
         scans = {e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated}
         data = EnvData.from_dataset(ds, sorted(scans))
         tokenizer = speaker_tokenizer(ds)
@@ -122,7 +128,7 @@ class ValidateStage(Stage):
 
         t0 = time.perf_counter()
         pool = None
-        if condition == "S+G":
+        if condition in ("S+G", "S+Gf"):
             pool = Pool.plain(generated)
         elif condition == "S+B":
             records = vdata.backtranslation_paths(ds, ds.houses(["train"]), ds.episodes("train"),
