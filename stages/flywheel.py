@@ -52,6 +52,13 @@ def nav_of(records: list[R2REpisode]):
     return r2r_episodes(records)
 
 
+def train_episodes(ds: Dataset) -> list[R2REpisode]:
+    """The seed episodes of the train houses (the world stage's; the export writes R2R_train.json
+    later): never the held-out houses, which validation keeps unseen."""
+    train = set(ds.houses(["train"]))
+    return [e for e in ds.episodes("source") if e.scan in train]
+
+
 def follow_scores(policy, env, episodes, graphs) -> dict[str, np.ndarray]:
     """The follower's greedy trajectories on ``episodes`` scored against their own paths."""
     from stages.validate.agents.common import predict
@@ -128,7 +135,7 @@ def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FlywheelConfig, see
 class FilterStage(Stage):
     name = "filter"
     config_key = "flywheel"
-    reads = "annotations/R2R_generated.json, annotations/R2R_train.json, features/clip.hdf5, checkpoints/speaker.pt"
+    reads = "annotations/R2R_generated.json, annotations/R2R_source.json, features/clip.hdf5, checkpoints/speaker.pt"
     writes = f"{FILTERED}, {SCORES}, {SPEAKER_FLYWHEEL} (rounds > 1)"
     parallel = False  # trains a follower with all cores
     reads_config = ("caption.instructions_per_path",)
@@ -138,9 +145,9 @@ class FilterStage(Stage):
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         ds = Dataset(root)
-        return [ds.r2r_path("generated"), ds.r2r_path("train"), ds.features_path("clip"),
+        return [ds.r2r_path("generated"), ds.r2r_path("source"), ds.features_path("clip"),
                 ds.checkpoint_path("speaker"), ds.checkpoint_path("clip"),
-                *sorted(ds.connectivity_dir.glob("*_connectivity.json"))]
+                *[ds.connectivity_path(s) for s in ds.scans()]]  # not the export's probe graph
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         from stages.caption import caption_records
@@ -154,12 +161,12 @@ class FilterStage(Stage):
             ctx.write_json(FILTERED, [e.model_dump(mode="json", exclude_none=True) for e in generated])
             ctx.write_json(SCORES, {"rounds": []})
             return {"rounds": 0, "kept": sum(len(e.instructions) for e in generated)}
-        source = nav_of(ds.episodes("train"))
+        source = nav_of(train_episodes(ds))
         scans = sorted({e.scan for e in source} | {e.scan for e in generated})
         data = EnvData.from_dataset(ds, scans)
         tok = speaker_tokenizer(ds)
         env = GraphNavEnv(data, "panoramic", tokenizer=tok)
-        rounds, kept_pool = [], []
+        rounds, kept_pool, seconds = [], [], {}
         current = generated
         speaker = None
         for r in range(p.rounds):
@@ -181,8 +188,7 @@ class FilterStage(Stage):
                            "kept_mean_ndtw": float(scores["nDTW"][keep].mean()) if keep.any() else 0.0,
                            "instr_ids": [e.instr_id for e in eps],
                            "instructions": [e.instruction for e in eps],
-                           "ndtw": np.round(scores["nDTW"], 4).tolist(), "spl": np.round(scores["SPL"], 4).tolist(),
-                           "seconds": 0.0})
+                           "ndtw": np.round(scores["nDTW"], 4).tolist(), "spl": np.round(scores["SPL"], 4).tolist()})
             ctx.log.info("flywheel round %d: kept %d of %d pairs", r + 1, int(keep.sum()), len(eps))
             if r + 1 < p.rounds and kept_records:
                 # The next round's captions: the speaker fine-tuned on what this round kept.
@@ -198,11 +204,13 @@ class FilterStage(Stage):
                 for scan, recs in by_scan.items():
                     recaptioned += caption_records(speaker, clip, ds.root, scan, recs, cap, ctx.seed + r, ctx.device)
                 current = [R2REpisode.model_validate(x) for x in sorted(recaptioned, key=lambda x: x["path_id"])]
-            rounds[-1]["seconds"] = round(time.perf_counter() - t0, 2)
+            # Seconds go to the stats (the marker and manifest), not the scores file: outputs
+            # must not depend on how fast the machine was.
+            seconds[f"round{r + 1}_s"] = round(time.perf_counter() - t0, 2)
         ctx.write_json(FILTERED, [e.model_dump(mode="json", exclude_none=True) for e in kept_records])
         ctx.write_json(SCORES, {"min_ndtw": p.min_ndtw, "keep_fraction": p.keep_fraction, "rounds": rounds})
         if speaker is not None:
             from stages.speaker.model import checkpoint_dict
             from stages.training import save_checkpoint
             save_checkpoint(checkpoint_dict(speaker, p.speaker_steps), ctx.output(SPEAKER_FLYWHEEL))
-        return {"rounds": p.rounds, "pairs": rounds[-1]["pairs"], "kept": rounds[-1]["kept"]}
+        return {"rounds": p.rounds, "pairs": rounds[-1]["pairs"], "kept": rounds[-1]["kept"], **seconds}

@@ -24,8 +24,8 @@ from schemas.r2r import R2REpisode
 from stages.validate.env import NavEpisode, r2r_episodes
 
 REQUIRED = {
-    "annotations/R2R_train.json": "world",
-    "annotations/R2R_heldout.json": "world",
+    "annotations/R2R_train.json": "export",
+    "annotations/R2R_heldout.json": "export",
     "annotations/scanvp_candview_relangles.json": "export",
     "features/clip.hdf5": "features",
 }

@@ -90,7 +90,7 @@ class ValidateStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         ds = Dataset(root)
         _, condition, _ = parse_task(task)
-        files = [ds.root / rel for rel in vdata.REQUIRED] + sorted(ds.connectivity_dir.glob("*_connectivity.json"))
+        files = [ds.root / rel for rel in vdata.REQUIRED] + [ds.connectivity_path(s) for s in ds.scans()]
         files += [ds.root / rel for rel in vdata.FOR_CONDITION.get(condition, {})]
         if self.params.episodes_from == "mcap":
             files += sorted((ds.root / "shards").glob("*.mcap"))

@@ -21,9 +21,9 @@ def build(r: Report) -> dict:
         return section("flywheel", title, absent="flywheel.rounds is 0: every generated pair is kept (as KED).")
     r.metrics["flywheel"] = [{k: v for k, v in x.items() if not isinstance(v, list)} for x in rounds]
     rows = [[x["round"], x["pairs"], x["kept"], f"{100 * x['kept_fraction']:.1f}", f"{x['mean_ndtw']:.3f}",
-             f"{x['mean_spl']:.3f}", f"{x['kept_mean_ndtw']:.3f}", x["seconds"]] for x in rounds]
+             f"{x['mean_spl']:.3f}", f"{x['kept_mean_ndtw']:.3f}"] for x in rounds]
     rule = f"top {100 * m['keep_fraction']:.0f}% by nDTW" if m.get("keep_fraction") else f"nDTW >= {m['min_ndtw']}"
-    counts = table(["round", "pairs", "kept", "kept %", "mean nDTW", "mean SPL", "kept mean nDTW", "seconds"], rows,
+    counts = table(["round", "pairs", "kept", "kept %", "mean nDTW", "mean SPL", "kept mean nDTW"], rows,
                    f"Each round's EnvDrop follower follows every generated instruction; kept: {rule}.")
     img = r.plot("flywheel_ndtw", html.histogram({f"round {x['round']}": np.asarray(x["ndtw"]) for x in rounds},
                                                  "follower nDTW against the sampled path", "Scores per round",

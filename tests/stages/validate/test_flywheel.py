@@ -10,7 +10,7 @@ import torch
 from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
 from schemas.layout import Dataset
-from stages.flywheel import FILTERED, SCORES, FlywheelConfig, follow_scores, nav_of, train_follower
+from stages.flywheel import FILTERED, SCORES, FlywheelConfig, follow_scores, nav_of, train_episodes, train_follower
 from stages.validate.env import GraphNavEnv, NavEpisode
 from stages.validate.envdata import EnvData, speaker_tokenizer
 from tests.stages.validate.conftest import SHORT, copy_dataset
@@ -19,7 +19,7 @@ from tests.stages.validate.conftest import SHORT, copy_dataset
 def test_a_trained_follower_scores_matched_instructions_higher(tiny):
     torch.set_num_threads(1)
     ds = Dataset(tiny)
-    source = nav_of(ds.episodes("train"))
+    source = nav_of(train_episodes(ds))
     data = EnvData.from_dataset(ds, sorted({e.scan for e in source}))
     tok = speaker_tokenizer(ds)
     env = GraphNavEnv(data, "panoramic", tokenizer=tok)
@@ -62,8 +62,5 @@ def test_filter_writes_scores_resumes_and_is_reproducible(tiny, tmp_path):
     (again,) = _filter(a, 2)
     assert again.ran == 0
     _filter(b, 2)
-    assert (a / FILTERED).read_bytes() == (b / FILTERED).read_bytes()
-
-    def untimed(root):  # what a round cost differs between runs; its scores must not
-        return [{k: v for k, v in r.items() if k != "seconds"} for r in json.loads((root / SCORES).read_text())["rounds"]]
-    assert untimed(a) == untimed(b)
+    for rel in (SCORES, FILTERED):
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
