@@ -77,7 +77,7 @@ def train_follower(data, env, source, pool, p: FlywheelConfig, seed: int, vocab:
 
     cfg = agent_config("envdrop")
     torch.manual_seed(seed)
-    policy = make_policy("envdrop", cfg, vocab, data.features.shape[-1], 4 * env.tile)
+    policy = make_policy("envdrop", cfg, vocab, data.features.shape[-1], 4 * env.tile).to(env.device)
     train(policy, cfg, env, source, Pool.plain(pool) if pool else None, p.follower_updates, p.batch_size, seed)
     return policy
 
@@ -138,6 +138,7 @@ class FilterStage(Stage):
     reads = "annotations/R2R_generated.json, annotations/R2R_source.json, features/clip.hdf5, checkpoints/speaker.pt"
     writes = f"{FILTERED}, {SCORES}, {SPEAKER_FLYWHEEL} (rounds > 1)"
     parallel = False  # trains a follower with all cores
+    uses_gpu = True
     reads_config = ("caption.instructions_per_path",)
 
     def tasks(self, root: Path) -> list[str]:
@@ -165,7 +166,7 @@ class FilterStage(Stage):
         scans = sorted({e.scan for e in source} | {e.scan for e in generated})
         data = EnvData.from_dataset(ds, scans)
         tok = speaker_tokenizer(ds)
-        env = GraphNavEnv(data, "panoramic", tokenizer=tok)
+        env = GraphNavEnv(data, "panoramic", tokenizer=tok, device=ctx.device)
         rounds, kept_pool, seconds = [], [], {}
         current = generated
         speaker = None

@@ -81,6 +81,7 @@ class ValidateStage(Stage):
     reads = "features/clip.hdf5, annotations/, shards/, connectivity/, checkpoints/speaker.pt"
     writes = f"{RUNS}/<agent>_<condition>_seed<k>.json, {METRICS_FILE}, {CURVES_PNG}"
     threads = 1  # one single-threaded run per core (VALIDATION.md 3.7)
+    uses_gpu = True  # with a GPU (device auto or cuda) the runs go on it, one at a time
 
     def tasks(self, root: Path) -> list[str]:
         p = self.params
@@ -121,10 +122,10 @@ class ValidateStage(Stage):
         scans = {e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated}
         data = EnvData.from_dataset(ds, sorted(scans))
         tokenizer = speaker_tokenizer(ds)
-        env = GraphNavEnv(data, "panoramic", tokenizer=tokenizer)
+        env = GraphNavEnv(data, "panoramic", tokenizer=tokenizer, device=ctx.device)
         cfg = agent_config(agent, p.agent.get(agent))
         torch.manual_seed(ctx.seed)
-        policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile)
+        policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile).to(ctx.device)
 
         t0 = time.perf_counter()
         pool = None

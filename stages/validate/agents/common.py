@@ -41,7 +41,7 @@ def feature_mask(mode: DropMode, p: float, batch: int, dim: int, generator: torc
     if mode == "none" or p <= 0:
         return None
     rows = 1 if mode == "environment" else batch
-    keep = torch.rand((rows, dim), generator=generator) >= p
+    keep = torch.rand((rows, dim), generator=generator) >= p  # drawn on the CPU: one stream on any device
     return keep.float() / (1.0 - p)
 
 
@@ -49,7 +49,8 @@ def masked(feats: torch.Tensor, mask: torch.Tensor | None, rows: torch.Tensor) -
     """``feats`` (A, N, D) of the observation's rows with their batch's dropout mask applied."""
     if mask is None:
         return feats
-    m = mask if mask.shape[0] == 1 else mask[rows]
+    m = mask.to(feats.device)
+    m = m if m.shape[0] == 1 else m[rows]
     return feats * m[:, None, :]
 
 
@@ -93,7 +94,8 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
     obs = env.reset(episodes)
     B = len(episodes)
     state = policy.start(obs)
-    il = torch.zeros(())
+    device = obs.node.device
+    il = torch.zeros((), device=device)
     steps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = []
     decisions = 0
     while len(obs):
@@ -105,7 +107,8 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
             il = il + F.cross_entropy(logits, action, reduction="sum")
         elif feedback == "sample":
             dist = torch.distributions.Categorical(logits=logits)
-            action = torch.multinomial(dist.probs, 1, generator=generator).squeeze(1)
+            # Sampled on the CPU from the generator, so that a seed draws the same actions anywhere.
+            action = torch.multinomial(dist.probs.detach().cpu(), 1, generator=generator).squeeze(1).to(device)
         else:
             action = logits.argmax(dim=1)
         before = obs.dist_to_goal
@@ -113,15 +116,15 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
         decisions += len(rows)
         obs = env.step(action)
         if feedback == "sample":
-            after = torch.as_tensor(env.goal_distance(rows.numpy()), dtype=before.dtype)
+            after = torch.as_tensor(env.goal_distance(rows.cpu().numpy()), dtype=before.dtype, device=device)
             reward = _move_rewards(before, after, action == STOP).float()
             steps.append((rows, reward, value, dist.log_prob(action), dist.entropy()))
         if len(obs):
             state = policy.select(state, obs.keep)
-    rl = torch.zeros(())
+    rl = torch.zeros((), device=device)
     mean_return = 0.0
     if steps:
-        ret = torch.zeros(B)
+        ret = torch.zeros(B, device=device)
         for rows, reward, value, logp, ent in reversed(steps):
             # A row that ended at this step has no later step, so its entry of ``ret`` is 0.
             ret[rows] = reward + gamma * ret[rows]

@@ -65,7 +65,7 @@ class EnvDropPolicy(Policy):
         ctx_mask = tokens != PAD_ID
         pooled = ctx.masked_fill(~ctx_mask[..., None], float("-inf")).max(dim=1).values
         h, c = torch.tanh(self.init_h(pooled)), torch.tanh(self.init_c(pooled))
-        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1])
+        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1], device=tokens.device)
         return {"h": h, "c": c, "ctx": self.drop(ctx), "ctx_mask": ctx_mask, "prev": prev}
 
     def act(self, state, obs: Observation, mask):
@@ -81,7 +81,7 @@ class EnvDropPolicy(Policy):
         return logits, value, {**state, "h": h, "c": c, "cand_angles": obs.cand_angles}
 
     def remember(self, state, obs: Observation, action: torch.Tensor):
-        prev = state["cand_angles"][torch.arange(len(action)), action]
+        prev = state["cand_angles"][torch.arange(len(action), device=action.device), action]
         return {**state, "prev": prev}
 
     def select(self, state, keep: torch.Tensor):

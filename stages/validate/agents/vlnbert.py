@@ -118,11 +118,11 @@ class VLNBertPolicy(Policy):
     def start(self, obs: Observation):
         tokens = obs.instr[:, :self.cfg.max_words]
         mask = tokens != PAD_ID
-        pos = torch.arange(tokens.shape[1])
+        pos = torch.arange(tokens.shape[1], device=tokens.device)
         x = self.drop(self.embed_ln(self.embed(tokens) + self.position(pos)[None]))
         for layer in self.lalayer:
             x, _ = layer(x, x, mask)
-        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1])
+        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1], device=tokens.device)
         return {"lang": x, "lang_mask": mask, "cls": x[:, 0], "state": x[:, 0], "prev": prev}
 
     def act(self, state, obs: Observation, mask):
@@ -132,7 +132,7 @@ class VLNBertPolicy(Policy):
         carried = state["state"] if self.cfg.recurrent_state else state["cls"]
         s = self.action_state_project(torch.cat([carried, state["prev"]], dim=1))
         x = torch.cat([s[:, None], vis], dim=1)
-        x_mask = torch.cat([torch.ones(len(s), 1, dtype=torch.bool), obs.cand_mask], dim=1)
+        x_mask = torch.cat([torch.ones(len(s), 1, dtype=torch.bool, device=s.device), obs.cand_mask], dim=1)
         for layer in self.addlayer:
             x, lang_scores, self_scores = layer(x, x_mask, state["lang"], state["lang_mask"])
         logits = self_scores[:, 0, 1:]                                 # state -> candidates
@@ -146,7 +146,7 @@ class VLNBertPolicy(Policy):
         return logits, value, {**state, "state": new_state, "cand_angles": obs.cand_angles}
 
     def remember(self, state, obs: Observation, action: torch.Tensor):
-        prev = state["cand_angles"][torch.arange(len(action)), action]
+        prev = state["cand_angles"][torch.arange(len(action), device=action.device), action]
         return {**state, "prev": prev}
 
     def select(self, state, keep: torch.Tensor):
