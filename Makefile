@@ -32,7 +32,7 @@ validate: setup
 
 test: setup
 	@bash scripts/system-deps.sh test
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=10
 
 bench: setup
 	$(PY) -m bench.run

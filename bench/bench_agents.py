@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.bench_validate import SHARED, _layout
+from bench.bench_validate import SHARED, val_unseen_data
 
 UPDATES = 20
 
@@ -25,24 +25,16 @@ def run() -> list[dict]:
                  "target": None, "note": f"skipped: {SHARED} absent"} for n in names]
     import torch
 
-    from schemas.layout import Dataset
     from stages.text import Tokenizer
     from stages.validate.agents import agent_config, make_policy
-    from stages.validate.env import GraphNavEnv, r2r_episodes
-    from stages.validate.envdata import EnvData
+    from stages.validate.env import GraphNavEnv
     from stages.validate.train import seconds_per_update
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        ds = Dataset(_layout(Path(tmp)))
-        raw = ds.episodes("val_unseen")
-        episodes = r2r_episodes(raw)
-        plain = EnvData.from_dataset(ds, {e.scan for e in raw}, encoder=None)
-        feats = rng.standard_normal((plain.graphs.num_nodes, 36, 128)).astype(np.float32)
-        feats /= np.linalg.norm(feats, axis=-1, keepdims=True)
-        data = EnvData(plain.graphs, None, feats)
+        episodes, data, _ = val_unseen_data(Path(tmp), rng)
         tok = Tokenizer.build([e.instruction for e in episodes], min_count=2)
         env = GraphNavEnv(data, "panoramic", tokenizer=tok)
         for name in names:

@@ -32,6 +32,21 @@ def _layout(tmp: Path) -> Path:
     return tmp
 
 
+def val_unseen_data(tmp: Path, rng):
+    """(R2R val_unseen episodes, EnvData of their houses with random unit-norm view features,
+    the raw R2R records), from ``../shared/data`` laid out as a dataset in ``tmp``."""
+    from schemas.layout import Dataset
+    from stages.validate.env import r2r_episodes
+    from stages.validate.envdata import EnvData
+
+    ds = Dataset(_layout(tmp))
+    raw = ds.episodes("val_unseen")
+    plain = EnvData.from_dataset(ds, {e.scan for e in raw}, encoder=None)
+    feats = rng.standard_normal((plain.graphs.num_nodes, 36, 128)).astype(np.float32)
+    feats /= np.linalg.norm(feats, axis=-1, keepdims=True)
+    return r2r_episodes(raw), EnvData(plain.graphs, None, feats), raw
+
+
 def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
     from stages.validate.env import GraphNavEnv, Low
 
@@ -74,19 +89,12 @@ def run() -> list[dict]:
 
     from schemas.layout import Dataset
     from stages.validate.baselines import random_walk_predictions
-    from stages.validate.env import r2r_episodes
-    from stages.validate.envdata import EnvData
     from stages.validate.evaluate import R2REvaluation
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
-        ds = Dataset(_layout(Path(tmp)))
-        raw = ds.episodes("val_unseen")
-        episodes = r2r_episodes(raw)
-        plain = EnvData.from_dataset(ds, {e.scan for e in raw}, encoder=None)
-        feats = rng.standard_normal((plain.graphs.num_nodes, 36, 128)).astype(np.float32)
-        feats /= np.linalg.norm(feats, axis=-1, keepdims=True)
-        data = EnvData(plain.graphs, None, feats)
+        episodes, data, raw = val_unseen_data(Path(tmp), rng)
+        ds = Dataset(tmp)
         rows = []
         for space, target in (("panoramic", 20_000), ("lowlevel", None), ("topo", None)):
             rate, steps, cpu = _env_rate(data, episodes, space, rng)
@@ -94,8 +102,8 @@ def run() -> list[dict]:
                          "note": f"{steps} agent steps, features and teacher included, best of {REPEATS}; "
                          f"{cpu:,.0f} per CPU-second (load {os.getloadavg()[0]:.1f})"})
 
-        ev = R2REvaluation(raw, plain.graphs, ds.r2r_path("val_unseen"))
-        preds = json.loads(json.dumps(random_walk_predictions(plain, episodes, seed=1)))
+        ev = R2REvaluation(raw, data.graphs, ds.r2r_path("val_unseen"))
+        preds = json.loads(json.dumps(random_walk_predictions(data, episodes, seed=1)))
         best = cpu = float("inf")
         for _ in range(5):
             start, c0 = time.perf_counter(), time.process_time()
