@@ -109,7 +109,7 @@ class ValidateStage(Stage):
         p = self.params
         agent, condition, seed = parse_task(ctx.task)
         ds = ctx.data
-        train_r2r, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
+        _, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
         unseen_r2r = ds.episodes("heldout")
         held = {e.path_id for e in val_seen_r2r}
         source = [e for e in vdata.training_episodes(ds.root, "train", p.episodes_from)
