@@ -46,12 +46,6 @@ class FlywheelConfig(BaseModel):
     speaker_lr: float = Field(2e-4, description="Learning rate of the fine-tuning.")
 
 
-def nav_of(records: list[R2REpisode]):
-    from stages.validate.env import r2r_episodes
-
-    return r2r_episodes(records)
-
-
 def train_episodes(ds: Dataset) -> list[R2REpisode]:
     """The seed episodes of the train houses (the world stage's; the export writes R2R_train.json
     later): never the held-out houses, which validation keeps unseen."""
@@ -152,7 +146,7 @@ class FilterStage(Stage):
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         from stages.caption import caption_records
-        from stages.validate.env import GraphNavEnv
+        from stages.validate.env import GraphNavEnv, r2r_episodes
         from stages.validate.envdata import EnvData, speaker_tokenizer
 
         p = self.params
@@ -162,7 +156,7 @@ class FilterStage(Stage):
             ctx.write_json(FILTERED, [e.model_dump(mode="json", exclude_none=True) for e in generated])
             ctx.write_json(SCORES, {"rounds": []})
             return {"rounds": 0, "kept": sum(len(e.instructions) for e in generated)}
-        source = nav_of(train_episodes(ds))
+        source = r2r_episodes(train_episodes(ds))
         scans = sorted({e.scan for e in source} | {e.scan for e in generated})
         data = EnvData.from_dataset(ds, scans)
         tok = speaker_tokenizer(ds)
@@ -173,7 +167,7 @@ class FilterStage(Stage):
         for r in range(p.rounds):
             t0 = time.perf_counter()
             policy = train_follower(data, env, source, kept_pool, p, ctx.seed + r, len(tok))
-            eps = nav_of(current)
+            eps = r2r_episodes(current)
             scores = follow_scores(policy, env, eps, data.graphs)
             keep = keep_mask(scores["nDTW"], p)
             kept_ids = {e.instr_id for e, k in zip(eps, keep) if k}

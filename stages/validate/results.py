@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.layout import Dataset
-from stages.validate.metrics import METRICS, RATES, hierarchical_bootstrap, paired_difference, seed_t_interval
+from stages.validate.metrics import METRICS, hierarchical_bootstrap, paired_difference, seed_t_interval
 
 SPLITS = ("val_seen", "val_unseen")
 PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"))
@@ -142,7 +142,3 @@ def write_curves(runs: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-
-
-def shown(metric: str, value: float) -> str:
-    return f"{100 * value:.1f}" if metric in RATES else f"{value:.2f}"

@@ -31,6 +31,7 @@ from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.layout import Dataset
 from stages.validate import data as vdata
 from stages.validate.agents import agent_config, make_policy
+from stages.validate.agents.common import SUCCESS_M
 from stages.validate.metrics import METRICS
 
 Condition = Literal["S", "S+G", "S+B", "S+Gf"]
@@ -192,4 +193,4 @@ def _success_rate(data, episodes, flat, lens) -> float:
     g = data.graphs
     ends = flat[np.cumsum(lens) - 1]
     goals = np.array([g.node(e.scan, e.path[-1]) for e in episodes])
-    return float(np.mean(g.dist(ends, goals) < 3.0)) if len(episodes) else float("nan")
+    return float(np.mean(g.dist(ends, goals) < SUCCESS_M)) if len(episodes) else float("nan")

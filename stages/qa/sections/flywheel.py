@@ -5,9 +5,8 @@ import numpy as np
 
 from schemas.errors import read_json
 from stages.qa import report as html
+from stages.flywheel import SCORES
 from stages.qa.builder import Report, section, table
-
-SCORES = "annotations/flywheel_scores.json"
 
 
 def build(r: Report) -> dict:

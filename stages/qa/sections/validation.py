@@ -8,9 +8,7 @@ from __future__ import annotations
 
 from schemas.errors import read_json
 from stages.qa.builder import Report, section, table
-
-METRICS_FILE = "validate/metrics.json"
-CURVES_PNG = "validate/learning_curves.png"
+from stages.validate.stage import CURVES_PNG, METRICS_FILE
 KED = {"envdrop": "RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
        "vlnbert": "VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1"}
 """KED's Table 1 (SR / SPL), for comparison."""

@@ -28,12 +28,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from stages.validate.env import STOP, GraphNavEnv, NavEpisode, Observation
+from stages.validate.metrics import MetricOptions
 
 Feedback = Literal["teacher", "sample", "argmax"]
 DropMode = Literal["none", "feature", "environment"]
 
-SUCCESS_M = 3.0
-"""R2R's success radius: the reward at STOP and SR use it."""
+SUCCESS_M = MetricOptions().threshold
+"""R2R's success radius (the metrics' d_th): the reward at STOP and the learning curves' SR use it."""
 
 
 def feature_mask(mode: DropMode, p: float, batch: int, dim: int, generator: torch.Generator | None) -> torch.Tensor | None:
@@ -64,12 +65,16 @@ class Policy(nn.Module):
         """(logits (A, 1 + K) before masking, value (A,), next state)."""
         raise NotImplementedError
 
+    # The state is a dict of per-row tensors; ``act`` puts the observation's candidate angles
+    # in it, so that the chosen one becomes the next step's previous-action feature.
     def remember(self, state, obs: Observation, action: torch.Tensor):
-        """The state after choosing ``action`` (the agents keep the chosen candidate's angle)."""
-        raise NotImplementedError
+        """The state after choosing ``action``: the chosen candidate's angle feature is kept."""
+        prev = state["cand_angles"][torch.arange(len(action), device=action.device), action]
+        return {**state, "prev": prev}
 
     def select(self, state, keep: torch.Tensor):
-        raise NotImplementedError
+        """The rows of the state still navigating (this step's candidate angles are dropped)."""
+        return {k: v[keep] for k, v in state.items() if k != "cand_angles"}
 
 
 @dataclass

@@ -79,10 +79,3 @@ class EnvDropPolicy(Policy):
         logits = self.candidate_att_layer.scores(self.drop(h_tilde), cand)
         value = self.critic(h_tilde).squeeze(1)
         return logits, value, {**state, "h": h, "c": c, "cand_angles": obs.cand_angles}
-
-    def remember(self, state, obs: Observation, action: torch.Tensor):
-        prev = state["cand_angles"][torch.arange(len(action), device=action.device), action]
-        return {**state, "prev": prev}
-
-    def select(self, state, keep: torch.Tensor):
-        return {k: v[keep] for k, v in state.items() if k != "cand_angles"}

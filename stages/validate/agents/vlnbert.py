@@ -144,10 +144,3 @@ class VLNBertPolicy(Policy):
         new_state = self.state_ln(self.state_proj(torch.cat([x[:, 0], fused], dim=1)))
         value = self.critic(new_state).squeeze(1)
         return logits, value, {**state, "state": new_state, "cand_angles": obs.cand_angles}
-
-    def remember(self, state, obs: Observation, action: torch.Tensor):
-        prev = state["cand_angles"][torch.arange(len(action), device=action.device), action]
-        return {**state, "prev": prev}
-
-    def select(self, state, keep: torch.Tensor):
-        return {k: v[keep] for k, v in state.items() if k != "cand_angles"}

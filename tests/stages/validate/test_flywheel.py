@@ -10,8 +10,8 @@ import torch
 from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
 from schemas.layout import Dataset
-from stages.flywheel import FILTERED, SCORES, FlywheelConfig, follow_scores, nav_of, train_episodes, train_follower
-from stages.validate.env import GraphNavEnv, NavEpisode
+from stages.flywheel import FILTERED, SCORES, FlywheelConfig, follow_scores, train_episodes, train_follower
+from stages.validate.env import GraphNavEnv, NavEpisode, r2r_episodes
 from stages.validate.envdata import EnvData, speaker_tokenizer
 from tests.stages.validate.conftest import SHORT, copy_dataset
 
@@ -19,7 +19,7 @@ from tests.stages.validate.conftest import SHORT, copy_dataset
 def test_a_trained_follower_scores_matched_instructions_higher(tiny):
     torch.set_num_threads(1)
     ds = Dataset(tiny)
-    source = nav_of(train_episodes(ds))
+    source = r2r_episodes(train_episodes(ds))
     data = EnvData.from_dataset(ds, sorted({e.scan for e in source}))
     tok = speaker_tokenizer(ds)
     env = GraphNavEnv(data, "panoramic", tokenizer=tok)
