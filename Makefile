@@ -28,7 +28,7 @@ qa: setup
 # Trains the agents on a finished dataset (make augment first), then redoes the QA report with
 # its validation section.
 validate: setup
-	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages validate,qa $(ARGS)
+	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages views,validate,qa $(ARGS)
 
 test: setup
 	@bash scripts/system-deps.sh test

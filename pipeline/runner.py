@@ -49,7 +49,7 @@ def task_seed(seed: int, stage: str, task: str) -> int:
 def task_key(stage: Stage, root: Path, task: str, resuming: bool = False) -> str:
     """The fingerprint of a task's config and inputs; with ``resuming``, the key of its scratch
     folder, which leaves out the fields a run may resume across."""
-    h = hashlib.sha256(stage.fingerprint(stage.resume_across if resuming else frozenset()).encode())
+    h = hashlib.sha256(stage.task_fingerprint(task, stage.resume_across if resuming else frozenset()).encode())
     for path in sorted(stage.inputs(root, task)):
         rel = os.path.relpath(path, root)
         digest = sha256_file(path) if Path(path).is_file() else "missing"

@@ -138,6 +138,11 @@ class Stage:
         value = getattr(getattr(self.config, section), key)
         return value.model_dump(mode="json") if isinstance(value, BaseModel) else value
 
+    def task_fingerprint(self, task: str, leave_out: frozenset[str] = frozenset()) -> str:
+        """The config part of one task's key: the stage's fingerprint, unless a stage whose
+        tasks read different settings (validate: one agent's) narrows it."""
+        return self.fingerprint(leave_out)
+
     def fingerprint(self, leave_out: frozenset[str] = frozenset()) -> str:
         """Hash of what, besides the inputs, decides this stage's outputs (less ``leave_out``)."""
         params = {k: v for k, v in self.params.model_dump(mode="json").items() if k not in leave_out}

@@ -18,9 +18,11 @@ REGISTRY: list[tuple[str, str, str, str]] = [
     ("features", "features", "stages.features:FeaturesStage", "stages.features:FeaturesConfig"),
     ("filter", "flywheel", "stages.flywheel:FilterStage", "stages.flywheel:FlywheelConfig"),
     ("export", "export", "stages.export:ExportStage", "stages.export:ExportConfig"),
+    ("views", "views", "stages.views:ViewsStage", "stages.views:ViewsConfig"),
     ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidationConfig"),
     ("qa", "qa", "stages.qa:QAStage", "stages.qa:QAConfig"),
 ]
-OPT_IN = frozenset({"validate"})
+OPT_IN = frozenset({"views", "validate"})
 """Stages a run without ``--stages`` leaves out: ``validate`` trains agents for tens of minutes
-(``make validate`` runs it, then ``qa`` again for its report section)."""
+and ``views`` cuts the depth and instance panoramas only some of them read (``make validate``
+runs both, then ``qa`` again for its report section)."""

@@ -64,9 +64,10 @@ qa:
   panorama_houses: 4
   bleu_hypotheses: 500
 validation:
-  # 18 runs (2 agents x 3 conditions x 3 seeds) in about 3 min on 2 cores; both agents learn
-  # the 36 training episodes within these updates (tests/stages/validate/test_agents.py).
-  updates: {envdrop: 80, vlnbert: 60}
+  # 36 runs (4 agents x 3 conditions x 3 seeds) and 6 ablation runs; the agents learn the 36
+  # training episodes within these updates (tests/stages/validate/test_agents.py).
+  updates: {envdrop: 80, vlnbert: 60, cnngru: 60, kimnet: 60}
+  agent: {kimnet: {pretrain_updates: 20}}
   backtranslate_paths: 60
   curve_every: 20
   curve_episodes: 30

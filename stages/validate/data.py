@@ -39,9 +39,12 @@ VAL_SEEN_SEED = 20190601
 """Fixed: every condition and seed holds out the same val_seen paths."""
 
 
-def check_dataset(root: Path, conditions: Sequence[str], source: str) -> None:
-    """One clear error naming the stage to run when a file validation needs is missing."""
+def check_dataset(root: Path, conditions: Sequence[str], source: str, views: bool = False) -> None:
+    """One clear error naming the stage to run when a file validation needs is missing
+    (``views``: an agent reads the per-view depth and detections)."""
     need = dict(REQUIRED)
+    if views:
+        need["features/views"] = "views"
     for c in conditions:
         need.update(FOR_CONDITION.get(c, {}))
     if source == "mcap":

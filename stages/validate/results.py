@@ -3,8 +3,10 @@
 Per (agent, condition, split): every metric's mean over seeds with a hierarchical bootstrap
 interval (seeds, then houses as clusters) and the seed-only t interval. Per agent and split:
 the paired differences S+G - S and S+G - S+B (houses resampled jointly for both conditions),
-with bootstrap p. The verdict sentence says whether S+G beat S on val_unseen by intervals
-that exclude 0 (VALIDATION.md section 5).
+with bootstrap p. An ablation (``<agent>@<setting>=<value>``, trained, or scored at inference
+on the full agent's weights) is a row of its own and is compared with the full agent on the
+same condition ("ablated - full"). The verdict sentence says whether S+G beat S on val_unseen
+by intervals that exclude 0 (VALIDATION.md section 5).
 """
 from __future__ import annotations
 
@@ -23,9 +25,22 @@ def _stack(runs: list[dict], split: str, metric: str) -> np.ndarray:
     return np.array([r["splits"][split]["scores"][metric] for r in runs], dtype=np.float64)
 
 
+def with_inference_variants(runs: list[dict]) -> list[dict]:
+    """The runs, and per inference switch of a run a copy scored with it (agent ``a@switch``)."""
+    out = []
+    for r in runs:
+        out.append({**r, "kind": "trained"})
+        for sw, splits in r.get("inference", {}).items():
+            out.append({**r, "agent": f"{r['agent']}@{sw}", "switch": sw, "splits": splits, "kind": "inference"})
+    return out
+
+
 def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
     """``validate/metrics.json``: see the module docstring."""
+    from stages.validate.agents import PAPER
+
     n_boot = params.bootstrap
+    runs = with_inference_variants(runs)
     table: dict = {}
     for r in runs:
         table.setdefault(r["agent"], {}).setdefault(r["condition"], []).append(r)
@@ -35,7 +50,9 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
         results[agent] = {}
         for cond, rs in by_cond.items():
             rs = sorted(rs, key=lambda r: r["seed"])
-            entry = {"seeds": [r["seed"] for r in rs], "updates": rs[0]["updates"],
+            base = rs[0].get("base_agent", agent)
+            entry = {"paper": PAPER.get(base, base), "switch": rs[0].get("switch", ""), "kind": rs[0]["kind"],
+                     "seeds": [r["seed"] for r in rs], "updates": rs[0]["updates"],
                      "train_episodes": rs[0]["train_episodes"], "pool_episodes": rs[0]["pool_episodes"],
                      "parameters": rs[0]["parameters"],
                      "train_seconds": [r["seconds"]["train"] for r in rs], "splits": {}}
@@ -50,20 +67,26 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
                 }
             results[agent][cond] = entry
         differences[agent] = {}
-        for a, b in PAIRS:
-            if a not in by_cond or b not in by_cond:
-                continue
-            ra, rb = by_cond[a], by_cond[b]
-            differences[agent][f"{a} - {b}"] = {
+        base = agent.partition("@")[0]
+        if base != agent:  # an ablation: against the full agent, condition by condition
+            pairs = [(f"ablated - full ({c})", rs, table[base][c]) for c, rs in by_cond.items()
+                     if c in table.get(base, {})]
+        else:
+            pairs = [(f"{a} - {b}", by_cond[a], by_cond[b]) for a, b in PAIRS if a in by_cond and b in by_cond]
+        for name, ra, rb in pairs:
+            differences[agent][name] = {
                 split: {m: paired_difference(_stack(ra, split, m), _stack(rb, split, m),
                                              ra[0]["splits"][split]["houses"], n_boot).as_dict()
                         for m in ("SR", "SPL", "NE", "nDTW")}
                 for split in SPLITS}
     return {"results": results, "differences": differences, "sanity": sanity_rows(ds, params),
-            "verdict": verdict(differences),
+            "verdict": verdict({a: d for a, d in differences.items() if "@" not in a}),
             "notes": ["The recurrent VLN-BERT is trained from scratch (no PREVALENT / OSCAR pre-training): "
                       "the largest deviation from the paper's agent.",
-                      "Both agents use EnvDrop's reward (VLN-BERT's nDTW-shaped reward is not built)."]}
+                      "EnvDrop and VLN-BERT use EnvDrop's reward (VLN-BERT's nDTW-shaped reward is not built).",
+                      "The seed agents are small re-implementations on this dataset's features (a CLIP-like "
+                      "encoder, detections from the instance panoramas): their papers' numbers come from "
+                      "R2R with ResNet / Faster R-CNN / YOLO features and are quoted for scale, not as targets."]}
 
 
 def sanity_rows(ds: Dataset, params) -> dict:
@@ -120,7 +143,7 @@ def write_curves(runs: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    agents = sorted({r["agent"] for r in runs})
+    agents = sorted({r["agent"] for r in runs if "@" not in r["agent"]})  # ablations: in the tables
     fig, axes = plt.subplots(len(agents), 2, figsize=(10, 3.2 * len(agents)), squeeze=False)
     colours = {"S": "tab:blue", "S+B": "tab:orange", "S+G": "tab:green", "S+Gf": "tab:red"}
     for row, agent in zip(axes, agents):

@@ -2,7 +2,12 @@
 
 One task per (agent, condition, seed): train the agent for the agent's fixed number of
 updates on the condition's data and score it on ``val_seen`` (paths of the training houses held
-out of training) and ``val_unseen`` (the held-out houses). Conditions:
+out of training) and ``val_unseen`` (the held-out houses). The agents (``agents``) are
+KED's two backbones and the seed papers' agents, each in its own action space; with
+``ablations`` each agent's ablation switches (``agents.ABLATIONS``) also train on condition S,
+as tasks ``<agent>@<setting>=<value>_S_seed<k>``, and switches that act only at inference
+(KIM-Net's self-correction) are scored on every run of the agent, on the same episodes.
+Conditions:
 
 * ``S``   source only (``R2R_train`` minus val_seen);
 * ``S+G`` source + generated houses (KED), batches alternating 1:1;
@@ -17,6 +22,7 @@ walk, stop at the start). The stage is opt-in (``make validate``): ``envdream ru
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -30,7 +36,7 @@ from pipeline.progress import step_range
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.layout import Dataset
 from stages.validate import data as vdata
-from stages.validate.agents import agent_config, make_policy
+from stages.validate.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, make_policy, switch_overrides
 from stages.validate.agents.common import SUCCESS_M
 from stages.validate.metrics import METRICS
 
@@ -43,16 +49,19 @@ CURVES_PNG = "validate/learning_curves.png"
 class ValidationConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    agents: list[Literal["envdrop", "vlnbert"]] = Field(["envdrop", "vlnbert"], description="Agents to train.")
+    agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet"]] = Field(
+        ["envdrop", "vlnbert", "cnngru", "kimnet"], description="Agents to train (stages.validate.agents).")
     conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
     seeds: int = Field(3, ge=1, description="Training seeds per (agent, condition).")
-    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300},
+    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300},
                                     description="IL + A2C updates per agent, the same for every condition "
                                                 "(VALIDATION.md 3.7: about 4 min a run on one core; bench_validate times them).")
     batch_size: int = Field(32, description="Episodes per update.")
     rl: bool = Field(True, description="A2C on sampled actions besides IL (EnvDrop's and VLN-BERT's training).")
     agent: dict[str, dict] = Field({}, description="Per-agent setting overrides, e.g. {envdrop: {envdrop: none}} "
                                                    "removes environmental dropout.")
+    ablations: bool = Field(True, description="Also train each agent's ablation switches on condition S.")
+    ablation_seeds: int = Field(1, ge=1, description="Seeds per ablation run.")
     episodes_from: Literal["mcap", "r2r"] = Field("mcap", description="Read training episodes from the MCAP "
                                                                       "shards (McapEpisodes) or R2R JSON.")
     val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
@@ -63,13 +72,21 @@ class ValidationConfig(BaseModel):
     bootstrap: int = Field(10_000, description="Bootstrap replicates of the intervals.")
 
 
-def task_name(agent: str, condition: str, seed: int) -> str:
-    return f"{agent}_{condition}_seed{seed}"
+def task_name(agent: str, condition: str, seed: int, switch: str = "") -> str:
+    return f"{agent}@{switch}_{condition}_seed{seed}" if switch else f"{agent}_{condition}_seed{seed}"
 
 
-def parse_task(task: str) -> tuple[str, str, int]:
-    agent, condition, seed = task.split("_")
-    return agent, condition, int(seed.removeprefix("seed"))
+def parse_task(task: str) -> tuple[str, str, int, str]:
+    """(agent, condition, seed, ablation switch or "") of a task name."""
+    spec, condition, seed = task.rsplit("_", 2)
+    agent, _, switch = spec.partition("@")
+    return agent, condition, int(seed.removeprefix("seed")), switch
+
+
+# What a run computes besides its agent's settings: a change to another agent's settings, to
+# the list of agents or seeds, or to the bootstrap redoes no run.
+_RUN_FIELDS = ("batch_size", "rl", "episodes_from", "val_seen_paths", "backtranslate_paths",
+               "backtranslate_dropout", "curve_every", "curve_episodes")
 
 
 def run_path(task: str) -> str:
@@ -86,13 +103,28 @@ class ValidateStage(Stage):
 
     def tasks(self, root: Path) -> list[str]:
         p = self.params
-        vdata.check_dataset(root, p.conditions, p.episodes_from)
-        return [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)]
+        vdata.check_dataset(root, p.conditions, p.episodes_from, views=any(AGENTS[a][1].views for a in p.agents))
+        out = [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)]
+        if p.ablations:
+            out += [task_name(a, "S", s, sw) for a in p.agents for sw in ABLATIONS[a] for s in range(p.ablation_seeds)]
+        return out
+
+    def task_fingerprint(self, task: str, leave_out: frozenset[str] = frozenset()) -> str:
+        agent, _, _, _ = parse_task(task)
+        p = self.params
+        blob = json.dumps({"stage": self.name, "seed": self.config.seed, "updates": p.updates.get(agent),
+                           "agent": p.agent.get(agent, {}), **{f: getattr(p, f) for f in _RUN_FIELDS}},
+                          sort_keys=True, default=list)
+        return hashlib.sha256(blob.encode()).hexdigest()
 
     def inputs(self, root: Path, task: str) -> list[Path]:
+        from stages.views import table_path
+
         ds = Dataset(root)
-        _, condition, _ = parse_task(task)
+        agent, condition, _, _ = parse_task(task)
         files = [ds.root / rel for rel in vdata.REQUIRED] + [ds.connectivity_path(s) for s in ds.scans()]
+        if AGENTS[agent][1].views:
+            files += [ds.root / table_path(s) for s in ds.scans()]
         files += [ds.root / rel for rel in vdata.FOR_CONDITION.get(condition, {})]
         if self.params.episodes_from == "mcap":
             files += sorted((ds.root / "shards").glob("*.mcap"))
@@ -101,14 +133,18 @@ class ValidateStage(Stage):
     # -- one run -------------------------------------------------------------------------------
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
+        import dataclasses
+
         from stages.validate.envdata import EnvData, speaker_tokenizer
         from stages.validate.env import GraphNavEnv, r2r_episodes
         from stages.validate.evaluate import R2REvaluation
         from stages.validate.agents.common import predict
         from stages.validate.train import Pool, train
+        from stages.views import load_view_tables
 
         p = self.params
-        agent, condition, seed = parse_task(ctx.task)
+        agent, condition, seed, switch = parse_task(ctx.task)
+        kind = AGENTS[agent][1]
         ds = ctx.data
         _, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
         unseen_r2r = ds.episodes("heldout")
@@ -120,11 +156,13 @@ class ValidateStage(Stage):
             generated = vdata.training_episodes(ds.root, "generated", p.episodes_from)
         elif condition == "S+Gf":  # the filtered pairs are not in the MCAP shards
             generated = vdata.json_episodes(ds.root, "generated_filtered")
-        scans = {e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated}
-        data = EnvData.from_dataset(ds, sorted(scans))
+        scans = sorted({e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated})
+        views = load_view_tables(ds.root, scans) if kind.views else None
+        data = EnvData.from_dataset(ds, scans, views=views)
         tokenizer = speaker_tokenizer(ds)
-        env = GraphNavEnv(data, "panoramic", tokenizer=tokenizer, device=ctx.device)
-        cfg = agent_config(agent, p.agent.get(agent))
+        env = GraphNavEnv(data, kind.space, backward=kind.backward, tokenizer=tokenizer, depth=kind.views,
+                          objects=kind.views, device=ctx.device)
+        cfg = agent_config(agent, {**p.agent.get(agent, {}), **(switch_overrides(agent, switch) if switch else {})})
         torch.manual_seed(ctx.seed)
         policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile).to(ctx.device)
 
@@ -150,26 +188,37 @@ class ValidateStage(Stage):
                 out[s] = _success_rate(data, few, *predict(policy, env, few))
             return out
 
+        def score(policy) -> dict:
+            out = {}
+            for s, eps in episodes.items():
+                res = evals[s].score_arrays(*predict(policy, env, eps))
+                out[s] = {"instr_ids": res.instr_ids, "houses": res.houses,
+                          "scores": {m: np.round(res.scores[m], 5).tolist() for m in METRICS},
+                          "summary": res.summary}
+            return out
+
         updates = p.updates.get(agent)
         if updates is None:
             raise CheckFailed(f"validation.updates has no count for agent {agent!r}")
-        bar_steps = iter(step_range(0, updates, f"{ctx.task}"))
+        bar_steps = iter(step_range(0, getattr(cfg, "pretrain_updates", 0) + updates, f"{ctx.task}"))
         t1 = time.perf_counter()
         curves = train(policy, cfg, env, source, pool, updates, p.batch_size, ctx.seed, rl=p.rl,
                        curve_every=p.curve_every, evaluate=curve_point, progress=lambda _: next(bar_steps, None))
         train_s = time.perf_counter() - t1
-        result = {"agent": agent, "condition": condition, "seed": seed, "updates": updates,
+        t2 = time.perf_counter()
+        result = {"agent": f"{agent}@{switch}" if switch else agent, "base_agent": agent, "switch": switch,
+                  "condition": condition, "seed": seed, "updates": updates,
                   "config": {k: v for k, v in vars(cfg).items()},
                   "parameters": sum(x.numel() for x in policy.parameters()),
                   "train_episodes": len(source), "pool_episodes": len(pool) if pool is not None else 0,
-                  "seconds": {"pool": round(pool_s, 2), "train": round(train_s, 2)},
-                  "curves": curves.as_dict(), "splits": {}}
-        for s, eps in episodes.items():
-            flat, lens = predict(policy, env, eps)
-            res = evals[s].score_arrays(flat, lens)
-            result["splits"][s] = {"instr_ids": res.instr_ids, "houses": res.houses,
-                                   "scores": {m: np.round(res.scores[m], 5).tolist() for m in METRICS},
-                                   "summary": res.summary}
+                  "curves": curves.as_dict(), "splits": score(policy), "inference": {}}
+        # Switches that act only at inference, scored on the same trained weights.
+        for sw in [] if switch else INFERENCE_SWITCHES.get(agent, []):
+            policy.cfg = dataclasses.replace(cfg, **switch_overrides(agent, sw))
+            result["inference"][sw] = score(policy)
+            policy.cfg = cfg
+        result["seconds"] = {"pool": round(pool_s, 2), "train": round(train_s, 2),
+                             "evaluate": round(time.perf_counter() - t2, 2)}
         ctx.write_json(run_path(ctx.task), result)
         return {"runs": 1, "updates": updates}
 

@@ -1,7 +1,16 @@
 """One validation run: train an agent for a fixed number of updates, then evaluate it.
 
-Every update is EnvDrop's: a teacher-forced rollout (the IL loss) and a sampled rollout (the A2C
-loss) over the same batch, ``il_weight * IL + A2C``, gradients clipped at 40. With an
+An update follows the agent's paper (its config's ``recipe``), gradients clipped at 40:
+
+* ``il+a2c`` (EnvDrop, VLN-BERT): a teacher-forced rollout (the IL loss) and a sampled rollout
+  (the A2C loss) over the same batch, ``il_weight * IL + A2C``;
+* ``scheduled`` (seed 000): one rollout with scheduled sampling, the teacher's share falling
+  linearly from 1 to ``final_teacher_prob`` over the run; IL + the auxiliary loss;
+* ``student`` (KIM-Net): one student-forced rollout, IL + the matching losses, after
+  ``pretrain_updates`` updates that train the matching losses alone (teacher and student
+  rollouts in turn, so that they see both on-track and off-track walks).
+
+With an
 augmentation pool (S+G, S+B) updates alternate source and pool batches 1:1 (EnvDrop's
 ``train_val_augment``), so every condition gets the same number of updates. A pool batch comes
 with the dropout mask its instructions were written under (S+B: the speaker saw the same
@@ -56,26 +65,32 @@ class Batches:
 class Curves:
     update: list[int] = field(default_factory=list)
     il_loss: list[float] = field(default_factory=list)
+    aux_loss: list[float] = field(default_factory=list)
     reward: list[float] = field(default_factory=list)
     evals: list[dict] = field(default_factory=list)
+    pretrain_loss: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        return {"update": self.update, "il_loss": self.il_loss, "reward": self.reward, "evals": self.evals}
+        return {"update": self.update, "il_loss": self.il_loss, "aux_loss": self.aux_loss, "reward": self.reward,
+                "evals": self.evals, "pretrain_loss": self.pretrain_loss}
 
 
 def optimizer(policy: Policy, name: str, lr: float) -> torch.optim.Optimizer:
     if name == "rmsprop":
         return torch.optim.RMSprop(policy.parameters(), lr=lr)
+    if name == "adam":
+        return torch.optim.Adam(policy.parameters(), lr=lr)
     if name == "adamw":
         return torch.optim.AdamW(policy.parameters(), lr=lr, weight_decay=0.01)
-    raise ValueError(f"unknown optimizer {name!r} (rmsprop or adamw)")
+    raise ValueError(f"unknown optimizer {name!r} (rmsprop, adam or adamw)")
 
 
 def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], pool: Pool | None,
           updates: int, batch_size: int, seed: int, rl: bool = True, curve_every: int = 0,
           evaluate: Callable[[Policy], dict] | None = None,
           progress: Callable[[int], None] | None = None) -> Curves:
-    """Train ``policy`` in place for ``updates`` updates; returns its learning curves."""
+    """Train ``policy`` in place for ``updates`` updates (after the recipe's pre-training, if
+    any); returns its learning curves."""
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
@@ -85,6 +100,19 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
     dim = env.data.features.shape[-1]
     curves = Curves()
     policy.train()
+
+    def step(loss: torch.Tensor) -> None:
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 40.0)
+        opt.step()
+
+    for u in range(getattr(cfg, "pretrain_updates", 0)):  # only KIM-Net pre-trains
+        batch = src.next()
+        mask = feature_mask(cfg.envdrop, cfg.feature_dropout, len(batch), dim, gen)
+        out = rollout(policy, env, batch, "teacher" if u % 2 == 0 else "student", mask, generator=gen)
+        step(out.aux_loss)
+        curves.pretrain_loss.append(float(out.aux_loss.detach()))
     for u in range(updates):
         mask = None
         if chunks and u % 2 == 1:
@@ -94,21 +122,29 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
             batch = src.next()
         if mask is None:
             mask = feature_mask(cfg.envdrop, cfg.feature_dropout, len(batch), dim, gen)
-        il = rollout(policy, env, batch, "teacher", mask)
-        loss = il.il_loss
         reward = float("nan")
-        if rl:
-            sampled = rollout(policy, env, batch, "sample", mask, generator=gen)
-            loss = cfg.il_weight * il.il_loss + sampled.rl_loss
-            reward = sampled.reward
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(policy.parameters(), 40.0)
-        opt.step()
+        if cfg.recipe == "il+a2c":
+            il = rollout(policy, env, batch, "teacher", mask)
+            loss = il.il_loss + il.aux_loss
+            if rl:
+                sampled = rollout(policy, env, batch, "sample", mask, generator=gen)
+                loss = cfg.il_weight * loss + sampled.rl_loss
+                reward = sampled.reward
+        elif cfg.recipe == "scheduled":
+            p = 1.0 - (1.0 - cfg.final_teacher_prob) * u / max(1, updates - 1)
+            il = rollout(policy, env, batch, "scheduled", mask, generator=gen, teacher_prob=p)
+            loss = il.il_loss + il.aux_loss
+        elif cfg.recipe == "student":
+            il = rollout(policy, env, batch, "student", mask, generator=gen)
+            loss = il.il_loss + il.aux_loss
+        else:
+            raise ValueError(f"unknown training recipe {cfg.recipe!r} (il+a2c, scheduled or student)")
+        step(loss)
         # The IL loss per decision: comparable across batches of different path lengths.
         decisions = max(1, il.decisions)
         curves.update.append(u + 1)
         curves.il_loss.append(float(il.il_loss.detach()) * len(batch) / decisions)
+        curves.aux_loss.append(float(il.aux_loss.detach()))
         curves.reward.append(reward)
         if evaluate is not None and curve_every and ((u + 1) % curve_every == 0 or u + 1 == updates):
             curves.evals.append({"update": u + 1, **evaluate(policy)})

@@ -182,6 +182,16 @@ class ViewTables:
             return cls([str(k) for k in z["keys"]], z["depth"], z["obj_class"], z["obj_category"],
                        z["obj_instance"], z["obj_geom"])
 
+    @classmethod
+    def concat(cls, parts: Sequence["ViewTables"]) -> "ViewTables":
+        """The tables of several houses as one."""
+        if not parts:
+            return cls([], *(np.zeros((0, N_VIEWS, *s), dtype=t) for s, t in (
+                ((len(DEPTH_STATS),), np.float32), ((MAX_OBJECTS,), np.int16), ((MAX_OBJECTS,), np.int16),
+                ((MAX_OBJECTS,), np.int32), ((MAX_OBJECTS, len(OBJECT_GEOM)), np.float32))))
+        return cls([k for p in parts for k in p.keys], *(np.concatenate([getattr(p, f) for p in parts]) for f in (
+            "depth", "obj_class", "obj_category", "obj_instance", "obj_geom")))
+
     def aligned(self, graphs: NavGraphs) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(depth (N, 36, 12), objects {class, category, geom}) in the graphs' global order."""
         scans = np.asarray(graphs.scans)[graphs.node_scan]

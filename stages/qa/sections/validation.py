@@ -9,9 +9,11 @@ from __future__ import annotations
 from schemas.errors import read_json
 from stages.qa.builder import Report, section, table
 from stages.validate.stage import CURVES_PNG, METRICS_FILE
-KED = {"envdrop": "RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
-       "vlnbert": "VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1"}
-"""KED's Table 1 (SR / SPL), for comparison."""
+PAPERS = {"envdrop": "KED Table 1, RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
+          "vlnbert": "KED Table 1, VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1",
+          "cnngru": "paper 000 Tables 1-3, 78 / 73 seen, 63 / 57 unseen",
+          "kimnet": "KIM-Net Table 1, 69 / 64 seen, 46 / 39 unseen"}
+"""The papers' own R2R numbers (SR / SPL, %), for scale (their features and houses are not ours)."""
 
 
 def _cell(iv: dict, rate: bool) -> str:
@@ -30,20 +32,32 @@ def build(r: Report) -> dict:
                                                  for s in e["splits"]} for c, e in conds.items()}
                                          for a, conds in m["results"].items()}}
     cols = [("TL", False), ("NE", False), ("SR", True), ("SPL", True)]
-    headers = ["agent", "condition", "seeds", "updates"] + [f"{s} {k}" for s in ("seen", "unseen") for k, _ in cols]
-    rows = []
+    headers = ["agent", "paper", "condition", "seeds", "updates"] + [f"{s} {k}" for s in ("seen", "unseen") for k, _ in cols]
+    rows, ablation_rows = [], []
     for agent, conds in m["results"].items():
         for cond, e in conds.items():
-            rows.append([agent, cond, len(e["seeds"]), e["updates"]]
-                        + [_cell(e["splits"][s]["mean"][k], rate) for s in ("val_seen", "val_unseen") for k, rate in cols])
+            cells = [_cell(e["splits"][s]["mean"][k], rate) for s in ("val_seen", "val_unseen") for k, rate in cols]
+            if "@" in agent:
+                d = m["differences"][agent].get(f"ablated - full ({cond})", {}).get("val_unseen")
+                ablation_rows.append([agent.partition("@")[0], e.get("switch", ""), e.get("kind", "trained"), cond,
+                                      len(e["seeds"]), cells[6], cells[7],
+                                      _cell(d["SR"], True) if d else "-", f"{d['SR']['p']:.3f}" if d else "-"])
+            else:
+                rows.append([agent, e.get("paper", agent), cond, len(e["seeds"]), e["updates"]] + cells)
     for name, splits in m["sanity"].items():
-        rows.append([name.replace("_", " "), "-", "-", "-"]
+        rows.append([name.replace("_", " "), "-", "-", "-", "-"]
                     + [_cell(splits[s][k], rate) for s in ("val_seen", "val_unseen") for k, rate in cols])
     main = table(headers, rows, "Means over seeds with 95% intervals (hierarchical bootstrap: seeds, then houses as "
-                 "clusters); TL and NE in metres, SR and SPL in %. KED's Table 1 for the same backbones: "
-                 + "; ".join(f"{a}: {t}" for a, t in KED.items() if a in m["results"]) + ".")
+                 "clusters); TL and NE in metres, SR and SPL in %. The papers' own R2R numbers, for scale: "
+                 + "; ".join(f"{a}: {t}" for a, t in PAPERS.items() if a in m["results"]) + ".")
+    ablations = table(["agent", "switch", "kind", "condition", "seeds", "unseen SR", "unseen SPL",
+                       "ablated - full SR (points)", "p"], ablation_rows,
+                      "Each agent without its key idea: trained with the switch, or (inference) the full agent's "
+                      "weights scored with it; the difference is paired on the val_unseen episodes.")
     drows = []
     for agent, pairs in m["differences"].items():
+        if "@" in agent:
+            continue
         for pair, splits in pairs.items():
             for split, d in splits.items():
                 drows.append([agent, pair, split, _cell(d["SR"], True), f"{d['SR']['p']:.3f}",
@@ -57,4 +71,4 @@ def build(r: Report) -> dict:
                              "IL loss per decision (running mean) and val_unseen SR on a subset, per condition and seed."))
     notes = list(m["verdict"].values()) + m.get("notes", [])
     return section("validation", "Validation: agents trained with and without the generated data",
-                   notes=notes, tables=[main, diffs], images=images)
+                   notes=notes, tables=[main, diffs] + ([ablations] if ablation_rows else []), images=images)

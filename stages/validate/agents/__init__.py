@@ -1,19 +1,32 @@
 """The agents ``make validate`` trains (VALIDATION.md section 3), by name.
 
 Each is a config dataclass and a ``Policy`` (``common``): ``envdrop`` (EnvDrop's follower,
-KED's "RCM*" backbone) and ``vlnbert`` (a recurrent VLN-BERT trained from scratch).
+KED's "RCM*" backbone), ``vlnbert`` (a recurrent VLN-BERT trained from scratch), ``cnngru``
+(seed paper 000, low-level actions) and ``kimnet`` (seed paper 001, KIM-Net).
 """
 from __future__ import annotations
 
 import dataclasses
 
+from stages.validate.agents.cnngru import CNNGRUConfig, CNNGRUPolicy
 from stages.validate.agents.common import Policy
 from stages.validate.agents.envdrop import EnvDropConfig, EnvDropPolicy
+from stages.validate.agents.kimnet import KIMNetConfig, KIMNetPolicy
 from stages.validate.agents.vlnbert import VLNBertConfig, VLNBertPolicy
 
-AGENTS = {"envdrop": (EnvDropConfig, EnvDropPolicy), "vlnbert": (VLNBertConfig, VLNBertPolicy)}
-KEY_IDEA = {"envdrop": "envdrop=none", "vlnbert": "recurrent_state=false"}
-"""The override that removes each agent's key idea (VALIDATION.md section 3)."""
+AGENTS = {"envdrop": (EnvDropConfig, EnvDropPolicy), "vlnbert": (VLNBertConfig, VLNBertPolicy),
+          "cnngru": (CNNGRUConfig, CNNGRUPolicy), "kimnet": (KIMNetConfig, KIMNetPolicy)}
+ABLATIONS = {"envdrop": ["envdrop=none"], "vlnbert": ["recurrent_state=false"],
+             "cnngru": ["attention=false", "objects=false", "rnn=lstm"],
+             "kimnet": ["lam=0.0"]}
+"""Each agent's ablation switches (``setting=value``), the first removing its key idea
+(VALIDATION.md section 3); cnngru's are its paper's AE2, AE3 and AE1, kimnet's the vision
+match's weight lambda at 0 (its Table 2 sweeps 0.4-0.9; self-correction is an inference switch)."""
+INFERENCE_SWITCHES = {"kimnet": ["self_correction=false"]}
+"""Switches that change only inference: every run of the agent is scored with them too."""
+PAPER = {"envdrop": "EnvDrop (Tan et al. 2019), KED's RCM*", "vlnbert": "Recurrent VLN-BERT (Hong et al. 2021)",
+         "cnngru": "seed 000: CNN+GRU multimodal fusion", "kimnet": "seed 001: KIM-Net"}
+"""The paper each agent comes from, for the report's rows."""
 
 
 def agent_config(name: str, overrides: dict | None = None):
@@ -26,6 +39,22 @@ def agent_config(name: str, overrides: dict | None = None):
     if bad:
         raise ValueError(f"agent {name!r} has no setting {bad[0]!r}; settings are: {', '.join(sorted(fields))}")
     return cls(**(overrides or {}))
+
+
+def switch_overrides(name: str, switch: str) -> dict:
+    """``"setting=value"`` -> {setting: value} typed as the agent's config field."""
+    key, _, text = switch.partition("=")
+    field = {f.name: f for f in dataclasses.fields(AGENTS[name][0])}.get(key)
+    if field is None:
+        raise ValueError(f"agent {name!r} has no setting {key!r}")
+    default = field.default
+    if isinstance(default, bool):
+        value = {"true": True, "false": False}[text.lower()]
+    elif isinstance(default, (int, float)):
+        value = type(default)(text)
+    else:
+        value = text
+    return {key: value}
 
 
 def make_policy(name: str, cfg, vocab_size: int, feat_dim: int, angle_dim: int) -> Policy:

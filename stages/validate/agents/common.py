@@ -1,13 +1,20 @@
-"""What every panoramic-space agent shares: feature dropout, rollouts and the IL + A2C losses.
+"""What every agent shares: feature dropout, rollouts and the losses.
 
 An agent is a ``Policy``: ``start`` reads the instructions of a freshly reset batch and returns
-its recurrent state, ``act`` scores the candidates of one observation (slot 0 is STOP) and
-returns the critic's value and the next state, ``select`` keeps the rows of the state that are
-still navigating (``Observation.keep``). ``rollout`` drives a ``GraphNavEnv`` with one of three
-feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
+its recurrent state, ``act`` scores the actions of one observation (panoramic: slot 0 is STOP,
+then the candidates; low-level: one logit per ``Low`` action, -inf for those the agent lacks)
+and returns the critic's value and the next state, ``select`` keeps the rows of the state that
+are still navigating (``Observation.keep``). A state may carry ``"aux"``, the step's auxiliary
+loss summed over rows (a progress monitor, matching modules), and ``correct`` may move episodes
+before a decision (KIM-Net's backtracking). ``rollout`` drives a ``GraphNavEnv`` with one of
+five feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
 
 * ``teacher``: the shortest-path teacher's action is taken and the cross-entropy to it is the
   imitation (IL) loss;
+* ``student``: actions are sampled from the policy, the cross-entropy is to the teacher's
+  action where the agent stands (R2R's student forcing; KIM-Net);
+* ``scheduled``: the teacher's action with probability ``teacher_prob``, else a sampled one,
+  cross-entropy to the teacher's (scheduled sampling; seed 000);
 * ``sample``: actions are sampled from the policy; the A2C loss uses EnvDrop's reward (+2 / -2
   at STOP within / beyond 3 m of the goal, +1 / -1 per move by the sign of the distance it
   gained), returns discounted by ``gamma``, the critic's value as the baseline;
@@ -21,16 +28,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from stages.validate.env import STOP, GraphNavEnv, NavEpisode, Observation
+from stages.validate.env import STOP, GraphNavEnv, NavEpisode, Observation, Space
 from stages.validate.metrics import MetricOptions
 
-Feedback = Literal["teacher", "sample", "argmax"]
+Feedback = Literal["teacher", "student", "scheduled", "sample", "argmax"]
+IMITATION = ("teacher", "student", "scheduled")
+"""Feedbacks whose loss is the cross-entropy to the teacher."""
 DropMode = Literal["none", "feature", "environment"]
 
 SUCCESS_M = MetricOptions().threshold
@@ -58,11 +67,18 @@ def masked(feats: torch.Tensor, mask: torch.Tensor | None, rows: torch.Tensor) -
 class Policy(nn.Module):
     """The interface ``rollout`` drives (see the module docstring)."""
 
-    def start(self, obs: Observation):
+    space: ClassVar[Space] = "panoramic"
+    """The action space of the agent's environment (``GraphNavEnv``)."""
+    backward: ClassVar[bool] = False
+    """Low-level space: whether BACKWARD is an action."""
+    views: ClassVar[bool] = False
+    """Whether the agent reads per-view depth and object detections (``stages.validate.views``)."""
+
+    def start(self, obs: Observation, env: GraphNavEnv):
         raise NotImplementedError
 
     def act(self, state, obs: Observation, mask: torch.Tensor | None):
-        """(logits (A, 1 + K) before masking, value (A,), next state)."""
+        """(logits before the candidate mask, value (A,), next state)."""
         raise NotImplementedError
 
     # The state is a dict of per-row tensors; ``act`` puts the observation's candidate angles
@@ -76,11 +92,17 @@ class Policy(nn.Module):
         """The rows of the state still navigating (this step's candidate angles are dropped)."""
         return {k: v[keep] for k, v in state.items() if k != "cand_angles"}
 
+    def correct(self, state, obs: Observation, env: GraphNavEnv):
+        """(state, observation) before the next decision; agents that never move on their own
+        return them as they are."""
+        return state, obs
+
 
 @dataclass
 class Rollout:
-    il_loss: torch.Tensor        # summed cross-entropy to the teacher / episodes (teacher feedback)
+    il_loss: torch.Tensor        # summed cross-entropy to the teacher / episodes (imitation feedbacks)
     rl_loss: torch.Tensor        # A2C loss / decisions (sample feedback)
+    aux_loss: torch.Tensor       # the states' summed auxiliary losses / episodes
     decisions: int               # decisions taken by all episodes together
     reward: float                # mean return per episode (sample feedback)
 
@@ -94,28 +116,43 @@ def _move_rewards(before: torch.Tensor, after: torch.Tensor, stop: torch.Tensor)
 
 def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
             mask: torch.Tensor | None = None, gamma: float = 0.9, entropy_weight: float = 0.01,
-            critic_weight: float = 0.5, generator: torch.Generator | None = None) -> Rollout:
+            critic_weight: float = 0.5, generator: torch.Generator | None = None,
+            teacher_prob: float = 1.0) -> Rollout:
     """Run one batch of episodes to the end (see the module docstring)."""
     obs = env.reset(episodes)
     B = len(episodes)
-    state = policy.start(obs)
+    state = policy.start(obs, env)
     device = obs.node.device
     il = torch.zeros((), device=device)
+    aux = torch.zeros((), device=device)
     steps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = []
     decisions = 0
     while len(obs):
+        state, obs = policy.correct(state, obs, env)
         logits, value, state = policy.act(state, obs, mask)
-        logits = logits.masked_fill(~obs.cand_mask, float("-inf"))
+        if "aux" in state:
+            aux = aux + state.pop("aux")
+        if obs.cand_mask is not None:
+            logits = logits.masked_fill(~obs.cand_mask, float("-inf"))
         rows = obs.rows
-        if feedback == "teacher":
+        if feedback in IMITATION:
+            # A teacher action the agent cannot take (a low-level agent without UP / DOWN on
+            # stairs) is followed where the teacher drives, but not learnt.
+            target = logits.gather(1, obs.teacher[:, None]).squeeze(1)
+            learnable = torch.isfinite(target)
+            if learnable.any():
+                il = il + F.cross_entropy(logits[learnable], obs.teacher[learnable], reduction="sum")
+        if feedback == "argmax":
+            action = logits.argmax(dim=1)
+        elif feedback == "teacher":
             action = obs.teacher
-            il = il + F.cross_entropy(logits, action, reduction="sum")
-        elif feedback == "sample":
+        else:
             dist = torch.distributions.Categorical(logits=logits)
             # Sampled on the CPU from the generator, so that a seed draws the same actions anywhere.
             action = torch.multinomial(dist.probs.detach().cpu(), 1, generator=generator).squeeze(1).to(device)
-        else:
-            action = logits.argmax(dim=1)
+            if feedback == "scheduled":
+                take = torch.rand(len(action), generator=generator) < teacher_prob
+                action = torch.where(take.to(device) | ~learnable, obs.teacher, action)
         before = obs.dist_to_goal
         state = policy.remember(state, obs, action)
         decisions += len(rows)
@@ -140,7 +177,7 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
         mean_return = float(ret.mean())
     # EnvDrop's normalize_loss='total': the A2C loss per decision, so that long sampled walks
     # do not outweigh the imitation term.
-    return Rollout(il / B, rl / max(1, decisions), decisions, mean_return)
+    return Rollout(il / B, rl / max(1, decisions), aux / B, decisions, mean_return)
 
 
 @torch.no_grad()

@@ -34,6 +34,7 @@ class EnvDropConfig:
     lr: float = 5e-4               # RMSprop; EnvDrop's 1e-4 is for 80K-iteration runs
     optimizer: str = "rmsprop"
     il_weight: float = 0.2         # EnvDrop's mlWeight with A2C on sampled actions
+    recipe: str = "il+a2c"       # stages.validate.train
 
 
 class EnvDropPolicy(Policy):
@@ -56,7 +57,7 @@ class EnvDropPolicy(Policy):
         self.critic = nn.Sequential(nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
                                     nn.Linear(cfg.hidden, 1))
 
-    def start(self, obs: Observation):
+    def start(self, obs: Observation, env):
         tokens, lengths = obs.instr, obs.instr_len
         words = self.drop(self.embed(tokens))
         packed = nn.utils.rnn.pack_padded_sequence(words, lengths.cpu(), batch_first=True, enforce_sorted=False)

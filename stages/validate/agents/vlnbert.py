@@ -39,6 +39,7 @@ class VLNBertConfig:
     lr: float = 2e-4               # AdamW; 1e-5 in the paper is for a pre-trained model
     optimizer: str = "adamw"
     il_weight: float = 0.2
+    recipe: str = "il+a2c"       # stages.validate.train
 
 
 class Attention(nn.Module):
@@ -115,7 +116,7 @@ class VLNBertPolicy(Policy):
         self.drop = nn.Dropout(cfg.dropout)
         self.critic = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, 1))
 
-    def start(self, obs: Observation):
+    def start(self, obs: Observation, env):
         tokens = obs.instr[:, :self.cfg.max_words]
         mask = tokens != PAD_ID
         pos = torch.arange(tokens.shape[1], device=tokens.device)
