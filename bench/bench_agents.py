@@ -1,7 +1,11 @@
-"""Seconds per IL + A2C update of each validation agent (VALIDATION.md 3.7's calibration).
+"""Seconds per update of each validation agent (VALIDATION.md 3.7's calibration).
 
 One thread, batch 32, on the real Matterport3D graphs and R2R val_unseen instructions in
-``../shared/data`` (random unit-norm 36 x 128 view features: the real ones are not public here).
+``../shared/data`` (random unit-norm 36 x 128 view features: the real ones are not public here;
+for the seed agents random depth statistics and up to 8 random detections a view). An update
+is the agent's recipe (``stages.validate.train``): IL + A2C (EnvDrop, VLN-BERT), a scheduled
+sampling rollout (cnngru), a student-forcing rollout (kimnet, whose matching pre-training is
+left out of the timing).
 The update count that fits the 240 s a run may take is ``240 / (s per update)``; the profiles'
 ``validation.updates`` are set from it (capped by the paper-derived counts).
 """
@@ -18,15 +22,29 @@ from bench.bench_validate import SHARED, val_unseen_data
 UPDATES = 20
 
 
+def random_views(data, rng: np.random.Generator) -> None:
+    """Random depth statistics and detections (3 objects a view) on ``data``, in place."""
+    from stages.validate.views import DEPTH_STATS, MAX_OBJECTS, OBJECT_GEOM
+
+    n = data.graphs.num_nodes
+    data.depth = rng.uniform(0, 5, (n, 36, len(DEPTH_STATS))).astype(np.float32)
+    cls = np.full((n, 36, MAX_OBJECTS), -1, dtype=np.int16)
+    cls[..., :3] = rng.integers(3, 40, (n, 36, 3))
+    data.objects = {"class": cls, "category": cls.copy(), "instance": np.where(cls >= 0, 1, 0).astype(np.int32),
+                    "geom": rng.uniform(0, 1, (n, 36, MAX_OBJECTS, len(OBJECT_GEOM))).astype(np.float32)}
+
+
 def run() -> list[dict]:
-    names = ("envdrop", "vlnbert")
+    names = ("envdrop", "vlnbert", "cnngru", "kimnet")
     if not (SHARED / "mp3d" / "connectivity").is_dir():
-        return [{"name": f"{n} IL + A2C update, batch 32, 1 thread", "value": float("nan"), "unit": "s",
+        return [{"name": f"{n} update, batch 32, 1 thread", "value": float("nan"), "unit": "s",
                  "target": None, "note": f"skipped: {SHARED} absent"} for n in names]
+    import dataclasses
+
     import torch
 
     from stages.text import Tokenizer
-    from stages.validate.agents import agent_config, make_policy
+    from stages.validate.agents import AGENTS, agent_config, make_policy
     from stages.validate.env import GraphNavEnv
     from stages.validate.train import seconds_per_update
 
@@ -36,12 +54,17 @@ def run() -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         episodes, data, _ = val_unseen_data(Path(tmp), rng)
         tok = Tokenizer.build([e.instruction for e in episodes], min_count=2)
-        env = GraphNavEnv(data, "panoramic", tokenizer=tok)
+        random_views(data, rng)
         for name in names:
+            kind = AGENTS[name][1]
+            env = GraphNavEnv(data, kind.space, backward=kind.backward, tokenizer=tok, depth=kind.views,
+                              objects=kind.views)
             cfg = agent_config(name)
+            if hasattr(cfg, "pretrain_updates"):
+                cfg = dataclasses.replace(cfg, pretrain_updates=0)
             s = seconds_per_update(lambda: make_policy(name, cfg, len(tok), 128, 4 * env.tile), cfg, env,
                                    episodes, 32, n=UPDATES)
-            rows.append({"name": f"{name} IL + A2C update, batch 32, 1 thread", "value": s, "unit": "s",
+            rows.append({"name": f"{name} update ({cfg.recipe}), batch 32, 1 thread", "value": s, "unit": "s",
                          "target": None, "note": f"{int(240 / s)} updates fit 240 s; mean of {UPDATES} "
                          f"(load {os.getloadavg()[0]:.1f})"})
     return rows

@@ -155,7 +155,7 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
 
 def seconds_per_update(policy_factory: Callable[[], Policy], cfg, env, source, batch_size: int,
                        n: int = 20, seed: int = 0) -> float:
-    """Wall seconds of one IL + A2C update (the first ``n`` timed): VALIDATION.md 3.7's
+    """Wall seconds of one update of the agent's recipe (the first ``n`` timed): VALIDATION.md 3.7's
     calibration, used by ``bench_validate`` to choose each agent's update count."""
     policy = policy_factory()
     t = time.perf_counter()

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from schemas.layout import Dataset
-from stages.validate.agents import KEY_IDEA, agent_config, make_policy
+from stages.validate.agents import ABLATIONS, agent_config, make_policy, switch_overrides
 from stages.validate.agents.common import predict
 from stages.validate.baselines import random_walk_predictions
 from stages.validate.data import split_val_seen, training_episodes
@@ -53,8 +53,7 @@ def test_agent_learns_above_the_random_walk(tiny, agent, updates):
 def test_key_idea_switch_changes_the_agent(tiny, agent):
     """The switch that removes each agent's key idea trains, and gives another policy."""
     ds, _, source, data, env, tok = _setup(tiny)
-    key, value = KEY_IDEA[agent].split("=")
-    off = agent_config(agent, {key: {"none": "none", "false": False}[value]})
+    off = agent_config(agent, switch_overrides(agent, ABLATIONS[agent][0]))
     outs = []
     for cfg in (agent_config(agent), off):
         torch.manual_seed(0)

@@ -14,7 +14,7 @@ from tests.stages.validate.conftest import SHORT, copy_dataset
 
 QUICK = SHORT + ["validation.seeds=2", "validation.agents=[envdrop]", "validation.updates={envdrop: 6}",
                  "validation.backtranslate_paths=16", "validation.curve_every=3", "validation.curve_episodes=8",
-                 "validation.bootstrap=200", "validation.batch_size=8"]
+                 "validation.bootstrap=200", "validation.batch_size=8", "validation.ablations=false"]
 
 
 def _run(root, stages, overrides=QUICK):
@@ -48,6 +48,38 @@ def test_validate_writes_results_and_report_and_resumes(tiny, tmp_path):
     qa = json.loads((root / "qa" / "metrics.json").read_text())
     assert qa["validation"]["verdict"] == m["verdict"]
     assert "Validation: agents trained with and without the generated data" in (root / "qa" / "report.html").read_text()
+
+
+SEEDS = QUICK[:-1] + ["validation.seeds=1", "validation.conditions=[S]", "validation.agents=[cnngru, kimnet]",
+                      "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6}",
+                      "validation.agent={kimnet: {pretrain_updates: 2}}"]
+
+
+def test_seed_agents_ablations_and_adding_an_agent(tiny, tmp_path):
+    """The seed agents run in the stage with their ablations (trained, and KIM-Net's
+    self-correction scored at inference) in the results and the report; adding an agent to the
+    list runs only that agent's tasks."""
+    root = copy_dataset(tiny, tmp_path / "ds")
+    with pytest.raises(DataError, match="run the 'views' stage"):
+        _run(root, ["validate"], SEEDS)
+    summaries = _run(root, ["views", "validate", "qa"], SEEDS)
+    assert summaries[1].ran == 2 + 3 + 1  # cnngru, kimnet; cnngru's AE2, AE3, AE1; kimnet at lambda 0
+    m = json.loads((root / "validate" / "metrics.json").read_text())
+    assert set(m["results"]) == {"cnngru", "kimnet", "cnngru@attention=false", "cnngru@objects=false",
+                                 "cnngru@rnn=lstm", "kimnet@lam=0.0", "kimnet@self_correction=false"}
+    assert m["results"]["kimnet@self_correction=false"]["S"]["kind"] == "inference"
+    assert m["results"]["cnngru@rnn=lstm"]["S"]["kind"] == "trained"
+    assert m["results"]["cnngru"]["S"]["paper"].startswith("seed 000")
+    d = m["differences"]["cnngru@objects=false"]["ablated - full (S)"]["val_unseen"]["SR"]
+    assert d["lo"] <= d["mean"] <= d["hi"]
+    assert set(m["verdict"]) == {"cnngru", "kimnet"}
+    html = (root / "qa" / "report.html").read_text()
+    assert "KIM-Net" in html and "self_correction=false" in html
+
+    (again,) = _run(root, ["validate"], SEEDS[:-3] + ["validation.agents=[envdrop, cnngru, kimnet]",
+                                                     "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6}",
+                                                     "validation.agent={kimnet: {pretrain_updates: 2}}"])
+    assert again.ran == 2  # envdrop and its ablation; the seed agents' runs are up to date
 
 
 def test_validate_names_the_missing_stage(tiny, tmp_path):
