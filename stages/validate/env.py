@@ -71,7 +71,8 @@ _STOP, _LEFT, _RIGHT, _UP, _DOWN, _FORWARD, _BACKWARD = (int(a) for a in Low)
 @dataclass(frozen=True)
 class NavEpisode:
     """One instruction to follow: start = ``path[0]``, success at ``goals`` (default the path's
-    end); ``goal_views`` (object goals) lists per goal the views that must be faced at STOP."""
+    end); ``goal_views`` (object goals) lists per goal the views that must be faced at STOP, and
+    ``goal_class`` is the goal's mpcat40 index (-1 for instructions)."""
 
     instr_id: str
     scan: str
@@ -80,6 +81,7 @@ class NavEpisode:
     instruction: str = ""
     goals: tuple[str, ...] = ()
     goal_views: tuple[tuple[int, ...], ...] = ()
+    goal_class: int = -1
 
     @property
     def goal_list(self) -> tuple[str, ...]:
@@ -108,6 +110,7 @@ class Observation:
     view: torch.Tensor                  # (A,) current view 12 * e + h
     dist_to_goal: torch.Tensor          # (A,) shortest-path distance to the nearest goal (m)
     teacher: torch.Tensor               # (A,) the teacher's action in this space
+    goal_class: torch.Tensor            # (A,) mpcat40 index of an object goal, -1 for instructions
     instr: torch.Tensor | None = None   # (A, L) token ids (speaker vocabulary), PAD_ID-padded
     instr_len: torch.Tensor | None = None
     view_feats: torch.Tensor | None = None   # (A, 36, D)
@@ -220,6 +223,7 @@ class GraphNavEnv:
                 self.goal_bits[b, :len(goals[b])] = ALL_VIEWS
         heading = np.array([e.heading for e in self.episodes], dtype=np.float64)
         self.view = 12 + np.rint((heading % (2 * math.pi)) / STEP).astype(np.int64) % 12
+        self.goal_class = np.array([e.goal_class for e in self.episodes], dtype=np.int64)
         self.steps = np.zeros(B, dtype=np.int64)
         self.active = np.ones(B, dtype=bool)
         self.stopped = np.zeros(B, dtype=bool)
@@ -270,8 +274,7 @@ class GraphNavEnv:
             stop = self._step_topo(rows, a)
         self.steps[rows] += 1
         if self.stop_on_success:
-            at_goal, bits = self._at_goal(rows)
-            stop = stop | (at_goal & (((bits >> self.view[rows]) & 1) == 1))
+            stop = stop | self.success(rows)
         self.stopped[rows[stop]] = True
         ended = stop | (self.steps[rows] >= self.max_steps)
         self.active[rows[ended]] = False
@@ -426,6 +429,13 @@ class GraphNavEnv:
         d = flat[g.row_base[n] + g.local[np.maximum(gg, 0)]]
         return np.where(gg >= 0, d, np.inf).min(axis=-1)
 
+    def success(self, rows: np.ndarray) -> np.ndarray:
+        """Whether episodes ``rows`` stand at a goal facing one of its goal views (any view
+        for episodes without goal views): SSR's success at DONE."""
+        rows = np.asarray(rows, dtype=np.int64)
+        at_goal, bits = self._at_goal(rows)
+        return at_goal & (((bits >> self.view[rows]) & 1) == 1)
+
     def _at_goal(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(at a goal viewpoint, the goal views bitmask there) per row."""
         hit = self.goals[rows] == self.node[rows][:, None]
@@ -521,7 +531,8 @@ class GraphNavEnv:
         heading = view % 12
         obs = Observation(rows=self._t(rows), keep=None if keep is None else self._t(keep),
                           step=self._t(self.steps[rows]), node=self._t(node), view=self._t(view),
-                          dist_to_goal=self._t(self._goal_dist(node, rows)), teacher=self._t(self.teacher(rows)))
+                          dist_to_goal=self._t(self._goal_dist(node, rows)), teacher=self._t(self.teacher(rows)),
+                          goal_class=self._t(self.goal_class[rows]))
         if self._tokens is not None:
             tokens, lengths = self._tokens
             obs.instr = self._t(tokens[rows])

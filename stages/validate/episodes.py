@@ -174,7 +174,8 @@ def nav_episodes(episodes: Sequence[ObjectGoalEpisode], secondary: bool = False)
     for e in episodes:
         goals = e.goals_secondary if secondary else e.goals
         out.append(NavEpisode(e.episode_id, e.scan, tuple(e.reference_path), e.heading, e.category.replace("_", " "),
-                              goals=tuple(x.viewpoint for x in goals), goal_views=tuple(tuple(x.views) for x in goals)))
+                              goals=tuple(x.viewpoint for x in goals), goal_views=tuple(tuple(x.views) for x in goals),
+                              goal_class=e.category_index))
     return out
 
 

@@ -6,9 +6,14 @@ An update follows the agent's paper (its config's ``recipe``), gradients clipped
   (the A2C loss) over the same batch, ``il_weight * IL + A2C``;
 * ``scheduled`` (seed 000): one rollout with scheduled sampling, the teacher's share falling
   linearly from 1 to ``final_teacher_prob`` over the run; IL + the auxiliary loss;
-* ``student`` (KIM-Net): one student-forced rollout, IL + the matching losses, after
-  ``pretrain_updates`` updates that train the matching losses alone (teacher and student
-  rollouts in turn, so that they see both on-track and off-track walks).
+* ``student`` (KIM-Net): one student-forced rollout, IL + the matching losses;
+* ``a2c`` (SSR): one sampled rollout, A2C with the config's ``reward``, ``gamma`` and
+  ``entropy_weight``.
+
+A config with ``pretrain_updates`` first trains that many updates on source batches alone:
+``pretrain = "matching"`` trains the matching losses (KIM-Net: teacher and student rollouts in
+turn, so that they see both on-track and off-track walks), ``"imitation"`` the IL loss of
+teacher rollouts (SSR's behaviour-cloning warm start).
 
 With an
 augmentation pool (S+G, S+B) updates alternate source and pool batches 1:1 (EnvDrop's
@@ -107,12 +112,14 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
         torch.nn.utils.clip_grad_norm_(policy.parameters(), 40.0)
         opt.step()
 
-    for u in range(getattr(cfg, "pretrain_updates", 0)):  # only KIM-Net pre-trains
+    for u in range(getattr(cfg, "pretrain_updates", 0)):  # KIM-Net and SSR pre-train
         batch = src.next()
         mask = feature_mask(cfg.envdrop, cfg.feature_dropout, len(batch), dim, gen)
-        out = rollout(policy, env, batch, "teacher" if u % 2 == 0 else "student", mask, generator=gen)
-        step(out.aux_loss)
-        curves.pretrain_loss.append(float(out.aux_loss.detach()))
+        matching = cfg.pretrain == "matching"
+        out = rollout(policy, env, batch, "student" if matching and u % 2 else "teacher", mask, generator=gen)
+        loss = out.aux_loss if matching else out.il_loss
+        step(loss)
+        curves.pretrain_loss.append(float(loss.detach()))
     for u in range(updates):
         mask = None
         if chunks and u % 2 == 1:
@@ -137,8 +144,13 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
         elif cfg.recipe == "student":
             il = rollout(policy, env, batch, "student", mask, generator=gen)
             loss = il.il_loss + il.aux_loss
+        elif cfg.recipe == "a2c":
+            il = rollout(policy, env, batch, "sample", mask, generator=gen, gamma=cfg.gamma,
+                         entropy_weight=cfg.entropy_weight, reward=cfg.reward)
+            loss = il.rl_loss + il.aux_loss
+            reward = il.reward
         else:
-            raise ValueError(f"unknown training recipe {cfg.recipe!r} (il+a2c, scheduled or student)")
+            raise ValueError(f"unknown training recipe {cfg.recipe!r} (il+a2c, scheduled, student or a2c)")
         step(loss)
         # The IL loss per decision: comparable across batches of different path lengths.
         decisions = max(1, il.decisions)

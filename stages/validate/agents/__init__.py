@@ -2,7 +2,8 @@
 
 Each is a config dataclass and a ``Policy`` (``common``): ``envdrop`` (EnvDrop's follower,
 KED's "RCM*" backbone), ``vlnbert`` (a recurrent VLN-BERT trained from scratch), ``cnngru``
-(seed paper 000, low-level actions) and ``kimnet`` (seed paper 001, KIM-Net).
+(seed paper 000, low-level actions), ``kimnet`` (seed paper 001, KIM-Net) and ``ssr`` (seed
+paper 002, object-goal navigation).
 """
 from __future__ import annotations
 
@@ -12,20 +13,23 @@ from stages.validate.agents.cnngru import CNNGRUConfig, CNNGRUPolicy
 from stages.validate.agents.common import Policy
 from stages.validate.agents.envdrop import EnvDropConfig, EnvDropPolicy
 from stages.validate.agents.kimnet import KIMNetConfig, KIMNetPolicy
+from stages.validate.agents.ssr import SSRConfig, SSRPolicy
 from stages.validate.agents.vlnbert import VLNBertConfig, VLNBertPolicy
 
 AGENTS = {"envdrop": (EnvDropConfig, EnvDropPolicy), "vlnbert": (VLNBertConfig, VLNBertPolicy),
-          "cnngru": (CNNGRUConfig, CNNGRUPolicy), "kimnet": (KIMNetConfig, KIMNetPolicy)}
+          "cnngru": (CNNGRUConfig, CNNGRUPolicy), "kimnet": (KIMNetConfig, KIMNetPolicy),
+          "ssr": (SSRConfig, SSRPolicy)}
 ABLATIONS = {"envdrop": ["envdrop=none"], "vlnbert": ["recurrent_state=false"],
              "cnngru": ["attention=false", "objects=false", "rnn=lstm"],
-             "kimnet": ["lam=0.0"]}
+             "kimnet": ["lam=0.0"], "ssr": ["gcn=false"]}
 """Each agent's ablation switches (``setting=value``), the first removing its key idea
 (VALIDATION.md section 3); cnngru's are its paper's AE2, AE3 and AE1, kimnet's the vision
 match's weight lambda at 0 (its Table 2 sweeps 0.4-0.9; self-correction is an inference switch)."""
 INFERENCE_SWITCHES = {"kimnet": ["self_correction=false"]}
 """Switches that change only inference: every run of the agent is scored with them too."""
 PAPER = {"envdrop": "EnvDrop (Tan et al. 2019), KED's RCM*", "vlnbert": "Recurrent VLN-BERT (Hong et al. 2021)",
-         "cnngru": "seed 000: CNN+GRU multimodal fusion", "kimnet": "seed 001: KIM-Net"}
+         "cnngru": "seed 000: CNN+GRU multimodal fusion", "kimnet": "seed 001: KIM-Net",
+         "ssr": "seed 002: SSR (object goals)"}
 """The paper each agent comes from, for the report's rows."""
 
 
@@ -57,5 +61,9 @@ def switch_overrides(name: str, switch: str) -> dict:
     return {key: value}
 
 
-def make_policy(name: str, cfg, vocab_size: int, feat_dim: int, angle_dim: int) -> Policy:
-    return AGENTS[name][1](cfg, vocab_size, feat_dim, angle_dim)
+def make_policy(name: str, cfg, vocab_size: int, feat_dim: int, angle_dim: int, text_encoder=None) -> Policy:
+    """The agent's policy; ``text_encoder`` (texts -> (N, D) embeddings) for agents with ``text``."""
+    cls = AGENTS[name][1]
+    if cls.text:
+        return cls(cfg, vocab_size, feat_dim, angle_dim, text_encoder=text_encoder)
+    return cls(cfg, vocab_size, feat_dim, angle_dim)

@@ -15,9 +15,10 @@ five feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
   action where the agent stands (R2R's student forcing; KIM-Net);
 * ``scheduled``: the teacher's action with probability ``teacher_prob``, else a sampled one,
   cross-entropy to the teacher's (scheduled sampling; seed 000);
-* ``sample``: actions are sampled from the policy; the A2C loss uses EnvDrop's reward (+2 / -2
-  at STOP within / beyond 3 m of the goal, +1 / -1 per move by the sign of the distance it
-  gained), returns discounted by ``gamma``, the critic's value as the baseline;
+* ``sample``: actions are sampled from the policy; the A2C loss uses the ``reward`` (``envdrop``:
+  +2 / -2 at STOP within / beyond 3 m of the goal, +1 / -1 per move by the sign of the distance
+  it gained; ``ssr``: -0.01 a step, +10 at a successful STOP, SSR s4.2), returns discounted by
+  ``gamma``, the critic's value as the baseline;
 * ``argmax``: greedy evaluation.
 
 Feature dropout is drawn once per batch (VALIDATION.md 3.7: a per-step ``bernoulli_`` was a
@@ -73,6 +74,11 @@ class Policy(nn.Module):
     """Low-level space: whether BACKWARD is an action."""
     views: ClassVar[bool] = False
     """Whether the agent reads per-view depth and object detections (``stages.validate.views``)."""
+    objectgoal: ClassVar[bool] = False
+    """Whether the agent finds objects (object-goal episodes, VALIDATION.md 4) rather than
+    following instructions."""
+    text: ClassVar[bool] = False
+    """Whether the constructor takes ``text_encoder`` (texts -> embeddings: the dataset's CLIP)."""
 
     def start(self, obs: Observation, env: GraphNavEnv):
         raise NotImplementedError
@@ -107,6 +113,9 @@ class Rollout:
     reward: float                # mean return per episode (sample feedback)
 
 
+Reward = Literal["envdrop", "ssr"]
+
+
 def _move_rewards(before: torch.Tensor, after: torch.Tensor, stop: torch.Tensor) -> torch.Tensor:
     """EnvDrop's reward: at STOP +2 / -2 by success, else the sign of the distance gained."""
     at_stop = torch.where(after < SUCCESS_M, 2.0, -2.0)
@@ -114,10 +123,15 @@ def _move_rewards(before: torch.Tensor, after: torch.Tensor, stop: torch.Tensor)
     return torch.where(stop, at_stop, move.to(at_stop.dtype))
 
 
+def _ssr_rewards(success: torch.Tensor, stop: torch.Tensor) -> torch.Tensor:
+    """SSR's reward (s4.2): -0.01 a step, +10 for DONE at the goal, facing it."""
+    return torch.where(stop & success, 10.0, 0.0) - 0.01
+
+
 def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
             mask: torch.Tensor | None = None, gamma: float = 0.9, entropy_weight: float = 0.01,
             critic_weight: float = 0.5, generator: torch.Generator | None = None,
-            teacher_prob: float = 1.0) -> Rollout:
+            teacher_prob: float = 1.0, reward: Reward = "envdrop") -> Rollout:
     """Run one batch of episodes to the end (see the module docstring)."""
     obs = env.reset(episodes)
     B = len(episodes)
@@ -158,18 +172,22 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
         decisions += len(rows)
         obs = env.step(action)
         if feedback == "sample":
-            after = torch.as_tensor(env.goal_distance(rows.cpu().numpy()), dtype=before.dtype, device=device)
-            reward = _move_rewards(before, after, action == STOP).float()
-            steps.append((rows, reward, value, dist.log_prob(action), dist.entropy()))
+            if reward == "ssr":
+                success = torch.as_tensor(env.success(rows.cpu().numpy()), device=device)
+                r = _ssr_rewards(success, action == STOP).float()
+            else:
+                after = torch.as_tensor(env.goal_distance(rows.cpu().numpy()), dtype=before.dtype, device=device)
+                r = _move_rewards(before, after, action == STOP).float()
+            steps.append((rows, r, value, dist.log_prob(action), dist.entropy()))
         if len(obs):
             state = policy.select(state, obs.keep)
     rl = torch.zeros((), device=device)
     mean_return = 0.0
     if steps:
         ret = torch.zeros(B, device=device)
-        for rows, reward, value, logp, ent in reversed(steps):
+        for rows, r, value, logp, ent in reversed(steps):
             # A row that ended at this step has no later step, so its entry of ``ret`` is 0.
-            ret[rows] = reward + gamma * ret[rows]
+            ret[rows] = r + gamma * ret[rows]
             r = ret[rows]
             adv = (r - value).detach()
             rl = rl + (-(logp * adv).sum() + critic_weight * 0.5 * ((r - value) ** 2).sum()

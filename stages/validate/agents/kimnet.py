@@ -19,8 +19,12 @@
 * Self-correction at inference (s1, s6): when phi_t < 0.5 twice in a row, walk back to the last
   landmark (every edge counts in TL) and choose again without the branch taken, at most twice.
 
-Training (s3.4): the matching modules alone first (``pretrain_updates``, BCE), then everything
-with student forcing, Loss_all = L_vision + L_track + L_action. The matching losses apply where
+Training (s3.4): the matching modules alone first (``pretrain_updates``, BCE), then everything,
+Loss_all = L_vision + L_track + L_action, reaching the paper's student forcing by a schedule:
+the teacher's action is taken with a probability falling linearly from 1 to
+``final_teacher_prob`` = 0 (``recipe = "scheduled"``). A deviation, measured: pure student
+forcing from the first update (``recipe = "student"``) barely learnt in the 240 s budget (on
+the validation-sized dataset the IL loss went 1.50 -> 1.41 in 300 updates, val_unseen SR 18%). The matching losses apply where
 their labels are defined: Psi on gold-path viewpoints, phi everywhere. Switches: ``lam`` (the
 paper's Table 2 sweep), ``self_correction``.
 """
@@ -139,9 +143,11 @@ class KIMNetConfig:
     ponder_steps: int = 3
     ponder_cost: float = 0.01
     pretrain_updates: int = 300
+    pretrain: str = "matching"     # stages.validate.train
     lr: float = 5e-4               # Adam (the paper gives none)
     optimizer: str = "adam"
-    recipe: str = "student"        # stages.validate.train
+    recipe: str = "scheduled"      # stages.validate.train; "student" is the paper's from the start
+    final_teacher_prob: float = 0.0
     envdrop: DropMode = "none"
     feature_dropout: float = 0.0
 

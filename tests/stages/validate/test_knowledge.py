@@ -52,7 +52,7 @@ def test_build_script_on_the_tiny_houses(tiny):
 def test_detection_vectors_of_a_constructed_view():
     import torch
 
-    from stages.validate.agents.ssr_parts import location_vectors
+    from stages.validate.agents.ssr import location_vectors
 
     # One view: a big chair (class 3) left, a small chair right, a table (5); nodes chair, table, sofa, a room.
     cls = torch.tensor([[3, 5, 3, -1, -1, -1, -1, -1]])
@@ -73,7 +73,7 @@ def test_detection_vectors_of_a_constructed_view():
 def test_gcn_propagates_along_the_graph_only():
     import torch
 
-    from stages.validate.agents.ssr_parts import GCN
+    from stages.validate.agents.ssr import GCN
 
     a = np.zeros((4, 4))
     a[0, 1] = a[1, 0] = a[1, 2] = a[2, 1] = 1   # 0 - 1 - 2, and 3 alone
