@@ -179,14 +179,14 @@ def nav_episodes(episodes: Sequence[ObjectGoalEpisode], secondary: bool = False)
     return out
 
 
-def score_objectgoal(episodes: Sequence[ObjectGoalEpisode], data: EnvData, paths: tuple[np.ndarray, np.ndarray],
-                     final_views: np.ndarray, stopped: np.ndarray, actions: np.ndarray,
-                     facing: bool = True, secondary: bool = False) -> dict[str, float]:
-    """SR and SPL of finished object-goal episodes (env.paths(), env.final_views(),
-    env.stopped, env.steps). ``facing``: success needs a goal view at STOP (low-level agents);
-    False is the panoramic variant. SPL in metres (l = geodesic distance, p = TL) and SSR's
-    SPL in actions (l = optimal_actions, p = actions taken before STOP); also on the L >= 5
-    subset (``optimal_actions >= 5``)."""
+def objectgoal_scores(episodes: Sequence[ObjectGoalEpisode], data: EnvData, paths: tuple[np.ndarray, np.ndarray],
+                      final_views: np.ndarray, stopped: np.ndarray, actions: np.ndarray,
+                      facing: bool = True, secondary: bool = False) -> dict[str, np.ndarray]:
+    """Per-episode scores of finished object-goal episodes (env.paths(), env.final_views(),
+    env.stopped, env.steps): TL, NE (m to the nearest goal viewpoint), SR, SPL in metres
+    (l = geodesic distance, p = TL) and SSR's SPL in actions (l = optimal_actions, p = actions
+    taken before STOP), and ``L5`` (1 where ``optimal_actions >= 5``). ``facing``: success needs
+    a goal view at STOP (low-level agents); False is the panoramic variant."""
     g = data.graphs
     flat, lengths = paths
     final = flat[np.cumsum(lengths) - 1]
@@ -194,19 +194,32 @@ def score_objectgoal(episodes: Sequence[ObjectGoalEpisode], data: EnvData, paths
     inner = np.flatnonzero(owner[1:] == owner[:-1])
     tl = np.bincount(owner[1:][inner], weights=g.dist(flat[:-1][inner], flat[1:][inner]), minlength=len(lengths))
     succ = np.zeros(len(episodes))
+    ne = np.zeros(len(episodes))
     for i, e in enumerate(episodes):
         goals = e.goals_secondary if secondary else e.goals
         vp = g.vp_ids[int(final[i])]
         hit = [x for x in goals if x.viewpoint == vp]
         succ[i] = float(bool(stopped[i]) and bool(hit) and (not facing or int(final_views[i]) in hit[0].views))
+        ne[i] = float(g.dist(np.full(len(goals), final[i]), g.nodes(e.scan, [x.viewpoint for x in goals])).min())
     l_m = np.array([e.geodesic_distance for e in episodes])
     l_a = np.array([e.optimal_actions for e in episodes], dtype=np.float64)
     p_a = np.maximum(np.asarray(actions, dtype=np.float64) - np.asarray(stopped, dtype=np.float64), 0.0)
-    spl_m = succ * l_m / np.maximum(tl, l_m)
-    spl_a = succ * l_a / np.maximum(p_a, l_a)
-    long = l_a >= 5
-    return {"SR": float(succ.mean()), "SPL": float(spl_m.mean()), "SPL_actions": float(spl_a.mean()),
-            "SR_L5": float(succ[long].mean()) if long.any() else math.nan,
-            "SPL_L5": float(spl_m[long].mean()) if long.any() else math.nan,
-            "SPL_actions_L5": float(spl_a[long].mean()) if long.any() else math.nan,
-            "episodes": len(episodes), "episodes_L5": int(long.sum())}
+    return {"TL": tl, "NE": ne, "SR": succ, "SPL": succ * l_m / np.maximum(tl, l_m),
+            "SPL_actions": succ * l_a / np.maximum(p_a, l_a), "L5": (l_a >= 5).astype(np.float64)}
+
+
+def score_objectgoal(episodes: Sequence[ObjectGoalEpisode], data: EnvData, paths: tuple[np.ndarray, np.ndarray],
+                     final_views: np.ndarray, stopped: np.ndarray, actions: np.ndarray,
+                     facing: bool = True, secondary: bool = False) -> dict[str, float]:
+    """Means of ``objectgoal_scores``: SR, SPL, SPL_actions, and the same on the L >= 5 subset
+    (``optimal_actions >= 5``, as SSR's Table 1)."""
+    s = objectgoal_scores(episodes, data, paths, final_views, stopped, actions, facing, secondary)
+    return summarise_objectgoal(s)
+
+
+def summarise_objectgoal(s: dict[str, np.ndarray]) -> dict[str, float]:
+    long = s["L5"] > 0
+    out = {"SR": float(s["SR"].mean()), "SPL": float(s["SPL"].mean()), "SPL_actions": float(s["SPL_actions"].mean())}
+    for k in ("SR", "SPL", "SPL_actions"):
+        out[f"{k}_L5"] = float(s[k][long].mean()) if long.any() else math.nan
+    return {**out, "episodes": len(long), "episodes_L5": int(long.sum())}

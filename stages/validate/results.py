@@ -21,6 +21,11 @@ SPLITS = ("val_seen", "val_unseen")
 PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"))
 
 
+def _metrics(run: dict, split: str) -> list[str]:
+    """The per-episode metrics a run scored (R2R's METRICS, or the object-goal ones)."""
+    return list(run["splits"][split]["scores"])
+
+
 def _stack(runs: list[dict], split: str, metric: str) -> np.ndarray:
     return np.array([r["splits"][split]["scores"][metric] for r in runs], dtype=np.float64)
 
@@ -56,15 +61,23 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
                      "train_episodes": rs[0]["train_episodes"], "pool_episodes": rs[0]["pool_episodes"],
                      "parameters": rs[0]["parameters"],
                      "train_seconds": [r["seconds"]["train"] for r in rs], "splits": {}}
+            entry["task"] = rs[0].get("task", "instructions")
             for split in SPLITS:
                 houses = rs[0]["splits"][split]["houses"]
+                metrics = _metrics(rs[0], split)
                 entry["splits"][split] = {
                     "episodes": len(houses),
-                    "per_seed": {m: [r["splits"][split]["summary"][m] for r in rs] for m in METRICS},
-                    "mean": {m: hierarchical_bootstrap(_stack(rs, split, m), houses, n_boot).as_dict() for m in METRICS},
+                    "per_seed": {m: [r["splits"][split]["summary"][m] for r in rs] for m in metrics},
+                    "mean": {m: hierarchical_bootstrap(_stack(rs, split, m), houses, n_boot).as_dict() for m in metrics},
                     "seed_t": {m: seed_t_interval([r["splits"][split]["summary"][m] for r in rs]).as_dict()
-                               for m in METRICS},
+                               for m in metrics},
                 }
+                if entry["task"] == "objectgoal":  # the L >= 5 subset and the random policy: means only
+                    entry["splits"][split]["subset_L5"] = {
+                        m: float(np.mean([r["splits"][split]["summary"][f"{m}_L5"] for r in rs]))
+                        for m in ("SR", "SPL", "SPL_actions")}
+                    if "random_actions" in rs[0]:
+                        entry["random_actions"] = rs[0]["random_actions"]
             results[agent][cond] = entry
         differences[agent] = {}
         base = agent.partition("@")[0]
@@ -77,7 +90,7 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
             differences[agent][name] = {
                 split: {m: paired_difference(_stack(ra, split, m), _stack(rb, split, m),
                                              ra[0]["splits"][split]["houses"], n_boot).as_dict()
-                        for m in ("SR", "SPL", "NE", "nDTW")}
+                        for m in ("SR", "SPL", "NE", "nDTW") if m in _metrics(ra[0], split)}
                 for split in SPLITS}
     return {"results": results, "differences": differences, "sanity": sanity_rows(ds, params),
             "verdict": verdict({a: d for a, d in differences.items() if "@" not in a}),

@@ -38,6 +38,7 @@ from schemas.layout import Dataset
 from stages.validate import data as vdata
 from stages.validate.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, make_policy, switch_overrides
 from stages.validate.agents.common import SUCCESS_M
+from stages.validate.episodes import ObjectGoalConfig
 from stages.validate.metrics import METRICS
 
 Condition = Literal["S", "S+G", "S+B", "S+Gf"]
@@ -49,11 +50,11 @@ CURVES_PNG = "validate/learning_curves.png"
 class ValidationConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet"]] = Field(
-        ["envdrop", "vlnbert", "cnngru", "kimnet"], description="Agents to train (stages.validate.agents).")
+    agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr"]] = Field(
+        ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr"], description="Agents to train (stages.validate.agents).")
     conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
     seeds: int = Field(3, ge=1, description="Training seeds per (agent, condition).")
-    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300},
+    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300, "ssr": 1000},
                                     description="IL + A2C updates per agent, the same for every condition "
                                                 "(VALIDATION.md 3.7: about 4 min a run on one core; bench_validate times them).")
     batch_size: int = Field(32, description="Episodes per update.")
@@ -61,6 +62,10 @@ class ValidationConfig(BaseModel):
     agent: dict[str, dict] = Field({}, description="Per-agent setting overrides, e.g. {envdrop: {envdrop: none}} "
                                                    "removes environmental dropout.")
     ablations: bool = Field(True, description="Also train each agent's ablation switches on condition S.")
+    objectgoal: ObjectGoalConfig = Field(ObjectGoalConfig(), description="Object-goal episodes of the agents that "
+                                         "find objects (SSR; VALIDATION.md section 4).")
+    objectgoal_val_seen_every: int = Field(10, ge=2, description="Every k-th object-goal episode of a train house "
+                                           "is held out as val_seen.")
     ablation_seeds: int = Field(1, ge=1, description="Seeds per ablation run.")
     episodes_from: Literal["mcap", "r2r"] = Field("mcap", description="Read training episodes from the MCAP "
                                                                       "shards (McapEpisodes) or R2R JSON.")
@@ -86,7 +91,9 @@ def parse_task(task: str) -> tuple[str, str, int, str]:
 # What a run computes besides its agent's settings: a change to another agent's settings, to
 # the list of agents or seeds, or to the bootstrap redoes no run.
 _RUN_FIELDS = ("batch_size", "rl", "episodes_from", "val_seen_paths", "backtranslate_paths",
-               "backtranslate_dropout", "curve_every", "curve_episodes")
+               "backtranslate_dropout", "curve_every", "curve_episodes", "objectgoal", "objectgoal_val_seen_every")
+OBJECTGOAL_CONDITIONS = ("S", "S+G")
+"""Object goals in the source houses, or in the source and generated houses (S+B does not apply)."""
 
 
 def run_path(task: str) -> str:
@@ -104,7 +111,8 @@ class ValidateStage(Stage):
     def tasks(self, root: Path) -> list[str]:
         p = self.params
         vdata.check_dataset(root, p.conditions, p.episodes_from, views=any(AGENTS[a][1].views for a in p.agents))
-        out = [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)]
+        out = [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)
+               if c in OBJECTGOAL_CONDITIONS or not AGENTS[a][1].objectgoal]
         if p.ablations:
             out += [task_name(a, "S", s, sw) for a in p.agents for sw in ABLATIONS[a] for s in range(p.ablation_seeds)]
         return out
@@ -113,7 +121,7 @@ class ValidateStage(Stage):
         agent, _, _, _ = parse_task(task)
         p = self.params
         blob = json.dumps({"stage": self.name, "seed": self.config.seed, "updates": p.updates.get(agent),
-                           "agent": p.agent.get(agent, {}), **{f: getattr(p, f) for f in _RUN_FIELDS}},
+                           "agent": p.agent.get(agent, {}), **p.model_dump(mode="json", include=set(_RUN_FIELDS))},
                           sort_keys=True, default=list)
         return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -125,6 +133,8 @@ class ValidateStage(Stage):
         files = [ds.root / rel for rel in vdata.REQUIRED] + [ds.connectivity_path(s) for s in ds.scans()]
         if AGENTS[agent][1].views:
             files += [ds.root / table_path(s) for s in ds.scans()]
+        if AGENTS[agent][1].objectgoal:
+            files += [ds.house_path(s) for s in ds.scans()] + [ds.root / "checkpoints" / "clip.pt"]
         files += [ds.root / rel for rel in vdata.FOR_CONDITION.get(condition, {})]
         if self.params.episodes_from == "mcap":
             files += sorted((ds.root / "shards").glob("*.mcap"))
@@ -145,6 +155,8 @@ class ValidateStage(Stage):
         p = self.params
         agent, condition, seed, switch = parse_task(ctx.task)
         kind = AGENTS[agent][1]
+        if kind.objectgoal:
+            return self._run_objectgoal(ctx)
         ds = ctx.data
         _, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
         unseen_r2r = ds.episodes("heldout")
@@ -219,6 +231,105 @@ class ValidateStage(Stage):
             policy.cfg = cfg
         result["seconds"] = {"pool": round(pool_s, 2), "train": round(train_s, 2),
                              "evaluate": round(time.perf_counter() - t2, 2)}
+        ctx.write_json(run_path(ctx.task), result)
+        return {"runs": 1, "updates": updates}
+
+    def _run_objectgoal(self, ctx: TaskContext) -> dict[str, float]:
+        """An object-goal agent's run (SSR): episodes in the source (and generated) houses,
+        scored on held-out train-house episodes (val_seen) and the held-out houses (val_unseen)
+        by SR / SPL in metres and in actions, at 1.5 m and 3 m, and without DONE."""
+        from stages.clip.model import load_clip
+        from stages.validate.agents.common import rollout
+        from stages.validate.agents.ssr import ACTIONS as SSR_ACTIONS
+        from stages.validate.envdata import EnvData
+        from stages.validate.env import GraphNavEnv
+        from stages.validate.episodes import goal_categories, house_episodes, nav_episodes, objectgoal_scores, summarise_objectgoal
+        from stages.validate.train import Pool, train
+        from stages.views import load_view_tables
+
+        p = self.params
+        og = p.objectgoal
+        agent, condition, seed, switch = parse_task(ctx.task)
+        ds = ctx.data
+        houses = {s: ds.houses([s]) for s in ("train", "heldout", "generated")}
+        scans = sorted(houses["train"] + houses["heldout"] + (houses["generated"] if condition == "S+G" else []))
+        data = EnvData.from_dataset(ds, scans, views=load_view_tables(ds.root, scans))
+        categories = goal_categories(ds, og)
+        if not categories:
+            raise CheckFailed(f"no object-goal class is in {og.min_train_houses} train and {og.min_heldout_houses} "
+                              "held-out houses (validation.objectgoal)")
+        by_house = {s: house_episodes(ds, data, s, categories, og).episodes for s in scans}
+        k = p.objectgoal_val_seen_every
+        train_og = [e for s in houses["train"] for i, e in enumerate(by_house[s]) if i % k]
+        splits = {"val_seen": [e for s in houses["train"] for i, e in enumerate(by_house[s]) if not i % k],
+                  "val_unseen": [e for s in houses["heldout"] for e in by_house[s]]}
+        generated = [e for s in houses["generated"] for e in by_house.get(s, [])]
+        env = GraphNavEnv(data, "lowlevel", max_steps=og.max_actions, depth=True, objects=True, device=ctx.device)
+        oracle = GraphNavEnv(data, "lowlevel", max_steps=og.max_actions, depth=True, objects=True, device=ctx.device,
+                             stop_on_success=True)
+        cfg = agent_config(agent, {**p.agent.get(agent, {}), **(switch_overrides(agent, switch) if switch else {})})
+        clip = load_clip(ds.root / "checkpoints" / "clip.pt")
+        torch.manual_seed(ctx.seed)
+        policy = make_policy(agent, cfg, 1, data.features.shape[-1], 4 * env.tile,
+                             text_encoder=clip.encode_text).to(ctx.device)
+
+        def walk(e, episodes):
+            """Greedy rollouts of ``episodes``: (flat, lengths), final views, stopped, steps."""
+            was = policy.training
+            policy.eval()
+            parts = []
+            with torch.no_grad():
+                for lo in range(0, len(episodes), 256):
+                    rollout(policy, e, nav_episodes(episodes[lo:lo + 256]), "argmax")
+                    parts.append((*e.paths(), e.final_views(), e.stopped.copy(), e.steps.copy()))
+            policy.train(was)
+            return ((np.concatenate([q[0] for q in parts]), np.concatenate([q[1] for q in parts])),
+                    *(np.concatenate([q[i] for q in parts]) for i in (2, 3, 4)))
+
+        def curve_point(policy) -> dict:
+            out = {}
+            for s, eps in splits.items():
+                few = eps[:: max(1, len(eps) // p.curve_episodes)][:p.curve_episodes]
+                out[s] = float(objectgoal_scores(few, data, *walk(env, few))["SR"].mean()) if few else float("nan")
+            return out
+
+        updates = p.updates.get(agent)
+        if updates is None:
+            raise CheckFailed(f"validation.updates has no count for agent {agent!r}")
+        pool = Pool.plain(nav_episodes(generated)) if condition == "S+G" else None
+        bar_steps = iter(step_range(0, getattr(cfg, "pretrain_updates", 0) + updates, f"{ctx.task}"))
+        t1 = time.perf_counter()
+        curves = train(policy, cfg, env, nav_episodes(train_og), pool, updates, p.batch_size, ctx.seed,
+                       curve_every=p.curve_every, evaluate=curve_point, progress=lambda _: next(bar_steps, None))
+        train_s = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        result_splits = {}
+        for s, eps in splits.items():
+            trajectories = walk(env, eps)
+            sc = objectgoal_scores(eps, data, *trajectories)
+            wide = objectgoal_scores(eps, data, *trajectories, secondary=True)
+            no_done = objectgoal_scores(eps, data, *walk(oracle, eps))
+            scores = {**{m: sc[m] for m in ("TL", "NE", "SR", "SPL", "SPL_actions")}, "SR_3m": wide["SR"],
+                      "SR_without_DONE": no_done["SR"], "SPL_without_DONE": no_done["SPL"]}
+            summary = {**{m: float(v.mean()) for m, v in scores.items()}, **summarise_objectgoal(sc)}
+            result_splits[s] = {"instr_ids": [e.episode_id for e in eps], "houses": [e.scan for e in eps],
+                                "scores": {m: np.round(v, 5).tolist() for m, v in scores.items()}, "summary": summary}
+        rng = np.random.default_rng(0)  # the random policy: uniform over the six actions, fixed seed
+        eps = splits["val_unseen"]
+        obs = env.reset(nav_episodes(eps))
+        choices = np.array([int(a) for a in SSR_ACTIONS])
+        while len(obs):
+            obs = env.step(rng.choice(choices, len(obs)))
+        random_actions = summarise_objectgoal(objectgoal_scores(eps, data, env.paths(), env.final_views(),
+                                                                env.stopped, env.steps))
+        result = {"agent": f"{agent}@{switch}" if switch else agent, "base_agent": agent, "switch": switch,
+                  "condition": condition, "seed": seed, "updates": updates, "task": "objectgoal",
+                  "random_actions": random_actions,
+                  "config": {k: v for k, v in vars(cfg).items()},
+                  "parameters": sum(x.numel() for x in policy.parameters()),
+                  "train_episodes": len(train_og), "pool_episodes": len(generated) if pool is not None else 0,
+                  "curves": curves.as_dict(), "splits": result_splits, "inference": {},
+                  "seconds": {"pool": 0.0, "train": round(train_s, 2), "evaluate": round(time.perf_counter() - t2, 2)}}
         ctx.write_json(run_path(ctx.task), result)
         return {"runs": 1, "updates": updates}
 

@@ -12,7 +12,8 @@ from stages.validate.stage import CURVES_PNG, METRICS_FILE
 PAPERS = {"envdrop": "KED Table 1, RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
           "vlnbert": "KED Table 1, VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1",
           "cnngru": "paper 000 Tables 1-3, 78 / 73 seen, 63 / 57 unseen",
-          "kimnet": "KIM-Net Table 1, 69 / 64 seen, 46 / 39 unseen"}
+          "kimnet": "KIM-Net Table 1, 69 / 64 seen, 46 / 39 unseen",
+          "ssr": "SSR Table 1 (object goals in AI2-THOR, unseen) 55.9 / 19.5, L>=5 49.5 / 19.1; without DONE 76.6 / 42.6"}
 """The papers' own R2R numbers (SR / SPL, %), for scale (their features and houses are not ours)."""
 
 
@@ -64,6 +65,24 @@ def build(r: Report) -> dict:
                               _cell(d["SPL"], True), _cell(d["NE"], False)])
     diffs = table(["agent", "difference", "split", "SR (points)", "SR p", "SPL (points)", "NE (m)"], drows,
                   "Paired differences: the same evaluation episodes, houses resampled jointly for both conditions.")
+    og_rows = []
+    for agent, conds in m["results"].items():
+        for cond, e in conds.items():
+            if e.get("task") != "objectgoal":
+                continue
+            u = e["splits"]["val_unseen"]
+            l5 = u.get("subset_L5", {})
+            rnd = e.get("random_actions", {})
+            og_rows.append([agent, cond, len(e["seeds"])] + [_cell(u["mean"][k], True) for k in (
+                "SR", "SPL", "SPL_actions", "SR_3m", "SR_without_DONE", "SPL_without_DONE")]
+                + [f"{100 * l5.get('SR', float('nan')):.1f} / {100 * l5.get('SPL', float('nan')):.1f}",
+                   f"{100 * rnd.get('SR', float('nan')):.1f}"])
+    objectgoal = table(["agent", "condition", "seeds", "SR", "SPL (m)", "SPL (actions)", "SR at 3 m", "SR without DONE",
+                        "SPL without DONE", "L>=5 SR / SPL", "random SR"], og_rows,
+                       "Object-goal episodes in the held-out houses (VALIDATION.md section 4): success is STOP at a "
+                       "viewpoint within 1.5 m that sees the goal, facing it; SPL in metres and in SSR's action counts; "
+                       "at 3 m; without DONE (the environment stops the agent on success, SSR's Table 2); the L>=5 "
+                       "subset (at least 5 optimal actions, means over seeds); a uniform random policy.")
     images = []
     png = r.data.ds.root / CURVES_PNG
     if png.is_file():
@@ -71,4 +90,5 @@ def build(r: Report) -> dict:
                              "IL loss per decision (running mean) and val_unseen SR on a subset, per condition and seed."))
     notes = list(m["verdict"].values()) + m.get("notes", [])
     return section("validation", "Validation: agents trained with and without the generated data",
-                   notes=notes, tables=[main, diffs] + ([ablations] if ablation_rows else []), images=images)
+                   notes=notes, tables=[main, diffs] + ([ablations] if ablation_rows else [])
+                   + ([objectgoal] if og_rows else []), images=images)

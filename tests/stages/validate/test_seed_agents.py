@@ -157,3 +157,62 @@ def test_kimnet_backtracks_when_phi_drops(tiny):
         rollout(policy, env, batch, "argmax")
     assert seen["back"] == 0
     assert env.trajectories() != with_back
+
+
+def _objectgoal_setup(root):
+    from stages.clip.model import load_clip
+    from stages.validate.episodes import ObjectGoalConfig, goal_categories, house_episodes
+
+    ds = Dataset(root)
+    scans = ds.houses(["train"])
+    data = EnvData.from_dataset(ds, scans, views=ViewTables.build(ds, scans))
+    cfg = ObjectGoalConfig(min_train_houses=1, min_heldout_houses=1)
+    cats = goal_categories(ds, cfg)
+    episodes = [e for s in scans for e in house_episodes(ds, data, s, cats, cfg).episodes]
+    env = GraphNavEnv(data, "lowlevel", max_steps=cfg.max_actions, depth=True, objects=True)
+    return episodes, data, env, load_clip(ds.root / "checkpoints" / "clip.pt").encode_text
+
+
+def _objectgoal_sr(policy, env, data, episodes) -> float:
+    from stages.validate.episodes import nav_episodes, score_objectgoal
+
+    policy.eval()
+    with torch.no_grad():
+        rollout(policy, env, nav_episodes(episodes), "argmax")
+    policy.train()
+    return score_objectgoal(episodes, data, env.paths(), env.final_views(), env.stopped, env.steps)["SR"]
+
+
+def test_ssr_learns_object_goals_above_random_and_its_switch_matters(tiny):
+    from stages.validate.agents.ssr import ACTIONS
+    from stages.validate.episodes import nav_episodes, score_objectgoal
+
+    torch.set_num_threads(1)
+    episodes, data, env, text = _objectgoal_setup(tiny)
+    few = episodes[:: max(1, len(episodes) // 300)]
+    rng = np.random.default_rng(0)
+    obs = env.reset(nav_episodes(few))
+    while len(obs):
+        obs = env.step(rng.choice([int(a) for a in ACTIONS], len(obs)))
+    random_sr = score_objectgoal(few, data, env.paths(), env.final_views(), env.stopped, env.steps)["SR"]
+
+    cfg = agent_config("ssr", {"pretrain_updates": 150})
+    torch.manual_seed(0)
+    policy = make_policy("ssr", cfg, 1, data.features.shape[-1], 4 * env.tile, text_encoder=text)
+    before = _objectgoal_sr(policy, env, data, few)
+    curves = train(policy, cfg, env, nav_episodes(episodes), None, 60, 32, seed=0)
+    after = _objectgoal_sr(policy, env, data, few)
+    bc = np.asarray(curves.pretrain_loss)
+    assert bc[-10:].mean() < 0.8 * bc[:10].mean(), f"imitation loss {bc[:10].mean():.2f} -> {bc[-10:].mean():.2f}"
+    assert np.mean(curves.reward[-10:]) > np.mean(curves.reward[:10])  # A2C's return rises
+    assert after > max(before, random_sr) + 0.01, f"SR {before:.3f} -> {after:.3f}, random {random_sr:.3f}"
+
+    # gcn=false: the same weights, without the semantic-scene module, score a batch differently.
+    off = make_policy("ssr", agent_config("ssr", {"gcn": False}), 1, data.features.shape[-1], 4 * env.tile,
+                      text_encoder=text)
+    off.load_state_dict(policy.state_dict())
+    losses = []
+    for p in (policy.eval(), off.eval()):
+        with torch.no_grad():
+            losses.append(float(rollout(p, env, nav_episodes(episodes[:16]), "teacher").il_loss))
+    assert losses[0] != pytest.approx(losses[1], rel=1e-6)

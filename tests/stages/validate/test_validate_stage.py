@@ -50,35 +50,38 @@ def test_validate_writes_results_and_report_and_resumes(tiny, tmp_path):
     assert "Validation: agents trained with and without the generated data" in (root / "qa" / "report.html").read_text()
 
 
-SEEDS = QUICK[:-1] + ["validation.seeds=1", "validation.conditions=[S]", "validation.agents=[cnngru, kimnet]",
-                      "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6}",
-                      "validation.agent={kimnet: {pretrain_updates: 2}}"]
+AGENT = "validation.agent={kimnet: {pretrain_updates: 2}, ssr: {pretrain_updates: 2}}"
+UPDATES = "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6, ssr: 6}"
+SEEDS = QUICK[:-1] + ["validation.seeds=1", "validation.conditions=[S]", "validation.agents=[cnngru, kimnet, ssr]",
+                      UPDATES, AGENT]
 
 
 def test_seed_agents_ablations_and_adding_an_agent(tiny, tmp_path):
     """The seed agents run in the stage with their ablations (trained, and KIM-Net's
-    self-correction scored at inference) in the results and the report; adding an agent to the
-    list runs only that agent's tasks."""
+    self-correction scored at inference) in the results and the report, SSR on object goals;
+    adding an agent to the list runs only that agent's tasks."""
     root = copy_dataset(tiny, tmp_path / "ds")
     with pytest.raises(DataError, match="run the 'views' stage"):
         _run(root, ["validate"], SEEDS)
     summaries = _run(root, ["views", "validate", "qa"], SEEDS)
-    assert summaries[1].ran == 2 + 3 + 1  # cnngru, kimnet; cnngru's AE2, AE3, AE1; kimnet at lambda 0
+    assert summaries[1].ran == 3 + 3 + 1 + 1  # 3 agents; cnngru's AE2, AE3, AE1; kimnet at lambda 0; ssr without GCN
     m = json.loads((root / "validate" / "metrics.json").read_text())
-    assert set(m["results"]) == {"cnngru", "kimnet", "cnngru@attention=false", "cnngru@objects=false",
-                                 "cnngru@rnn=lstm", "kimnet@lam=0.0", "kimnet@self_correction=false"}
+    assert set(m["results"]) == {"cnngru", "kimnet", "ssr", "cnngru@attention=false", "cnngru@objects=false",
+                                 "cnngru@rnn=lstm", "kimnet@lam=0.0", "kimnet@self_correction=false", "ssr@gcn=false"}
+    ssr = m["results"]["ssr"]["S"]
+    assert ssr["task"] == "objectgoal" and {"SR", "SPL", "SPL_actions", "SR_3m", "SR_without_DONE"} <= set(
+        ssr["splits"]["val_unseen"]["mean"])
+    assert 0 <= ssr["random_actions"]["SR"] <= 1
     assert m["results"]["kimnet@self_correction=false"]["S"]["kind"] == "inference"
     assert m["results"]["cnngru@rnn=lstm"]["S"]["kind"] == "trained"
     assert m["results"]["cnngru"]["S"]["paper"].startswith("seed 000")
     d = m["differences"]["cnngru@objects=false"]["ablated - full (S)"]["val_unseen"]["SR"]
     assert d["lo"] <= d["mean"] <= d["hi"]
-    assert set(m["verdict"]) == {"cnngru", "kimnet"}
+    assert set(m["verdict"]) == {"cnngru", "kimnet", "ssr"}
     html = (root / "qa" / "report.html").read_text()
-    assert "KIM-Net" in html and "self_correction=false" in html
+    assert "KIM-Net" in html and "self_correction=false" in html and "SR without DONE" in html
 
-    (again,) = _run(root, ["validate"], SEEDS[:-3] + ["validation.agents=[envdrop, cnngru, kimnet]",
-                                                     "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6}",
-                                                     "validation.agent={kimnet: {pretrain_updates: 2}}"])
+    (again,) = _run(root, ["validate"], SEEDS[:-3] + ["validation.agents=[envdrop, cnngru, kimnet, ssr]", UPDATES, AGENT])
     assert again.ran == 2  # envdrop and its ablation; the seed agents' runs are up to date
 
 
