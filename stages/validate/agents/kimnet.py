@@ -20,12 +20,14 @@
   landmark (every edge counts in TL) and choose again without the branch taken, at most twice.
 
 Training (s3.4): the matching modules alone first (``pretrain_updates``, BCE), then everything,
-Loss_all = L_vision + L_track + L_action, reaching the paper's student forcing by a schedule:
-the teacher's action is taken with a probability falling linearly from 1 to
-``final_teacher_prob`` = 0 (``recipe = "scheduled"``). A deviation, measured: pure student
-forcing from the first update (``recipe = "student"``) barely learnt in the 240 s budget (on
-the validation-sized dataset the IL loss went 1.50 -> 1.41 in 300 updates, val_unseen SR 18%). The matching losses apply where
-their labels are defined: Psi on gold-path viewpoints, phi everywhere. Switches: ``lam`` (the
+Loss_all = L_vision + L_track + L_action, moving towards the paper's student forcing by a
+schedule: the teacher's action is taken with a probability falling linearly from 1 to
+``final_teacher_prob`` = 0.5, as seed 000's (``recipe = "scheduled"``). A deviation, measured on
+the validation-sized dataset within the 240 s budget: pure student forcing (``recipe =
+"student"``) barely learnt (IL loss 1.50 -> 1.41 in 300 updates, val_unseen SR 18%), and a
+schedule down to 0 taught the agent never to stop (val_unseen TL 30 m: every run used all 15
+decisions; SR 17-20%, after 38% a third of the way through).
+Switches: ``lam`` (the
 paper's Table 2 sweep), ``self_correction``.
 """
 from __future__ import annotations
@@ -147,7 +149,7 @@ class KIMNetConfig:
     lr: float = 5e-4               # Adam (the paper gives none)
     optimizer: str = "adam"
     recipe: str = "scheduled"      # stages.validate.train; "student" is the paper's from the start
-    final_teacher_prob: float = 0.0
+    final_teacher_prob: float = 0.5
     envdrop: DropMode = "none"
     feature_dropout: float = 0.0
 
