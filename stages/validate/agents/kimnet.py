@@ -27,8 +27,8 @@ the validation-sized dataset within the 240 s budget: pure student forcing (``re
 "student"``) barely learnt (IL loss 1.50 -> 1.41 in 300 updates, val_unseen SR 18%), and a
 schedule down to 0 taught the agent never to stop (val_unseen TL 30 m: every run used all 15
 decisions; SR 17-20%, after 38% a third of the way through).
-Switches: ``lam`` (the
-paper's Table 2 sweep), ``self_correction``.
+
+Switches: ``lam`` (the paper's Table 2 sweep), ``self_correction``.
 """
 from __future__ import annotations
 
