@@ -51,3 +51,17 @@ def load_graph(path: Path = KNOWLEDGE / "graph.json") -> KnowledgeGraph:
 
 def load_sentences(path: Path = KNOWLEDGE / "sentences.json") -> list[str]:
     return [s["text"] for s in read_json(path)]
+
+
+def retrieve(view_feats, sentence_embeddings, m: int = 5):
+    """VLN-KHVR's knowledge extraction (eq. 1): for each view, the indices of the ``m`` sentences
+    whose text embeddings are most cosine-similar to the view's feature, best first, and the
+    similarities. ``view_feats`` (..., D), ``sentence_embeddings`` (S, D), torch tensors in the
+    same embedding space (the project's CLIP)."""
+    import torch
+
+    v = torch.nn.functional.normalize(view_feats.float(), dim=-1)
+    s = torch.nn.functional.normalize(sentence_embeddings.float(), dim=-1)
+    sims = v @ s.T
+    top = sims.topk(min(m, len(s)), dim=-1)
+    return top.indices, top.values

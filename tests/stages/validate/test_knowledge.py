@@ -86,3 +86,26 @@ def test_gcn_propagates_along_the_graph_only():
     y[:, 0] += 1.0                               # change node 0's input
     moved = (gcn(y) - out).abs().amax(dim=0)
     assert moved[3] == 0 and moved[0] > 0       # node 3 is unreachable from 0; three layers reach 1 and 2
+
+
+def test_retrieval_returns_the_sentences_of_a_view_of_a_known_object():
+    import torch
+
+    from stages.validate.knowledge import retrieve
+
+    sentences = load_sentences()
+    # Embeddings that only know which objects a sentence names (one dimension per word), and a
+    # "view" that shows a toilet and a little of a sink.
+    words = sorted({w for t in sentences for w in t.split()})
+    emb = torch.zeros(len(sentences), len(words))
+    for i, t in enumerate(sentences):
+        for w in t.split():
+            if w not in ("a", "an", "in", "near"):
+                emb[i, words.index(w)] = 1.0
+    view = torch.zeros(1, len(words))
+    view[0, words.index("toilet")] = 1.0
+    view[0, words.index("bathroom")] = 0.5
+    idx, sims = retrieve(view, emb, m=5)
+    assert idx.shape == (1, 5) and bool((sims[0, :-1] >= sims[0, 1:]).all())
+    assert sentences[int(idx[0, 0])] == "a toilet in a bathroom"
+    assert all("toilet" in sentences[int(i)] or "bathroom" in sentences[int(i)] for i in idx[0])
