@@ -66,7 +66,7 @@ qa:
 validation:
   # 36 runs (4 agents x 3 conditions x 3 seeds) and 6 ablation runs; the agents learn the 36
   # training episodes within these updates (tests/stages/validate/test_agents.py).
-  updates: {envdrop: 80, vlnbert: 60, cnngru: 60, kimnet: 60, ssr: 60}
+  updates: {envdrop: 80, vlnbert: 60, cnngru: 60, kimnet: 60, ssr: 60, khvr: 60}
   agent: {kimnet: {pretrain_updates: 20}, ssr: {pretrain_updates: 60}}
   objectgoal: {min_train_houses: 1, min_heldout_houses: 1}
   backtranslate_paths: 60

@@ -50,11 +50,12 @@ CURVES_PNG = "validate/learning_curves.png"
 class ValidationConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr"]] = Field(
-        ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr"], description="Agents to train (stages.validate.agents).")
+    agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"]] = Field(
+        ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"], description="Agents to train (stages.validate.agents).")
     conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
     seeds: int = Field(3, ge=1, description="Training seeds per (agent, condition).")
-    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300, "ssr": 1000},
+    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300, "ssr": 1000,
+                                     "khvr": 150},
                                     description="IL + A2C updates per agent, the same for every condition "
                                                 "(VALIDATION.md 3.7: about 4 min a run on one core; bench_validate times them).")
     batch_size: int = Field(32, description="Episodes per update.")
@@ -134,7 +135,9 @@ class ValidateStage(Stage):
         if AGENTS[agent][1].views:
             files += [ds.root / table_path(s) for s in ds.scans()]
         if AGENTS[agent][1].objectgoal:
-            files += [ds.house_path(s) for s in ds.scans()] + [ds.root / "checkpoints" / "clip.pt"]
+            files += [ds.house_path(s) for s in ds.scans()]
+        if AGENTS[agent][1].text:
+            files.append(ds.root / "checkpoints" / "clip.pt")
         files += [ds.root / rel for rel in vdata.FOR_CONDITION.get(condition, {})]
         if self.params.episodes_from == "mcap":
             files += sorted((ds.root / "shards").glob("*.mcap"))
@@ -176,7 +179,13 @@ class ValidateStage(Stage):
                           objects=kind.views, device=ctx.device)
         cfg = agent_config(agent, {**p.agent.get(agent, {}), **(switch_overrides(agent, switch) if switch else {})})
         torch.manual_seed(ctx.seed)
-        policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile).to(ctx.device)
+        text = None
+        if kind.text:
+            from stages.clip.model import load_clip
+
+            text = load_clip(ds.root / "checkpoints" / "clip.pt").encode_text
+        policy = make_policy(agent, cfg, len(tokenizer), data.features.shape[-1], 4 * env.tile,
+                             text_encoder=text).to(ctx.device)
 
         t0 = time.perf_counter()
         pool = None

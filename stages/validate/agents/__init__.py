@@ -2,8 +2,8 @@
 
 Each is a config dataclass and a ``Policy`` (``common``): ``envdrop`` (EnvDrop's follower,
 KED's "RCM*" backbone), ``vlnbert`` (a recurrent VLN-BERT trained from scratch), ``cnngru``
-(seed paper 000, low-level actions), ``kimnet`` (seed paper 001, KIM-Net) and ``ssr`` (seed
-paper 002, object-goal navigation).
+(seed paper 000, low-level actions), ``kimnet`` (seed paper 001, KIM-Net), ``ssr`` (seed
+paper 002, object-goal navigation) and ``khvr`` (seed paper 003, VLN-KHVR on the topological map).
 """
 from __future__ import annotations
 
@@ -12,16 +12,17 @@ import dataclasses
 from stages.validate.agents.cnngru import CNNGRUConfig, CNNGRUPolicy
 from stages.validate.agents.common import Policy
 from stages.validate.agents.envdrop import EnvDropConfig, EnvDropPolicy
+from stages.validate.agents.khvr import KHVRConfig, KHVRPolicy
 from stages.validate.agents.kimnet import KIMNetConfig, KIMNetPolicy
 from stages.validate.agents.ssr import SSRConfig, SSRPolicy
 from stages.validate.agents.vlnbert import VLNBertConfig, VLNBertPolicy
 
 AGENTS = {"envdrop": (EnvDropConfig, EnvDropPolicy), "vlnbert": (VLNBertConfig, VLNBertPolicy),
           "cnngru": (CNNGRUConfig, CNNGRUPolicy), "kimnet": (KIMNetConfig, KIMNetPolicy),
-          "ssr": (SSRConfig, SSRPolicy)}
+          "ssr": (SSRConfig, SSRPolicy), "khvr": (KHVRConfig, KHVRPolicy)}
 ABLATIONS = {"envdrop": ["envdrop=none"], "vlnbert": ["recurrent_state=false"],
              "cnngru": ["attention=false", "objects=false", "rnn=lstm"],
-             "kimnet": ["lam=0.0"], "ssr": ["gcn=false"]}
+             "kimnet": ["lam=0.0"], "ssr": ["gcn=false"], "khvr": ["knowledge=false", "history=false"]}
 """Each agent's ablation switches (``setting=value``), the first removing its key idea
 (VALIDATION.md section 3); cnngru's are its paper's AE2, AE3 and AE1, kimnet's the vision
 match's weight lambda at 0 (its Table 2 sweeps 0.4-0.9; self-correction is an inference switch)."""
@@ -29,7 +30,7 @@ INFERENCE_SWITCHES = {"kimnet": ["self_correction=false"]}
 """Switches that change only inference: every run of the agent is scored with them too."""
 PAPER = {"envdrop": "EnvDrop (Tan et al. 2019), KED's RCM*", "vlnbert": "Recurrent VLN-BERT (Hong et al. 2021)",
          "cnngru": "seed 000: CNN+GRU multimodal fusion", "kimnet": "seed 001: KIM-Net",
-         "ssr": "seed 002: SSR (object goals)"}
+         "ssr": "seed 002: SSR (object goals)", "khvr": "seed 003: VLN-KHVR"}
 """The paper each agent comes from, for the report's rows."""
 
 

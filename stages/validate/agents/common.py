@@ -146,8 +146,11 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
         logits, value, state = policy.act(state, obs, mask)
         if "aux" in state:
             aux = aux + state.pop("aux")
-        if obs.cand_mask is not None:
-            logits = logits.masked_fill(~obs.cand_mask, float("-inf"))
+        # The actions that exist: the map's nodes (topo), the candidates (panoramic), or what
+        # the agent's logits leave finite (low-level).
+        valid = obs.map_mask if obs.map_mask is not None else obs.cand_mask
+        if valid is not None:
+            logits = logits.masked_fill(~valid, float("-inf"))
         rows = obs.rows
         if feedback in IMITATION:
             # A teacher action the agent cannot take (a low-level agent without UP / DOWN on

@@ -1,7 +1,7 @@
-"""The seed papers' agents (VALIDATION.md 3.3, 3.4): seed 000's CNN+GRU fusion on low-level
-actions and KIM-Net. Their parts on constructed input (entity abstraction, the path raster,
-backtracking), then both learning on the tiny dataset, and every ablation switch changing what
-the model computes."""
+"""The seed papers' agents (VALIDATION.md 3.3-3.6): seed 000's CNN+GRU fusion on low-level
+actions, KIM-Net, SSR on object goals and VLN-KHVR on the topological map. Their parts on
+constructed input (entity abstraction, the path raster, backtracking), then each learning on the
+tiny dataset, and every ablation switch changing what the model computes."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,6 +10,7 @@ import torch
 
 from schemas.layout import Dataset
 from stages.validate.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, make_policy, switch_overrides
+from stages.clip.model import load_clip
 from stages.validate.agents.common import predict, rollout
 from stages.validate.agents.kimnet import abstract_words, raster_paths
 from stages.validate.baselines import random_walk_predictions
@@ -21,7 +22,7 @@ from stages.validate.train import train
 from stages.validate.views import ViewTables
 from stages.world.catalog import MPCAT40_INDEX, ROOM_TYPES
 
-SEED_AGENTS = ("cnngru", "kimnet")
+SEED_AGENTS = ("cnngru", "kimnet", "khvr")
 
 
 def test_entity_abstraction_of_hand_written_instructions():
@@ -62,6 +63,7 @@ def _setup(root, agent):
     data = EnvData.from_dataset(ds, scans, views=ViewTables.build(ds, scans))
     tok = speaker_tokenizer(ds)
     env = GraphNavEnv(data, kind.space, backward=kind.backward, tokenizer=tok, depth=True, objects=True)
+    env.text_encoder = load_clip(ds.root / "checkpoints" / "clip.pt").encode_text  # for the agents with ``text``
     return train_eps, source, data, env, tok
 
 
@@ -72,11 +74,11 @@ def setup(request, tiny):
 
 def _policy(agent, cfg, env, tok, seed=0):
     torch.manual_seed(seed)
-    return make_policy(agent, cfg, len(tok), env.data.features.shape[-1], 4 * env.tile)
+    return make_policy(agent, cfg, len(tok), env.data.features.shape[-1], 4 * env.tile, text_encoder=env.text_encoder)
 
 
 # The tiny profile's counts (KIM-Net with its tiny pre-training), with a margin.
-UPDATES = {"cnngru": 60, "kimnet": 80}
+UPDATES = {"cnngru": 60, "kimnet": 80, "khvr": 50}
 
 
 def test_seed_agent_learns_above_the_random_walk(setup):
@@ -94,7 +96,8 @@ def test_seed_agent_learns_above_the_random_walk(setup):
     assert after > random_sr + 0.1, f"SR on training episodes {after:.2f}, random walk {random_sr:.2f}"
     assert after > before
     aux = np.asarray(curves.aux_loss)
-    assert aux[-10:].mean() < aux[:10].mean()  # the progress monitor / the matching modules learn too
+    if aux.any():
+        assert aux[-10:].mean() < aux[:10].mean()  # the progress monitor / the matching modules learn too
     if agent == "kimnet":
         assert np.mean(curves.pretrain_loss[-5:]) < np.mean(curves.pretrain_loss[:5])
 
