@@ -26,9 +26,10 @@ qa: setup
 	$(PY) -m pipeline.cli qa --out $(OUT)
 
 # Trains the agents on a finished dataset (make augment first), then redoes the QA report with
-# its validation section.
+# its validation section. AGENTS=envdrop,vlnbert trains only those (default: all of them).
 validate: setup
-	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages views,validate,qa $(ARGS)
+	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages views,validate,qa \
+	  $(if $(AGENTS),--set 'validation.agents=[$(AGENTS)]') $(ARGS)
 
 test: setup
 	@bash scripts/system-deps.sh test

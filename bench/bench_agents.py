@@ -4,8 +4,9 @@ One thread, batch 32, on the real Matterport3D graphs and R2R val_unseen instruc
 ``../shared/data`` (random unit-norm 36 x 128 view features: the real ones are not public here;
 for the seed agents random depth statistics and up to 8 random detections a view). An update
 is the agent's recipe (``stages.validate.train``): IL + A2C (EnvDrop, VLN-BERT), a scheduled
-sampling rollout (cnngru), a student-forcing rollout (kimnet, whose matching pre-training is
-left out of the timing).
+sampling rollout (cnngru, kimnet, khvr; KIM-Net's matching pre-training is left out of the
+timing; VLN-KHVR's knowledge sentences get random text embeddings). SSR is not timed here: its
+object-goal episodes need the houses' objects, which the Matterport3D graphs do not carry.
 The update count that fits the 240 s a run may take is ``240 / (s per update)``; the profiles'
 ``validation.updates`` are set from it (capped by the paper-derived counts).
 """
@@ -35,7 +36,7 @@ def random_views(data, rng: np.random.Generator) -> None:
 
 
 def run() -> list[dict]:
-    names = ("envdrop", "vlnbert", "cnngru", "kimnet")
+    names = ("envdrop", "vlnbert", "cnngru", "kimnet", "khvr")
     if not (SHARED / "mp3d" / "connectivity").is_dir():
         return [{"name": f"{n} update, batch 32, 1 thread", "value": float("nan"), "unit": "s",
                  "target": None, "note": f"skipped: {SHARED} absent"} for n in names]
@@ -62,8 +63,9 @@ def run() -> list[dict]:
             cfg = agent_config(name)
             if hasattr(cfg, "pretrain_updates"):
                 cfg = dataclasses.replace(cfg, pretrain_updates=0)
-            s = seconds_per_update(lambda: make_policy(name, cfg, len(tok), 128, 4 * env.tile), cfg, env,
-                                   episodes, 32, n=UPDATES)
+            text = lambda texts: torch.nn.functional.normalize(torch.randn(len(texts), 128), dim=1)  # noqa: E731
+            s = seconds_per_update(lambda: make_policy(name, cfg, len(tok), 128, 4 * env.tile, text_encoder=text),
+                                   cfg, env, episodes, 32, n=UPDATES)
             rows.append({"name": f"{name} update ({cfg.recipe}), batch 32, 1 thread", "value": s, "unit": "s",
                          "target": None, "note": f"{int(240 / s)} updates fit 240 s; mean of {UPDATES} "
                          f"(load {os.getloadavg()[0]:.1f})"})
