@@ -3,7 +3,9 @@
 One task per (agent, condition, seed): train the agent for the agent's fixed number of
 updates on the condition's data and score it on ``val_seen`` (paths of the training houses held
 out of training) and ``val_unseen`` (the held-out houses). The agents (``agents``) are
-KED's two backbones and the seed papers' agents, each in its own action space; with
+KED's two backbones and the seed papers' agents, each in its own action space; an agent that
+finds objects (SSR) trains and is scored on object-goal episodes instead (``_run_objectgoal``:
+conditions S and S+G, SR / SPL in metres and actions, without DONE); with
 ``ablations`` each agent's ablation switches (``agents.ABLATIONS``) also train on condition S,
 as tasks ``<agent>@<setting>=<value>_S_seed<k>``, and switches that act only at inference
 (KIM-Net's self-correction) are scored on every run of the agent, on the same episodes.
