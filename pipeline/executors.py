@@ -5,6 +5,7 @@ import multiprocessing
 import os
 import threading
 import time
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable, Iterable, Iterator
 
@@ -31,44 +32,77 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
+class _Gate:
+    """The cores and GPUs that tasks in flight hold, across every stage running at once: a task
+    takes its stage's threads in cores (at most all of them) and a GPU if it uses one."""
+
+    def __init__(self, cores: int, gpus: int):
+        self.cap = {"cores": cores, "gpus": gpus}
+        self._free = dict(self.cap)
+        self._cond = threading.Condition()
+
+    def need(self, spec) -> dict[str, int]:
+        return {"cores": min(self.cap["cores"], max(1, spec.threads)),
+                "gpus": 1 if spec.gpus and self.cap["gpus"] else 0}
+
+    def acquire(self, need: dict[str, int], block: bool) -> bool:
+        with self._cond:
+            fits = lambda: all(self._free[k] >= v for k, v in need.items())  # noqa: E731
+            if not (self._cond.wait_for(fits) if block else fits()):
+                return False
+            for k, v in need.items():
+                self._free[k] -= v
+            return True
+
+    def release(self, need: dict[str, int]) -> None:
+        with self._cond:
+            for k, v in need.items():
+                self._free[k] += v
+            self._cond.notify_all()
+
+
 class LocalExecutor:
     """Runs tasks in worker processes; one worker means in this process (easy to debug).
 
-    At most ``workers`` tasks run at once, fewer when a stage's tasks declare more threads each
-    (cores / threads) or need the GPU (one at a time per GPU: each would load its own model)."""
+    Tasks run at once as far as the cores allow (``workers`` of them, each task taking its
+    stage's threads) and one at a time per GPU (each would load its own model); several stages
+    may feed it at once, from their own threads."""
 
     def __init__(self, workers: int = 0):
         self.workers = workers or default_workers()
         self._pool: ProcessPoolExecutor | None = None
+        self._gate: _Gate | None = None
+        self._lock = threading.Lock()
 
-    def concurrency(self, spec) -> int:
-        cap = min(self.workers, max(1, default_workers() // max(1, spec.threads)))
-        if spec.gpus and gpu_count():
-            cap = min(cap, gpu_count())
-        return cap
+    def _start(self) -> tuple[ProcessPoolExecutor, _Gate]:
+        with self._lock:
+            if self._pool is None:
+                # spawn: torch and open3d keep threads that do not survive fork.
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_exit_with_parent, initargs=(os.getpid(),))
+                self._gate = _Gate(min(self.workers, default_workers()), gpu_count())
+            return self._pool, self._gate
 
     def map(self, fn: Callable, specs: Iterable) -> Iterator:
-        specs = list(specs)
-        if not specs:
+        queue = deque(specs)
+        if self.workers <= 1:
+            yield from map(fn, queue)
             return
-        cap = self.concurrency(specs[0])
-        if cap <= 1 or self.workers <= 1:
-            yield from map(fn, specs)
-            return
-        if self._pool is None:
-            # spawn: torch and open3d keep threads that do not survive fork.
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_exit_with_parent, initargs=(os.getpid(),))
-        queue = iter(specs)
-        pending = {self._pool.submit(fn, s) for _, s in zip(range(cap), queue)}  # range first: zip pulls from it first
+        pool, gate = self._start()
+        pending: set = set()
         try:
-            while pending:
+            while queue or pending:
+                # Submit while the gate has room; wait for room only with nothing of ours in flight.
+                while queue:
+                    need = gate.need(queue[0])
+                    if not gate.acquire(need, block=not pending):
+                        break
+                    fut = pool.submit(fn, queue.popleft())
+                    fut.add_done_callback(lambda _, need=need: gate.release(need))
+                    pending.add(fut)
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
                     yield fut.result()  # re-raises a task's error here
-                    nxt = next(queue, None)
-                    if nxt is not None:
-                        pending.add(self._pool.submit(fn, nxt))
         finally:
             for fut in pending:
                 fut.cancel()

@@ -8,6 +8,7 @@ workers commit their outputs there.
 """
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -36,6 +37,7 @@ class RayExecutor:
             else:
                 ray.init(num_cpus=workers or None, **kwargs)
         self._remote_cache: dict[Callable, object] = {}
+        self._lock = threading.Lock()  # stages side by side map from their own threads
 
     def options(self, spec) -> dict:
         """Ray's resource request for a task: its stage's threads as CPUs, a GPU where it uses one
@@ -47,9 +49,10 @@ class RayExecutor:
 
     def map(self, fn: Callable, specs: Iterable) -> Iterator:
         ray = self._ray
-        if fn not in self._remote_cache:
-            self._remote_cache[fn] = ray.remote(fn)
-        remote = self._remote_cache[fn]
+        with self._lock:
+            if fn not in self._remote_cache:
+                self._remote_cache[fn] = ray.remote(fn)
+            remote = self._remote_cache[fn]
         pending = [remote.options(**self.options(s)).remote(s) for s in specs]
         try:
             while pending:

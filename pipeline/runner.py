@@ -16,7 +16,9 @@ import json
 import logging
 import os
 import shutil
+import threading
 import traceback
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -214,33 +216,112 @@ def make_executor(options: RunOptions):
 
 def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options: RunOptions,
                  entries: tuple[StageEntry, ...] = tuple(ENTRIES), echo=print) -> list[StageSummary]:
-    """Run the named stages in order over the dataset at ``root``."""
+    """Run the named stages over the dataset at ``root``, as a graph of their ``needs``.
+
+    A stage starts once the stages it needs (those of them in this run) have finished. Parallel
+    stages that do not need each other run side by side, their tasks sharing the executor's
+    cores and GPUs; a stage that runs in this process with all its cores (``parallel = False``,
+    or a lone task) runs alone. Stages start in the order given: none overtakes an earlier one
+    that is ready but waiting for cores. Returns the summaries in that order."""
     root.mkdir(parents=True, exist_ok=True)
     sweep_temporaries(root)
     shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
     stages = [entry(name, entries).stage_class()(config) for name in stage_names]
-    summaries: list[StageSummary] = []
-    executor = None
+    executor = make_executor(options) if any(s.parallel for s in stages) else None
     try:
-        for stage in stages:
-            if stage.parallel and executor is None:
-                executor = make_executor(options)
-            summary = _run_stage(stage, config, root, executor if stage.parallel else None,
-                                 options, entries)
-            summaries.append(summary)
-            echo(summary.line())
-            _update_manifest(root, config, stage, summary)
-            stage.verify(root)
+        summaries = _Scheduler(stages, config, root, executor, options, entries, echo).run()
     finally:
         if executor is not None:
             executor.close()
         shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
-    return summaries
+    return [summaries[s.name] for s in stages]
 
 
-def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
-               options: RunOptions, entries: tuple[StageEntry, ...]) -> StageSummary:
-    meter = Meter(tree=True).start()
+class _Scheduler:
+    """Starts each stage on its own thread when its needs are met and the cores allow it."""
+
+    def __init__(self, stages: list[Stage], config: BaseModel, root: Path, executor, options: RunOptions,
+                 entries: tuple[StageEntry, ...], echo):
+        self.stages, self.config, self.root, self.executor = stages, config, root, executor
+        self.options, self.entries, self.echo = options, entries, echo
+        names = {s.name for s in stages}
+        self.needs = {s.name: set(s.needs) & names for s in stages}
+        self.side_by_side = executor is not None and getattr(executor, "workers", 2) > 1
+        self.lock = threading.Lock()  # the manifest and the echo
+        self.abort = threading.Event()  # a stage failed: stop feeding tasks, start nothing new
+
+    def run(self) -> dict[str, StageSummary]:
+        pending = list(self.stages)
+        running: dict[Future, tuple[Stage, bool]] = {}  # future -> (stage, runs alone)
+        finished: dict[str, StageSummary] = {}
+        error: BaseException | None = None
+        with ThreadPoolExecutor(max_workers=max(1, len(self.stages)), thread_name_prefix="stage") as pool:
+            while pending or running:
+                if error is None:
+                    for stage, alone, plan in self._startable(pending, running, finished):
+                        pending.remove(stage)
+                        running[pool.submit(self._stage, stage, plan, alone)] = (stage, alone)
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    stage, _ = running.pop(fut)
+                    try:
+                        finished[stage.name] = fut.result()
+                    except BaseException as exc:  # the first error wins; the others finish their task
+                        if error is None:
+                            error = exc
+                        self.abort.set()
+        if error is not None:
+            raise error
+        return finished
+
+    def _startable(self, pending, running, finished):
+        """The stages to start now, with whether each runs alone and its plan."""
+        if any(alone for _, alone in running.values()):
+            return []
+        ready = []
+        for stage in pending:
+            if not self.needs[stage.name] <= set(finished):
+                continue
+            if not (stage.parallel and self.side_by_side):
+                if running or ready:  # it needs the machine to itself: wait, and let none overtake it
+                    break
+                return [(stage, True, _plan(stage, self.config, self.root, self.entries))]
+            ready.append(stage)
+        plans = [(s, _plan(s, self.config, self.root, self.entries)) for s in ready]
+        if len(plans) == 1 and not running and len(plans[0][1].todo) <= 1:
+            return [(plans[0][0], True, plans[0][1])]  # a lone task: in this process, with every core
+        return [(s, False, plan) for s, plan in plans]
+
+    def _stage(self, stage: Stage, plan: "_Plan", alone: bool) -> StageSummary:
+        # A lone parallel stage still hands its tasks to the executor (one thread each); only a
+        # single task, or a stage that is not parallel, runs in this process with every core.
+        inline = not stage.parallel or self.executor is None or (alone and len(plan.todo) <= 1)
+        summary = _run_stage(stage, plan, self.config, self.root, None if inline else self.executor,
+                             self.options, self.abort)
+        with self.lock:
+            self.echo(summary.line())
+            _update_manifest(self.root, self.config, stage, summary)
+        stage.verify(self.root)
+        return summary
+
+
+@dataclass
+class _Plan:
+    """A stage's tasks, their keys, and the specs of those not done."""
+
+    tasks: list[str]
+    keys: dict[str, str]
+    todo: list[TaskSpec]
+    conf: dict
+    plain: tuple
+    device: str
+    meter: Meter
+
+
+def _plan(stage: Stage, config: BaseModel, root: Path, entries: tuple[StageEntry, ...]) -> _Plan:
+    meter = Meter(tree=True).start()  # the stage's cost includes finding its tasks and hashing their inputs
     tasks = stage.tasks(root)
     conf = config.model_dump(mode="json")
     plain = tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in entries)
@@ -251,14 +332,25 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
                      threads=stage.threads if stage.parallel else 0,
                      gpus=int(stage.uses_gpu and config.device != "cpu"))
             for t in tasks if not is_done(root, stage.name, t, keys[t])]
+    return _Plan(tasks, keys, todo, conf, plain, device, meter)
+
+
+def _run_stage(stage: Stage, plan: _Plan, config: BaseModel, root: Path, executor,
+               options: RunOptions, abort: threading.Event) -> StageSummary:
+    tasks, keys, todo = plan.tasks, plan.keys, plan.todo
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
-    if executor is not None and len(todo) > 1:
+    if executor is not None:
         results = executor.map(execute_task, todo)
     else:  # in this process, with all its cores: a long task may draw its own bar under the stage's
         todo = [replace(spec, step_bars=options.progress, threads=0) for spec in todo]
         results = map(execute_task, todo)
     for _ in results:
         bar.update(1)
+        if abort.is_set():  # another stage failed: the tasks not yet started are left for the rerun
+            close = getattr(results, "close", None)
+            if close is not None:
+                close()
+            raise StageAborted(f"stage {stage.name!r} stopped: another stage failed")
     bar.close()
     # The gather step reruns whenever any task changed: its key is the set of task keys.
     finish_key = hashlib.sha256(
@@ -266,7 +358,7 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
     ).hexdigest()
     ran = len(todo)
     if type(stage).finish is not Stage.finish and not is_done(root, stage.name, FINISH, finish_key):
-        execute_task(TaskSpec(stage.name, FINISH, finish_key, str(root), conf, device, plain))
+        execute_task(TaskSpec(stage.name, FINISH, finish_key, str(root), plan.conf, plan.device, plan.plain))
     _remove_orphans(root, stage.name, set(tasks) | {FINISH})
     # Totals over every task's marker, so they describe the dataset, not the last (resumed) run.
     stats: dict[str, float] = {}
@@ -275,15 +367,20 @@ def _run_stage(stage: Stage, config: BaseModel, root: Path, executor,
         for k, v in marker.get("stats", {}).items():
             if isinstance(v, (int, float)):
                 stats[k] = stats.get(k, 0) + v
-    run = meter.stop()
+    run = plan.meter.stop()
     costs = [m.get("cost", {}) for m in markers]
     cost = {"wall_s": run["wall_s"],
             "task_wall_s": round(sum(c.get("wall_s", 0.0) for c in costs), 3),
             "task_cpu_s": round(sum(c.get("cpu_s", 0.0) for c in costs), 3),
-            # Tasks side by side add up (the driver's sample of itself and its workers); a task
-            # on another node is seen only through its own peak.
+            # Tasks side by side add up (the driver's sample of itself and its workers, which
+            # while stages run side by side holds theirs too); a task on another node is seen
+            # only through its own peak.
             "peak_rss_mb": max([run["peak_rss_mb"]] + [c.get("peak_rss_mb", 0.0) for c in costs])}
     return StageSummary(stage.name, len(tasks), ran, run["wall_s"], stats, cost)
+
+
+class StageAborted(RuntimeError):
+    """A stage stopped feeding its tasks because another stage of the run failed."""
 
 
 def _remove_orphans(root: Path, stage: str, tasks: set[str]) -> None:

@@ -90,6 +90,9 @@ class Stage:
     config_key: ClassVar[str]
     reads: ClassVar[str] = ""
     writes: ClassVar[str] = ""
+    needs: ClassVar[tuple[str, ...]] = ()
+    """Stages whose outputs this one reads. The runner starts a stage once those of them that
+    are in the run have finished, and runs stages that do not need each other side by side."""
     parallel: ClassVar[bool] = True
     """False for stages whose tasks must run in the main process (training uses all cores)."""
     threads: ClassVar[int] = 1

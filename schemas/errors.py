@@ -16,6 +16,11 @@ class DataError(Exception):
         self.message = message
         super().__init__(str(self))
 
+    def __reduce__(self):
+        # A task's error travels from its worker process to the runner by pickle, which by
+        # default calls the class with ``args`` (one string) and would fail here.
+        return type(self), (self.file, self.record, self.field, self.message)
+
     def __str__(self) -> str:
         where = f"{self.file}: record {self.record}"
         if self.field:

@@ -62,6 +62,7 @@ def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p
 
 class CaptionStage(Stage):
     name = "caption"
+    needs = ("sample", "train-clip", "train-speaker")
     config_key = "caption"
     uses_gpu = True
     reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, {CLIP_CHECKPOINT}, panos/"

@@ -150,6 +150,7 @@ def tsv_line(scan: str, vp: str, image_w: int, image_h: int, vfov: int, feats: n
 
 class FeaturesStage(Stage):
     name = "features"
+    needs = ("world", "dream", "train-clip")
     config_key = "features"
     uses_gpu = True
     reads = "connectivity/*, panos/<scan>/<vp>.rgb.jpg, checkpoints/clip.pt or features.weights"

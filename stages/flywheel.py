@@ -128,6 +128,7 @@ def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FlywheelConfig, see
 
 class FilterStage(Stage):
     name = "filter"
+    needs = ("caption", "features", "train-speaker")
     config_key = "flywheel"
     reads = "annotations/R2R_generated.json, annotations/R2R_source.json, features/clip.hdf5, checkpoints/speaker.pt"
     writes = f"{FILTERED}, {SCORES}, {SPEAKER_FLYWHEEL} (rounds > 1)"

@@ -116,6 +116,7 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
 
 class PartitionStage(Stage):
     name = "partition"
+    needs = ("world",)
     config_key = "partition"
     reads = f"connectivity/<scan>{SUFFIX}"
     writes = "rooms/<scan>.json"

@@ -90,6 +90,7 @@ def sample_house(cands: list[tuple[list[str], float]], scan: str, house_index: i
 
 class SampleStage(Stage):
     name = "sample"
+    needs = ("world", "dream")
     config_key = "sample"
     reads = "connectivity/<scan>_connectivity.json of the houses in the sampled splits"
     writes = "trajectories/<scan>.json"

@@ -42,6 +42,7 @@ def load_view_tables(root: Path, scans):
 
 class ViewsStage(Stage):
     name = "views"
+    needs = ("world", "dream")
     config_key = "views"
     reads = "houses/<scan>.json, connectivity/*, panos/<scan>/<vp>.depth.png|.inst.png (house A's for a dream)"
     writes = f"{DIR}/<scan>.npz"

@@ -64,7 +64,7 @@ qa:
   panorama_houses: 4
   bleu_hypotheses: 500
 validation:
-  # 36 runs (4 agents x 3 conditions x 3 seeds) and 6 ablation runs; the agents learn the 36
+  # 34 runs (6 agents x 3 conditions, SSR 2, x 2 seeds) and 6 key-ablation runs; the agents learn the 36
   # training episodes within these updates (tests/stages/validate/test_agents.py).
   updates: {envdrop: 80, vlnbert: 60, cnngru: 60, kimnet: 60, ssr: 60, khvr: 60}
   agent: {kimnet: {pretrain_updates: 20}, ssr: {pretrain_updates: 60}}

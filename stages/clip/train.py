@@ -154,6 +154,7 @@ def train_clip(p: ClipConfig, images: torch.Tensor, variants: list[list[str]], t
 
 class TrainClipStage(Stage):
     name = "train-clip"
+    needs = ("world",)
     config_key = "clip"
     reads = "houses/*.json, panos/, annotations/R2R_source.json (train and held-out houses)"
     writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"

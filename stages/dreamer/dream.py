@@ -185,6 +185,7 @@ def generated_rooms_record(rooms_a: dict, scan: str, new_of: dict[str, str]) -> 
 
 class DreamStage(Stage):
     name = "dream"
+    needs = ("world", "partition", "train-dreamer")
     config_key = "dream"
     uses_gpu = True
     reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt (method ked) or semantic maps (transfer)"

@@ -38,6 +38,7 @@ def load_frozen(root: Path, params: DreamerConfig, device) -> Frozen:
 
 class TrainDreamerStage(Stage):
     name = "train-dreamer"
+    needs = ("world", "partition", "train-clip", "train-speaker")
     config_key = "dreamer"
     reads = "houses, connectivity and panoramas of train houses, seed episodes, clip.pt, speaker.pt"
     writes = "checkpoints/dreamer.pt, checkpoints/dreamer_noreg.pt, checkpoints/dreamer/*.png"

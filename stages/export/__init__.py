@@ -173,6 +173,7 @@ def read_depth(path: Path) -> np.ndarray:
 
 class ExportStage(Stage):
     name = "export"
+    needs = ("world", "partition", "dream", "caption")
     config_key = "export"
     reads = "connectivity/, houses/, rooms/, panos/, meshes/, annotations/"
     writes = (f"{SCANS_TXT}, {PROBE_GRAPH}, annotations/R2R_<split>[_enc].json, annotations/*_vocab.txt, "

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.errors import read_json
 from schemas.layout import Dataset
+from stages import REGISTRY
 from stages.features import feature_name
 from stages.qa import checks as qa_checks
 from stages.qa.builder import build_report, finite
@@ -38,6 +39,7 @@ class QAConfig(BaseModel):
 
 class QAStage(Stage):
     name = "qa"
+    needs = tuple(row[0] for row in REGISTRY if row[0] != "qa")  # it reports on everything
     config_key = "qa"
     reads = "everything the other stages wrote"
     writes = f"{REPORT}, {METRICS}, qa/*.png"

@@ -129,6 +129,7 @@ def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], dec
 
 class TrainSpeakerStage(Stage):
     name = "train-speaker"
+    needs = ("world", "train-clip")
     config_key = "speaker"
     reads = f"annotations/R2R_source.json, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
     writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"

@@ -205,12 +205,12 @@ def test_killing_a_run_takes_its_worker_processes_with_it(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(repo))
     cmd = [sys.executable, "-m", "tests.pipeline.toy_stages", str(tmp_path / "run"), "30", "2"]
     proc = subprocess.Popen(cmd, env=env)
-    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
     workers: list[int] = []
     deadline = time.time() + 60
     while time.time() < deadline and len(workers) < 2:  # the two pool workers (and a tracker)
         time.sleep(0.1)
-        workers = [int(p) for p in children.read_text().split()]
+        # Each thread lists the children it started: the pool is started on a stage's thread.
+        workers = [int(p) for t in Path(f"/proc/{proc.pid}/task").glob("*/children") for p in _read(t).split()]
     while time.time() < deadline and not list((tmp_path / "run" / ".state" / "staging").rglob("*.json")):
         time.sleep(0.1)  # the workers are inside their tasks
     proc.send_signal(signal.SIGKILL)
@@ -223,6 +223,13 @@ def test_killing_a_run_takes_its_worker_processes_with_it(tmp_path):
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f"worker processes outlived the killed run: {left}"
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError:  # the thread ended between listing and reading
+        return ""
 
 
 def test_bad_input_names_file_record_field_and_keeps_earlier_outputs(tmp_path):

@@ -57,6 +57,7 @@ class MakeStage(Stage):
 class SumStage(Stage):
     name = "sum"
     config_key = "sum"
+    needs = ("make",)
     reads = "toy/<house>.json"
     writes = "sums/<house>.json"
     reads_config = ("make.label",)
@@ -104,10 +105,63 @@ class ProbeStage(Stage):
         return {}
 
 
+class MeetConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    wait_s: float = Field(60.0, description="Seconds a task waits for the other stage's start mark.")
+
+
+class _MeetStage(Stage):
+    """One task that marks its start, then waits for the other stage's mark: the two meet only
+    when they run at the same time (in sequence the first waits ``wait_s`` in vain)."""
+
+    config_key = "meet"
+    other: str
+
+    def tasks(self, root: Path) -> list[str]:
+        return ["meet"]
+
+    def run(self, ctx: TaskContext) -> dict:
+        marks = ctx.root / "marks"  # beside the dataset's outputs: the other stage must see it now
+        marks.mkdir(exist_ok=True)
+        (marks / self.name).touch()
+        deadline = time.monotonic() + self.params.wait_s
+        while not (marks / self.other).exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        ctx.write_json(f"meet/{self.name}.json", {"met": (marks / self.other).exists()})
+        return {}
+
+
+class LeftStage(_MeetStage):
+    name, other = "left", "right"
+
+
+class RightStage(_MeetStage):
+    name, other = "right", "left"
+
+
+class AfterStage(Stage):
+    """Needs both meeting stages: it must not start before they have finished."""
+
+    name = "after"
+    config_key = "meet"
+    needs = ("left", "right")
+
+    def tasks(self, root: Path) -> list[str]:
+        return ["after"]
+
+    def run(self, ctx: TaskContext) -> dict:
+        seen = sorted(p.name for p in (ctx.root / "meet").glob("*.json"))
+        ctx.write_json("meet/after.json", {"saw": seen})
+        return {}
+
+
 ENTRIES = (
     StageEntry("make", "make", "tests.pipeline.toy_stages:MakeStage", "tests.pipeline.toy_stages:MakeConfig"),
     StageEntry("sum", "sum", "tests.pipeline.toy_stages:SumStage", "tests.pipeline.toy_stages:SumConfig"),
     StageEntry("probe", "probe", "tests.pipeline.toy_stages:ProbeStage", "tests.pipeline.toy_stages:ProbeConfig"),
+    StageEntry("left", "meet", "tests.pipeline.toy_stages:LeftStage", "tests.pipeline.toy_stages:MeetConfig"),
+    StageEntry("right", "meet", "tests.pipeline.toy_stages:RightStage", "tests.pipeline.toy_stages:MeetConfig"),
+    StageEntry("after", "meet", "tests.pipeline.toy_stages:AfterStage", "tests.pipeline.toy_stages:MeetConfig"),
 )
 
 

@@ -14,7 +14,7 @@ from tests.stages.validate.conftest import SHORT, copy_dataset
 
 QUICK = SHORT + ["validation.seeds=2", "validation.agents=[envdrop]", "validation.updates={envdrop: 6}",
                  "validation.backtranslate_paths=16", "validation.curve_every=3", "validation.curve_episodes=8",
-                 "validation.bootstrap=200", "validation.batch_size=8", "validation.ablations=false"]
+                 "validation.bootstrap=200", "validation.batch_size=8", "validation.ablations=none"]
 
 
 def _run(root, stages, overrides=QUICK):
@@ -52,7 +52,7 @@ def test_validate_writes_results_and_report_and_resumes(tiny, tmp_path):
 
 AGENT = "validation.agent={kimnet: {pretrain_updates: 2}, ssr: {pretrain_updates: 2}}"
 UPDATES = "validation.updates={envdrop: 6, cnngru: 6, kimnet: 6, ssr: 6}"
-SEEDS = QUICK[:-1] + ["validation.seeds=1", "validation.conditions=[S]", "validation.agents=[cnngru, kimnet, ssr]",
+SEEDS = QUICK[:-1] + ["validation.ablations=all", "validation.seeds=1", "validation.conditions=[S]", "validation.agents=[cnngru, kimnet, ssr]",
                       UPDATES, AGENT]
 
 
