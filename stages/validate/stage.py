@@ -32,7 +32,7 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from pipeline.progress import step_range
 from pipeline.stage import CheckFailed, Stage, TaskContext
@@ -55,6 +55,11 @@ class ValidationConfig(BaseModel):
     agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"]] = Field(
         ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"], description="Agents to train (stages.validate.agents).")
     conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
+    agent_conditions: dict[str, list[Condition]] = Field(
+        {"cnngru": ["S", "S+G"], "kimnet": ["S", "S+G"]},
+        description="An agent's own conditions, where not ``conditions`` (run only those also in "
+                    "``conditions``). The seed agents 000 and 001 skip S+B: their papers do not back-translate, "
+                    "and the 90-minute budget of all six agents has no room for it.")
     seeds: int = Field(2, ge=1, description="Training seeds per (agent, condition). VALIDATION.md asks 3-5; 2 keep "
                                             "all six agents' make validate within 90 min on 2 cores (3: about 2 h).")
     updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300, "ssr": 1000,
@@ -81,6 +86,14 @@ class ValidationConfig(BaseModel):
     curve_every: int = Field(100, description="Updates between learning-curve evaluations (0: none).")
     curve_episodes: int = Field(200, description="Episodes of each split a learning-curve point scores.")
     bootstrap: int = Field(10_000, description="Bootstrap replicates of the intervals.")
+
+    @field_validator("agent_conditions")
+    @classmethod
+    def _known_agents(cls, value: dict) -> dict:
+        unknown = sorted(set(value) - set(AGENTS))
+        if unknown:
+            raise ValueError(f"unknown agent(s) {', '.join(unknown)}; agents are: {', '.join(AGENTS)}")
+        return value
 
 
 def task_name(agent: str, condition: str, seed: int, switch: str = "") -> str:
@@ -119,7 +132,8 @@ class ValidateStage(Stage):
         p = self.params
         vdata.check_dataset(root, p.conditions, p.episodes_from, views=any(AGENTS[a][1].views for a in p.agents))
         out = [task_name(a, c, s) for a in p.agents for c in p.conditions for s in range(p.seeds)
-               if c in OBJECTGOAL_CONDITIONS or not AGENTS[a][1].objectgoal]
+               if (c in OBJECTGOAL_CONDITIONS or not AGENTS[a][1].objectgoal)
+               and c in p.agent_conditions.get(a, p.conditions)]
         if p.ablations != "none":
             out += [task_name(a, "S", s, sw) for a in p.agents
                     for sw in ABLATIONS[a][:1 if p.ablations == "key" else None] for s in range(p.ablation_seeds)]
