@@ -36,7 +36,8 @@ test: setup
 	$(PY) -m pytest -q --durations=10
 
 bench: setup
-	$(PY) -m bench.run
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
+	$(PY) -m bench.run $(BENCH)
 
 smoke: setup
 	$(MAKE) augment PROFILE=tiny OUT=$(OUT:data/runs/default=data/runs/tiny)

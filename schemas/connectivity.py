@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -92,9 +93,54 @@ def scan_from_path(path: Path) -> str:
         raise DataError(path, "-", "scan", str(exc)) from None
 
 
-def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
+_FIELDS = ("image_id", "pose", "included", "visible", "unobstructed", "height")
+
+
+@dataclass
+class ConnectivityArrays:
+    """A validated connectivity file as columns: N viewpoints, included or not, in file order."""
+
+    ids: list[str]
+    pose: np.ndarray  # (N, 16) row-major camera-to-world
+    included: np.ndarray  # (N,) bool
+    visible: np.ndarray  # (N, N) bool
+    unobstructed: np.ndarray  # (N, N) bool, symmetric
+    height: np.ndarray  # (N,)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.pose[:, [3, 7, 11]]
+
+
+def validate_arrays(raw: object, path: Path) -> ConnectivityArrays:
+    """Every check of the file, made on whole columns at once; a file that fails one is read
+    again record by record, so that the error names the record and the field. (Validating the
+    90 Matterport3D graphs' 10K viewpoints one model at a time was most of what
+    ``envdream partition`` cost.)"""
     if not isinstance(raw, list) or not raw:
         raise DataError(path, "-", None, "expected a non-empty JSON list of viewpoints")
+    arrays = _columns(raw)
+    if arrays is None:
+        arrays = _arrays_of(_validate_each(raw, path))
+    if len(set(arrays.ids)) != len(arrays.ids):
+        seen: dict[str, int] = {}
+        for i, x in enumerate(arrays.ids):
+            if x in seen:
+                raise DataError(path, i, "image_id", f"duplicate image_id {x!r} (also record {seen[x]})")
+            seen[x] = i
+    check_rotations(arrays.pose.reshape(-1, 4, 4), path)
+    check_unobstructed(arrays.unobstructed, path)
+    return arrays
+
+
+def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
+    arrays = validate_arrays(raw, path)
+    # Validated: constructed without the model's per-field checks, numbers as floats as it makes them.
+    return [ConnectivityEntry.model_construct(**{**rec, "pose": p, "height": h})
+            for rec, p, h in zip(raw, arrays.pose.tolist(), arrays.height.tolist())]
+
+
+def _validate_each(raw: list, path: Path) -> list[ConnectivityEntry]:
     entries = []
     for i, rec in enumerate(raw):
         if not isinstance(rec, dict):
@@ -104,17 +150,50 @@ def validate_entries(raw: object, path: Path) -> list[ConnectivityEntry]:
         except ValidationError as exc:
             raise from_validation_error(path, i, exc) from None
     n = len(entries)
-    seen: dict[str, int] = {}
     for i, e in enumerate(entries):
-        if e.image_id in seen:
-            raise DataError(path, i, "image_id", f"duplicate image_id {e.image_id!r} (also record {seen[e.image_id]})")
-        seen[e.image_id] = i
         for field in ("visible", "unobstructed"):
             if len(getattr(e, field)) != n:
                 raise DataError(path, i, field, f"has {len(getattr(e, field))} values, expected {n}")
-    check_rotations(np.array([e.pose for e in entries], dtype=np.float64).reshape(n, 4, 4), path)
-    check_unobstructed(np.array([e.unobstructed for e in entries], dtype=bool), path)
     return entries
+
+
+def _arrays_of(entries: list[ConnectivityEntry]) -> ConnectivityArrays:
+    return ConnectivityArrays([e.image_id for e in entries], np.array([e.pose for e in entries], dtype=np.float64),
+                              np.array([e.included for e in entries], dtype=bool),
+                              np.array([e.visible for e in entries], dtype=bool),
+                              np.array([e.unobstructed for e in entries], dtype=bool),
+                              np.array([e.height for e in entries], dtype=np.float64))
+
+
+def _columns(raw: list) -> ConnectivityArrays | None:
+    """The file as columns when every record passes the model's checks; None when one does not."""
+    try:
+        cols = {f: [r[f] for r in raw] for f in _FIELDS}
+    except (TypeError, KeyError):  # a record that is not an object, or lacks a field
+        return None
+    n = len(raw)
+    if not (all(type(r) is dict for r in raw) and all(type(x) is str for x in cols["image_id"])
+            and all(type(x) is bool for x in cols["included"])
+            and all(type(x) in (int, float) for x in cols["height"])
+            and all(type(p) is list and len(p) == 16 and all(type(x) in (int, float) for x in p) for p in cols["pose"])
+            and all(type(v) is list and len(v) == n for f in ("visible", "unobstructed") for v in cols[f])):
+        return None
+    try:
+        pose = np.array(cols["pose"], dtype=np.float64)
+        height = np.array(cols["height"], dtype=np.float64)
+    except OverflowError:  # an integer too large for a float
+        return None
+    visible, unobstructed = np.array(cols["visible"]), np.array(cols["unobstructed"])
+    if visible.dtype != bool or unobstructed.dtype != bool or not np.isfinite(pose).all() \
+            or not (np.isfinite(height) & (height > 0)).all():
+        return None
+    try:
+        for x in cols["image_id"]:
+            check_plain_id(x, "image_id")
+    except ValueError:
+        return None
+    return ConnectivityArrays(cols["image_id"], pose, np.array(cols["included"], dtype=bool), visible,
+                              unobstructed, height)
 
 
 def check_rotations(poses: np.ndarray, path: str | Path) -> None:
@@ -143,6 +222,13 @@ def load_connectivity(path: str | Path) -> tuple[str, list[ConnectivityEntry]]:
     path = Path(path)
     scan = scan_from_path(path)
     return scan, validate_entries(read_json(path), path)
+
+
+def load_connectivity_arrays(path: str | Path) -> tuple[str, ConnectivityArrays]:
+    """(scan id, validated columns) of one connectivity file."""
+    path = Path(path)
+    scan = scan_from_path(path)
+    return scan, validate_arrays(read_json(path), path)
 
 
 def dump_connectivity(entries: list[ConnectivityEntry]) -> str:

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from schemas.connectivity import ConnectivityEntry, check_unobstructed, load_connectivity, validate_entries
+from schemas.connectivity import ConnectivityEntry, check_unobstructed, load_connectivity_arrays, validate_entries
 from schemas.errors import DataError
 
 RTOL = 1e-9
@@ -248,5 +248,5 @@ class Graph:
 
 def read_graph(path: str | Path) -> tuple[str, Graph]:
     """(scan id, graph) of a ``<scan>_connectivity.json`` file, validated on read."""
-    scan, entries = load_connectivity(path)
-    return scan, Graph.from_connectivity(entries, file=path)
+    scan, a = load_connectivity_arrays(path)
+    return scan, Graph.from_arrays(a.ids, a.positions, a.included, a.unobstructed, file=path)

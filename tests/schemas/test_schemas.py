@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from schemas.connectivity import dump_connectivity, load_connectivity
+from schemas.connectivity import dump_connectivity, load_connectivity, validate_entries
 from schemas.errors import DataError
 from schemas.manifest import dump_manifest, load_manifest
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
@@ -42,6 +42,19 @@ def test_connectivity_round_trip(good, tmp_path):
     again.write_text(dump_connectivity(entries))
     assert load_connectivity(again)[1] == entries
     assert json.loads(again.read_text()) == json.loads(good.read_text())
+
+
+def test_the_column_checks_give_what_the_model_gives(good):
+    """A good file is validated on whole columns; the result equals validating each record."""
+    from schemas.connectivity import _validate_each, validate_arrays
+
+    raw = json.loads(good.read_text())
+    raw[0]["pose"][3], raw[0]["height"] = 1, 2  # ints become floats, as the model makes them
+    assert validate_entries(raw, good) == _validate_each(raw, good)
+    entries = validate_entries(raw, good)
+    assert all(type(x) is float for e in entries for x in e.pose) and type(entries[0].height) is float
+    arrays = validate_arrays(raw, good)
+    assert arrays.ids == [r["image_id"] for r in raw] and arrays.positions[0].tolist() == [1.0, 0.0, 1.5]
 
 
 @pytest.mark.parametrize("mutate, record, field", [
