@@ -220,8 +220,8 @@ def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options:
 
     A stage starts once the stages it needs (those of them in this run) have finished. Parallel
     stages that do not need each other run side by side, their tasks sharing the executor's
-    cores and GPUs; a stage that runs in this process with all its cores (``parallel = False``,
-    or a lone task) runs alone. Stages start in the order given: none overtakes an earlier one
+    cores and GPUs; a stage that runs in this process (``parallel = False``, with all its
+    cores, or a lone task) runs alone. Stages start in the order given: none overtakes an earlier one
     that is ready but waiting for cores. Returns the summaries in that order."""
     root.mkdir(parents=True, exist_ok=True)
     sweep_temporaries(root)
@@ -291,12 +291,12 @@ class _Scheduler:
             ready.append(stage)
         plans = [(s, _plan(s, self.config, self.root, self.entries)) for s in ready]
         if len(plans) == 1 and not running and len(plans[0][1].todo) <= 1:
-            return [(plans[0][0], True, plans[0][1])]  # a lone task: in this process, with every core
+            return [(plans[0][0], True, plans[0][1])]  # a lone task: in this process (its step bar shows)
         return [(s, False, plan) for s, plan in plans]
 
     def _stage(self, stage: Stage, plan: "_Plan", alone: bool) -> StageSummary:
-        # A lone parallel stage still hands its tasks to the executor (one thread each); only a
-        # single task, or a stage that is not parallel, runs in this process with every core.
+        # A lone parallel stage still hands its tasks to the executor; only a single task, or a
+        # stage that is not parallel, runs in this process.
         inline = not stage.parallel or self.executor is None or (alone and len(plan.todo) <= 1)
         summary = _run_stage(stage, plan, self.config, self.root, None if inline else self.executor,
                              self.options, self.abort)
@@ -341,8 +341,11 @@ def _run_stage(stage: Stage, plan: _Plan, config: BaseModel, root: Path, executo
     bar = progress.bar(len(todo), stage.name, enabled=options.progress)
     if executor is not None:
         results = executor.map(execute_task, todo)
-    else:  # in this process, with all its cores: a long task may draw its own bar under the stage's
-        todo = [replace(spec, step_bars=options.progress, threads=0) for spec in todo]
+    else:  # in this process, where a long task may draw its own bar under the stage's. A parallel
+        # stage's task keeps its declared threads, so its bits do not depend on where it ran;
+        # a stage that is not parallel gets every core.
+        todo = [replace(spec, step_bars=options.progress, threads=spec.threads if stage.parallel else 0)
+                for spec in todo]
         results = map(execute_task, todo)
     for _ in results:
         bar.update(1)
