@@ -258,7 +258,12 @@ class _Scheduler:
         with ThreadPoolExecutor(max_workers=max(1, len(self.stages)), thread_name_prefix="stage") as pool:
             while pending or running:
                 if error is None:
-                    for stage, alone, plan in self._startable(pending, running, finished):
+                    try:  # finding a stage's tasks reads its inputs, and may find them bad
+                        startable = self._startable(pending, running, finished)
+                    except BaseException as exc:
+                        error, startable = exc, []
+                        self.abort.set()
+                    for stage, alone, plan in startable:
                         pending.remove(stage)
                         running[pool.submit(self._stage, stage, plan, alone)] = (stage, alone)
                 if not running:

@@ -134,6 +134,17 @@ def read_shard(path: Path, decode_images: bool = False) -> Iterator[dict]:
         yield _complete(current, path)
 
 
+def read_headers(path: Path) -> Iterator[dict]:
+    """The /episode records of a shard alone, in log-time order: what a trainer that reads its
+    own features needs. It skips parsing the steps and the camera's base64 JPEGs, which are
+    nearly all of a full read."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        for _, _, msg in make_reader(f).iter_messages(topics=[EPISODE_TOPIC], log_time_order=True):
+            yield json.loads(msg.data)
+
+
 def _complete(ep: dict, path: Path) -> dict:
     for what in ("steps", "images"):
         if any(x is None for x in ep[what]):

@@ -71,12 +71,15 @@ def split_val_seen(train: Sequence[R2REpisode], per_house: int) -> tuple[list[R2
 
 
 def mcap_episodes(root: Path, splits: set[str]) -> list[NavEpisode]:
-    """NavEpisodes of ``splits`` read through ``McapEpisodes``, in (path_id, instruction) order."""
-    from stages.export.dataset import McapEpisodes
+    """NavEpisodes of ``splits`` from the MCAP shards' /episode records, in (path_id,
+    instruction) order. The agents read their own features, so the steps and camera images
+    are not parsed: a full read through ``McapEpisodes`` cost each validation run about a minute."""
+    from stages.export.dataset import shard_files
+    from stages.export.mcap_shards import read_headers
 
     out = [NavEpisode(f"{ep['path_id']}_{ep['instruction_index']}", ep["scan"], tuple(ep["path"]),
                       float(ep["heading"]), ep["instruction"])
-           for ep in McapEpisodes(Path(root) / "shards", shuffle=False, decode_images=False, splits=splits)]
+           for path in shard_files(Path(root) / "shards") for ep in read_headers(path) if ep["split"] in splits]
     return sorted(out, key=_order)
 
 

@@ -78,8 +78,10 @@ class ValidationConfig(BaseModel):
     objectgoal_val_seen_every: int = Field(10, ge=2, description="Every k-th object-goal episode of a train house "
                                            "is held out as val_seen.")
     ablation_seeds: int = Field(1, ge=1, description="Seeds per ablation run.")
-    episodes_from: Literal["mcap", "r2r"] = Field("mcap", description="Read training episodes from the MCAP "
-                                                                      "shards (McapEpisodes) or R2R JSON.")
+    episodes_from: Literal["mcap", "r2r"] = Field(
+        "r2r", description="Read training episodes from the R2R JSON (annotations/) or the MCAP shards (their "
+                           "/episode records; the same episodes, tests/stages/validate/test_validate_stage.py). "
+                           "The JSON reads in 0.2 s, the shards in 10-20 s per split of the validation-sized dataset.")
     val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
     backtranslate_paths: int = Field(3000, description="New paths in the train houses the speaker captions (S+B).")
     backtranslate_dropout: float = Field(0.4, description="Environmental dropout of the S+B speaker and follower.")
