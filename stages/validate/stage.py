@@ -62,10 +62,11 @@ class ValidationConfig(BaseModel):
                     "and the 90-minute budget of all six agents has no room for it.")
     seeds: int = Field(2, ge=1, description="Training seeds per (agent, condition). VALIDATION.md asks 3-5; 2 keep "
                                             "all six agents' make validate within 90 min on 2 cores (3: about 2 h).")
-    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 300, "cnngru": 1000, "kimnet": 300, "ssr": 1000,
-                                     "khvr": 150},
-                                    description="IL + A2C updates per agent, the same for every condition "
-                                                "(VALIDATION.md 3.7: about 4 min a run on one core; bench_validate times them).")
+    updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 200, "cnngru": 1000, "kimnet": 300, "ssr": 1000,
+                                     "khvr": 100},
+                                    description="Updates per agent, the same for every condition. VALIDATION.md 3.7's "
+                                                "rule: updates x s/update <= 240 s with two runs side by side on 2 "
+                                                "cores (VLN-BERT 1.3 s and KHVR 2.6 s an update, measured so).")
     batch_size: int = Field(32, description="Episodes per update.")
     rl: bool = Field(True, description="A2C on sampled actions besides IL (EnvDrop's and VLN-BERT's training).")
     agent: dict[str, dict] = Field({}, description="Per-agent setting overrides, e.g. {envdrop: {envdrop: none}} "
