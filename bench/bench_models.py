@@ -11,6 +11,7 @@ import time
 import torch
 
 from stages.caption import CaptionConfig
+from stages.speaker.decoding import Decoding
 from stages.clip.model import ClipLike
 from stages.clip.train import ClipConfig, model_config
 from stages.speaker.model import Speaker, SpeakerModelConfig
@@ -51,22 +52,7 @@ def _trajectories(model: Speaker, batch: int, device):
     return pano, view_ix, angles
 
 
-def bench_caption(device) -> dict:
-    model = _speaker(device).eval()
-    cfg = CaptionConfig()
-    inputs = _trajectories(model, cfg.batch_size, device)
-
-    def decode():
-        with torch.inference_mode():
-            model.generate(*inputs, max_len=TOKENS + 1, **cfg.first.kwargs())
-
-    sec = _timed(decode, 3)
-    return {"name": "caption greedy decoding", "value": cfg.batch_size / sec, "unit": "instructions/s", "target": 1000,
-            "note": f"default speaker and caption.first ({cfg.first.method}, no repeated {cfg.first.no_repeat_ngram}-grams), "
-                    f"batch {cfg.batch_size}, {TOKENS} tokens, {STEPS} steps of 36 views, vocab {VOCAB}"}
-
-
-def bench_caption_sampled(device) -> dict:
+def bench_caption(device, name: str, decoding: Decoding, target: float | None) -> dict:
     model = _speaker(device).eval()
     cfg = CaptionConfig()
     inputs = _trajectories(model, cfg.batch_size, device)
@@ -74,11 +60,13 @@ def bench_caption_sampled(device) -> dict:
 
     def decode():
         with torch.inference_mode():
-            model.generate(*inputs, max_len=TOKENS + 1, generator=gen, **cfg.more.kwargs())
+            model.generate(*inputs, max_len=TOKENS + 1, generator=gen, **decoding.kwargs())
 
-    sec = _timed(decode, 2)
-    return {"name": "caption sampled decoding", "value": cfg.batch_size / sec, "unit": "instructions/s", "target": None,
-            "note": f"as above with caption.more (temperature {cfg.more.temperature}, top-p {cfg.more.top_p})"}
+    sec = _timed(decode, 3)
+    how = decoding.method if decoding.method != "sample" else f"sample, temperature {decoding.temperature}, top-p {decoding.top_p}"
+    return {"name": f"caption decoding, {name}", "value": cfg.batch_size / sec, "unit": "instructions/s", "target": target,
+            "note": f"default speaker, {how}, no repeated {decoding.no_repeat_ngram}-grams, "
+                    f"batch {cfg.batch_size}, {TOKENS} tokens, {STEPS} steps of 36 views, vocab {VOCAB}"}
 
 
 def bench_speaker_training(device) -> dict:
@@ -138,7 +126,9 @@ def bench_clip_encoding(device) -> dict:
 
 def run() -> list[dict]:
     device = "cuda" if torch.cuda.is_available() else "cpu"
-    return [bench_caption(device), bench_caption_sampled(device), bench_speaker_training(device),
+    cfg = CaptionConfig()
+    return [bench_caption(device, "greedy", Decoding(), 1000), bench_caption(device, "caption.first", cfg.first, None),
+            bench_caption(device, "caption.more", cfg.more, None), bench_speaker_training(device),
             bench_clip_training(device), bench_clip_encoding(device)]
 
 

@@ -8,7 +8,8 @@ user's machine):
 - ``data/language/r2r_phrases.json``: clause patterns of the training instructions with their
   counts, by the kind of event they describe ("walk past the {obj} on your {dir}": pass), the
   connectives between clauses, clauses per instruction, and the R2R frequency of each synonym of
-  a room, object and door in ``stages/world/lexicon.py``. A pattern is kept only when it is made
+  a room, object and door in ``stages/world/lexicon.py`` and of the colour and material words said
+  before an object (and how often an object gets one). A pattern is kept only when it is made
   of slots and ``FRAME_WORDS`` alone and occurs in at least ``MIN_COUNT`` different
   instructions: no R2R sentence is shipped, only short generic phrases and counts.
 - ``data/language/r2r_reference.json``: what generated instructions are compared with in the
@@ -54,6 +55,10 @@ _KIND_OF: dict[str, str] = {}
 for _w, _k in _PHRASES:
     _KIND_OF.setdefault(_w, _k)
 SLOT_RE = re.compile(r"\b(" + "|".join(re.escape(w) for w, _ in _PHRASES) + r")s?\b")
+# A colour or material word just before an object's name ("the white couch"): dropped from the
+# pattern and counted, since the realiser says it only where it is true of the object.
+ADJ_RE = re.compile(r"\b(" + "|".join(re.escape(w) for w in sorted(lx.ADJECTIVES)) + r") (?=("
+                    + "|".join(re.escape(w) for w, k in _PHRASES if k == "obj") + r")s?\b)")
 STEPS_RE = re.compile(r"\b(two|three|four|five|six|[2-6]) steps\b")
 DIR_RE = re.compile(r"\b(left|right)\b")
 SEPARATORS = frozenset({".", ",", ";", "!", "?", "and", "then"})
@@ -69,6 +74,11 @@ def abstract(text: str) -> tuple[str, Counter]:
         named[(_KIND_OF[word], word)] += 1
         return "{" + _KIND_OF[word] + "}"
 
+    def adjective(m: re.Match) -> str:
+        named[("adj", m.group(1))] += 1
+        return ""
+
+    s = ADJ_RE.sub(adjective, s)
     s = SLOT_RE.sub(slot, s)
     s = STEPS_RE.sub("{steps} steps", s)
     s = DIR_RE.sub("{dir}", s)
@@ -179,6 +189,11 @@ def mine(instructions: list[str]) -> dict:
         # Every synonym keeps a count of at least one, so that each can be drawn.
         return {key: [[w, max(1, named[(kind, w)])] for w in ws] for key, ws in table.items()}
 
+    def adjectives(table: dict[str, tuple[str, ...]]) -> dict[str, list]:
+        return {key: [[w, max(1, named[("adj", w)])] for w in ws] for key, ws in table.items()}
+
+    said = sum(c for (kind, _), c in named.items() if kind == "adj")
+    objects = sum(c for (kind, _), c in named.items() if kind == "obj")
     return {
         "min_count": MIN_COUNT,
         "instructions": len(instructions),
@@ -189,6 +204,9 @@ def mine(instructions: list[str]) -> dict:
         "clauses_per_instruction": sorted([k, c] for k, c in per_instruction.items()),
         "synonyms": {"room": synonyms("room", lx.ROOM_SYNONYMS), "obj": synonyms("obj", lx.OBJECT_SYNONYMS),
                      "door": synonyms("door", lx.DOOR_SYNONYMS)},
+        # How often an object's name has a colour or material word, and each word's count.
+        "adjectives": {"rate": said / objects if objects else 0.0, "colour": adjectives(lx.COLOUR_SYNONYMS),
+                       "material": adjectives(lx.MATERIAL_SYNONYMS)},
         "clause_first_words": [[w, c] for w, c in first_words.most_common(40) if not w.startswith("{")],
     }
 

@@ -2,9 +2,13 @@
 
 Per house: the CLIP-like features of all 36 views of every viewpoint the trajectories visit
 (computed once per house), then batched decoding with the frozen speaker. The first
-instruction of a path is decoded with ``first`` (greedy by default); further ones with
-``more`` (nucleus sampling), since greedy and beam decoding have one answer per path. Both
-block repeated n-grams. ``finish`` gathers the houses into one R2R file.
+instruction of a path is decoded with ``first``, further ones with ``more``; both sample from
+the nucleus (top-p) and block repeated n-grams. ``first`` samples at temperature 0.5, close to
+greedy but not one answer per path: greedy gave the same instruction to similar paths (15-23%
+duplicates on the tiny profile), while on the default profile's 825 held-out paths sampling at
+0.5 scored as well as greedy (CIDEr 0.796 against 0.776, BLEU-4 0.346 against 0.358) with no
+duplicates. ``more`` samples at temperature 1, for variety among a path's instructions.
+``finish`` gathers the houses into one R2R file.
 """
 from __future__ import annotations
 
@@ -31,7 +35,8 @@ class CaptionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     instructions_per_path: int = Field(3, description="Instructions written for each sampled path (R2R has 3).")
-    first: Decoding = Field(default_factory=Decoding, description="Decoding of each path's first instruction.")
+    first: Decoding = Field(default_factory=lambda: Decoding(method="sample", temperature=0.5, top_p=0.9),
+                            description="Decoding of each path's first instruction (sampled cool: greedy repeats itself on similar paths).")
     more: Decoding = Field(default_factory=lambda: Decoding(method="sample", temperature=1.0, top_p=0.9),
                            description="Decoding of its further instructions (sampled: greedy and beam have one answer).")
     batch_size: int = Field(1024, description="Trajectories decoded together.")

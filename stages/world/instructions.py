@@ -12,6 +12,7 @@ optional events they mention.
 """
 from __future__ import annotations
 
+import colorsys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,6 +62,65 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
                 break
     return paths
 
+
+
+# ---------------------------------------------------------------- what an object looks like
+
+
+@dataclass(frozen=True)
+class Thing:
+    """An object as an instruction may name it: its category and the adjectives true of it
+    (keys of ``lexicon.COLOUR_SYNONYMS`` and ``MATERIAL_SYNONYMS``)."""
+
+    category: str
+    adjectives: tuple[str, ...] = ()
+
+
+def colour_name(rgb) -> str:
+    """The colour word (a ``lexicon.COLOUR_SYNONYMS`` key) for an RGB colour in [0, 1]."""
+    h, s, v = colorsys.rgb_to_hsv(*(float(c) for c in rgb))
+    deg = h * 360
+    if v < 0.22:
+        return "black"
+    if s < 0.18:
+        return "white" if v > 0.8 else "grey"
+    if deg < 15 or deg >= 340:
+        return "red" if v > 0.45 else "brown"
+    if deg < 45:  # wood, leather, tan: brown unless very light (beige) or vivid (orange)
+        if s < 0.4 and v > 0.7:
+            return "beige"
+        return "orange" if s > 0.7 and v > 0.8 else "brown"
+    if deg < 70:
+        return "beige" if s < 0.4 else "yellow"
+    if deg < 165:
+        return "green"
+    if deg < 255:
+        return "blue"
+    if deg < 290:
+        return "purple"
+    return "pink"
+
+
+NO_COLOUR_SLOTS = frozenset({"mirror", "glass"})
+"""Material slots whose colour is what is seen through or in them, not the object's own."""
+
+
+def object_thing(house: House, obj) -> Thing:
+    """``obj`` with the colour and material of the material slot covering most of its surface."""
+    area: dict[str, float] = {}
+    for sub, mesh, slot in obj.parts:
+        if sub is None:  # sub-parts (pillows) are objects of their own
+            area[slot] = area.get(slot, 0.0) + float(mesh.area)
+    if not area:
+        return Thing(obj.category)
+    slot = max(sorted(area), key=area.get)
+    adjectives = []
+    if slot not in NO_COLOUR_SLOTS:
+        texture = house.bank.materials[house.bank.index(f"obj-{slot}")].texture
+        adjectives.append(colour_name(texture.reshape(-1, 3).mean(0) / 255.0))
+    if slot in lx.MATERIAL_SYNONYMS:
+        adjectives.append(slot)
+    return Thing(obj.category, tuple(adjectives))
 
 
 # ---------------------------------------------------------------- events of a path
@@ -125,6 +185,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             nxt = next((graph.rooms[path[j]] for j in range(s + 1, len(path)) if doors[j] < 0), None)
             rooms.append(nxt if nxt is not None else rooms[-1] if rooms else graph.rooms[k])
     rtype = lambda r: house.rooms[r].type  # noqa: E731
+    thing = lambda o: object_thing(house, o)  # noqa: E731
     landmarks = [o for o in house.objects if o.category in LANDMARKS]
     moves = [pos[path[s + 1]] - pos[path[s]] for s in range(len(path) - 1)]
     headings = [float(np.arctan2(m[0], m[1])) for m in moves]
@@ -151,14 +212,14 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
                 turn = Event("turn", {("dir", "turn"): word, ("room", "in"): rtype(current)})
                 at = _nearest_landmark(landmarks, here, current, named, radius=1.5)
                 if at is not None:
-                    turn.fill[("obj", "at")] = at.category
+                    turn.fill[("obj", "at")] = thing(at)
                     named.add(at.id)
                 ev.append(turn)
         passed = _nearest_landmark(landmarks, here, current, named)
         if passed is not None and s > 0:
             named.add(passed.id)
             side = _side(move, np.array([passed.x, passed.y]) - here)
-            ev.append(Event("pass", {("obj", "pass"): passed.category, ("dir", "side"): side,
+            ev.append(Event("pass", {("obj", "pass"): thing(passed), ("dir", "side"): side,
                                      ("room", "in"): rtype(current)}, optional=True))
         run += float(np.linalg.norm(move))
         nxt_room = rooms[s + 1]
@@ -179,14 +240,14 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     # The stretch before the goal: straight on, towards the goal's landmark if it lies ahead.
     ahead = goal is not None and _angle_between(moves[-1], np.array([goal.x, goal.y]) - pos[path[-2]]) < np.radians(45)
     if run >= 2 * lx.STEP_M:
-        ev.append(_straight(run, rtype(current), goal.category if ahead else None))
+        ev.append(_straight(run, rtype(current), thing(goal) if ahead else None))
     elif ahead:
-        ev.append(Event("approach", {("obj", "approach"): goal.category, ("room", "in"): rtype(current)}, optional=True))
+        ev.append(Event("approach", {("obj", "approach"): thing(goal), ("room", "in"): rtype(current)}, optional=True))
     stop = Event("stop", {})
     if goal is not None:
-        stop.fill[("obj", "at")] = goal.category
+        stop.fill[("obj", "at")] = thing(goal)
         if ahead:
-            stop.fill[("obj", "approach")] = goal.category
+            stop.fill[("obj", "approach")] = thing(goal)
         to_goal = np.array([goal.x, goal.y]) - pos[path[-1]]
         if _angle_between(moves[-1], to_goal) > np.radians(45) and np.linalg.norm(to_goal) > 0.3:
             stop.fill[("dir", "side")] = _side(moves[-1], to_goal)
@@ -215,7 +276,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     return ev
 
 
-def _straight(metres: float, room: str, towards: str | None) -> Event:
+def _straight(metres: float, room: str, towards: Thing | None) -> Event:
     e = Event("straight", {("room", "in"): room}, optional=True)
     paces = int(round(metres / lx.STEP_M))
     if paces in lx.STEP_WORDS:

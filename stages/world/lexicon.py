@@ -63,6 +63,22 @@ OBJECT_SYNONYMS: dict[str, tuple[str, ...]] = {
     "rug": ("rug", "carpet"),
 }
 
+# Adjectives R2R puts before an object's name that a procedural house can make true: a colour
+# (of the material covering most of the object) or what it is made of (its material slot,
+# stages.world.materials.OBJECT_SLOTS). Key -> the words for it; the miner counts how often R2R
+# says each, and how often an object's name has one at all.
+COLOUR_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "white": ("white",), "black": ("black",), "grey": ("grey", "gray"), "brown": ("brown",),
+    "beige": ("beige",), "red": ("red",), "orange": ("orange",), "yellow": ("yellow",),
+    "green": ("green",), "blue": ("blue",), "purple": ("purple",), "pink": ("pink",),
+}
+MATERIAL_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "wood": ("wooden", "wood"), "wood_dark": ("wooden", "wood"), "glass": ("glass",),
+    "metal": ("metal",), "countertop": ("marble", "stone"),
+}
+ADJECTIVES: frozenset[str] = frozenset(w for table in (COLOUR_SYNONYMS, MATERIAL_SYNONYMS)
+                                       for ws in table.values() for w in ws)
+
 # Door kind (stages.world.layout.Door.kind) -> the words for it.
 DOOR_SYNONYMS: dict[str, tuple[str, ...]] = {
     "door": ("doorway", "door", "open door"),

@@ -40,13 +40,29 @@ class Phrasebook:
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
         self.joins = ([j for j, _ in table["joins"]], np.array([c for _, c in table["joins"]], dtype=np.float64))
+        adj = table.get("adjectives", {})
+        self.adjective_rate = float(adj.get("rate", 0.0))
+        self.adjectives = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
+                           for kind in ("colour", "material") for key, ws in adj.get(kind, {}).items()}
 
     @staticmethod
     def _draw(rng: np.random.Generator, items: list, weights: np.ndarray):
         return items[int(rng.choice(len(items), p=weights / weights.sum()))]
 
     def word(self, rng: np.random.Generator, slot: str, value) -> str:
-        """How to say a slot's value: a synonym drawn by its R2R count (sides, paces as they are)."""
+        """How to say a slot's value: a synonym drawn by its R2R count (sides, paces as they are).
+
+        An object (``instructions.Thing``) gets one of its true adjectives as often as R2R gives
+        an object's name one, the adjective drawn by R2R's counts of the words for it.
+        """
+        if slot == "obj" and hasattr(value, "category"):
+            name = self.word(rng, slot, value.category)
+            said = [k for k in value.adjectives if k in self.adjectives]
+            if not said or rng.random() >= self.adjective_rate:
+                return name
+            options = [(w, c) for k in said for w, c in zip(*self.adjectives[k])]
+            counts = np.array([c for _, c in options], dtype=np.float64)
+            return f"{self._draw(rng, [w for w, _ in options], counts)} {name}"
         if slot in self.synonyms:
             words, counts = self.synonyms[slot][value]
             return self._draw(rng, words, counts)

@@ -49,6 +49,53 @@ def test_miner_abstracts_slots_and_keeps_frequent_generic_clauses(monkeypatch):
     assert ["and", 5] in out["joins"]
 
 
+def test_miner_counts_colours_and_materials_before_objects():
+    miner = _miner()
+    out = miner.mine(["Walk past the white couch and stop next to the wooden table.",
+                      "Walk past the couch and stop next to the gray table.", "Turn left into the kitchen."])
+    adj = out["adjectives"]
+    assert adj["rate"] == 3 / 4  # of four object names, three have a colour or material word
+    assert dict(adj["colour"]["white"]) == {"white": 1} and dict(adj["colour"]["grey"]) == {"grey": 1, "gray": 1}
+    assert dict(adj["material"]["wood"]) == {"wooden": 1, "wood": 1}  # unseen words keep a count of one
+    # The adjective is part of the slot, not of the pattern.
+    assert miner.abstract("walk past the white couch")[0] == "walk past the {obj}"
+
+
+def test_colour_names():
+    from stages.world.instructions import colour_name
+
+    named = {(1, 1, 1): "white", (0.05, 0.05, 0.05): "black", (0.5, 0.5, 0.52): "grey", (0.85, 0.1, 0.1): "red",
+             (0.45, 0.3, 0.15): "brown", (0.9, 0.85, 0.7): "beige", (0.2, 0.6, 0.2): "green", (0.2, 0.3, 0.8): "blue",
+             (0.5, 0.2, 0.7): "purple", (0.9, 0.85, 0.2): "yellow", (0.9, 0.4, 0.7): "pink"}
+    for rgb, name in named.items():
+        assert colour_name(rgb) == name, rgb
+        assert name in lx.COLOUR_SYNONYMS
+
+
+def test_objects_are_described_by_their_own_materials(house_and_graph):
+    from stages.world.instructions import colour_name, object_thing
+
+    house, _ = house_and_graph
+    sofa = next(o for o in house.objects if o.category == "sofa")
+    thing = object_thing(house, sofa)
+    fabric = house.bank.materials[house.bank.index("obj-fabric")].texture.reshape(-1, 3).mean(0) / 255
+    assert thing.adjectives == (colour_name(fabric),)  # a sofa is mostly its fabric
+    bed = next(o for o in house.objects if o.category == "bed")
+    assert "wood" in object_thing(house, bed).adjectives  # its frame, larger than the mattress
+
+
+def test_phrasebook_says_only_true_adjectives_at_r2rs_rate():
+    from stages.world.instructions import Thing
+
+    book = default()
+    rng = np.random.default_rng(0)
+    words = [book.word(rng, "obj", Thing("sofa", ("red", "wood"))) for _ in range(4000)]
+    said = [w.split()[0] for w in words if len(w.split()) > 1]
+    assert set(said) <= {"red", "wooden", "wood"}
+    assert abs(len(said) / len(words) - book.adjective_rate) < 0.02
+    assert all(w in ("couch", "sofa") for w in (book.word(rng, "obj", Thing("sofa")) for _ in range(50)))
+
+
 def test_slot_roles_follow_their_prepositions():
     assert lx.slot_role("room", ["walk", "into"]) == "enter"
     assert lx.slot_role("room", ["exit", "the"]) == "exit"
@@ -104,7 +151,7 @@ def house_and_graph():
 
 
 def test_events_are_true_of_the_path(house_and_graph):
-    from stages.world.instructions import path_events, sample_paths
+    from stages.world.instructions import object_thing, path_events, sample_paths
 
     house, graph = house_and_graph
     rng = np.random.default_rng(0)
@@ -117,7 +164,7 @@ def test_events_are_true_of_the_path(house_and_graph):
                 if slot == "room":
                     assert value in rooms_on_path
                 if slot == "obj":
-                    assert any(o.category == value for o in house.objects)
+                    assert value in {object_thing(house, o) for o in house.objects}
         entered = [e.fill[("room", "enter")] for e in events if e.kind == "enter"]
         assert all(r in rooms_on_path for r in entered)
 
