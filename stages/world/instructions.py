@@ -5,8 +5,9 @@ passed and on which side, straight stretches and their paces, where to stop and 
 each with the slots its ground truth fills (``lexicon.EVENT_ROLES``). Each event is said with a
 clause pattern mined from Room-to-Room's training instructions (``data/language/
 r2r_phrases.json``, see ``scripts/derive_r2r_language.py``) drawn by its R2R frequency among the
-patterns the event can fill, with room and object words drawn from their R2R synonyms, and the
-clauses are joined with R2R's connectives. Every slot is filled from the path, so what an
+patterns the event can fill, with room and object words drawn from their R2R synonyms (an
+object now and then with a colour or material word true of it), and the clauses are joined with
+R2R's connectives. Every slot is filled from the path, so what an
 instruction says is true of it; the three instructions of a path differ in wording and in which
 optional events they mention.
 """
