@@ -24,12 +24,27 @@ def atomic_write_json(path: Path, obj: object) -> None:
     atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True).encode())
 
 
+_DIGESTS: dict[tuple, str] = {}
+
+
 def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """The file's SHA-256, remembered per process by its path and stat.
+
+    The runner keys every task by the digests of its inputs, and many tasks share inputs: each
+    of 270 dream tasks reads the dreamer's checkpoint and two houses' panoramas out of 61, so
+    without the memo planning a resumed default run hashes about 30 GB, 2.5 minutes. The
+    pipeline replaces files whole (a new inode, ``atomic_write_bytes``); a file edited in place
+    gets a new size or modification time, either of which is a new key.
+    """
+    st = os.stat(path)
+    key = (os.fspath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def sweep_temporaries(root: Path) -> int:

@@ -20,6 +20,9 @@ if TYPE_CHECKING:
     from stages.graphlib import Graph
 
 PanoKind = Literal["rgb", "depth", "sem", "inst"]
+_SPLITS: dict[tuple, str] = {}
+"""House file (path and stat) -> its split, remembered per process: the dream stage lists the
+train houses once per task, and parsing 340 house files 270 times took 2.5 minutes of planning."""
 PANO_SUFFIX = {"rgb": ".rgb.jpg", "depth": ".depth.png", "sem": ".sem.png", "inst": ".inst.png"}
 Split = Literal["train", "heldout", "generated"]
 
@@ -110,10 +113,19 @@ class Dataset:
 
     def _read_split(self, scan: str) -> str:
         path = self.house_path(scan)
+        try:
+            st = path.stat()
+        except FileNotFoundError:
+            st = None  # read_json names the missing file
+        key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns) if st is not None else None
+        if key in _SPLITS:
+            return _SPLITS[key]
         rec = read_json(path)
         split = rec.get("split") if isinstance(rec, dict) else None
         if not isinstance(split, str) or not split:
             raise DataError(path, scan, "split", "missing or not a string")
+        if key is not None:
+            _SPLITS[key] = split
         return split
 
     # ------------------------------------------------------------------ typed readers
