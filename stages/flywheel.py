@@ -58,7 +58,7 @@ def follow_scores(policy, env, episodes, graphs) -> dict[str, np.ndarray]:
     from stages.validate.agents.common import predict
     from stages.validate.metrics import MetricOptions, score_paths
 
-    flat, lens = predict(policy, env, episodes)
+    flat, lens = predict(policy, env, episodes, desc="filter: scoring")
     refs = [graphs.nodes(e.scan, e.path) for e in episodes]
     ref_len = np.array([len(r) for r in refs], dtype=np.int64)
     ref_flat = np.concatenate(refs) if refs else np.zeros(0, dtype=np.int64)
@@ -67,12 +67,15 @@ def follow_scores(policy, env, episodes, graphs) -> dict[str, np.ndarray]:
 
 def train_follower(data, env, source, pool, p: FlywheelConfig, seed: int, vocab: int):
     from stages.validate.agents import agent_config, make_policy
+    from pipeline.progress import step_range
     from stages.validate.train import Pool, train
 
     cfg = agent_config("envdrop")
     torch.manual_seed(seed)
     policy = make_policy("envdrop", cfg, vocab, data.features.shape[-1], 4 * env.tile).to(env.device)
-    train(policy, cfg, env, source, Pool.plain(pool) if pool else None, p.follower_updates, p.batch_size, seed)
+    bar = iter(step_range(0, p.follower_updates, "filter: follower", unit="update"))
+    train(policy, cfg, env, source, Pool.plain(pool) if pool else None, p.follower_updates, p.batch_size, seed,
+          progress=lambda _: next(bar, None))
     return policy
 
 

@@ -202,14 +202,20 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
 
 
 @torch.no_grad()
-def predict(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], batch_size: int = 256):
-    """Greedy trajectories of ``episodes``: (flat global nodes, lengths) in their order."""
+def predict(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], batch_size: int = 256,
+            desc: str | None = None):
+    """Greedy trajectories of ``episodes``: (flat global nodes, lengths) in their order; with
+    ``desc``, a bar over the batches (when step bars are on: the flywheel scores 500K pairs)."""
     import numpy as np
+
+    from pipeline.progress import step_range
 
     was = policy.training
     policy.eval()
     flats, lens = [], []
-    for lo in range(0, len(episodes), batch_size):
+    batches = range(0, len(episodes), batch_size)
+    for b in (step_range(0, len(batches), desc, unit="batch") if desc else range(len(batches))):
+        lo = batches[b]
         rollout(policy, env, episodes[lo:lo + batch_size], "argmax")
         f, n = env.paths()
         flats.append(f)
