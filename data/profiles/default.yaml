@@ -11,17 +11,18 @@ world:
 partition:
   key_node_fraction: 0.1   # KED: the top 10% by betweenness are key nodes
 dreamer:
-  # Sized for a 2-core CPU: trains and dreams at 256x128. The modulating decoder (the default,
-  # issue 18) costs about 1.6x the CPU of the old synthesising one a step (4.1 against 2.6 CPU s
-  # at one thread, measured on a shared machine), so 1000 steps, not 2000, keep it near an hour;
-  # it reconstructs better at step 100 than the old one did at 300. With a GPU,
+  # Sized for a 2-core CPU: trains and dreams at 256x128, about 3 s a step. 300 steps, not
+  # 1000: on the full default run the model at step 300 dreamt within 0.05 dB PSNR, 0.23 colour
+  # distance and 0.002 structure of the one at step 1000, against the ground-truth swaps (QA's
+  # dreamer table), so the last 700 steps bought nothing for 35 minutes. With a GPU,
   # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
-  steps: 1000
+  steps: 300
   batch: 4
   lambda_adv: 0.1   # see tiny.yaml: at 1.0 short CPU runs collapse to grey
   lambda_dec: 0.1
   resolution: [128, 256]
-  ablation_steps: 300
+  ablation_steps: 300   # the ablation compares the full model and the one without L_reg at equal steps
+  image_every: 150
 dream:
   num_houses: 270
 sample:
