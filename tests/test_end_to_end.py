@@ -71,7 +71,7 @@ def test_exports_agree_with_each_other(tiny):
     # The report shows the dreamer's last grid and losses of both runs, as files and in the page.
     shown = {"dreamer_full_grid", "dreamer_full_losses", "dreamer_noreg_grid", "dreamer_noreg_losses"}
     assert shown <= {p.stem for p in (tiny / "qa").glob("*.png")}
-    assert "full model, step 200" in (tiny / "qa" / "report.html").read_text()
+    assert "full model, step 100" in (tiny / "qa" / "report.html").read_text()
     # The dreamer's metrics were computed (an error there fails the run; it is not "could not compute"):
     # on the exported houses against their ground truth, beside both baselines, and per checkpoint.
     dreamer = metrics["dreamer"]

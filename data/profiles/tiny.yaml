@@ -31,15 +31,17 @@ speaker:
   java_metrics: false   # METEOR's Java start-up takes 20-90 s; the default profile runs it
 dreamer:
   # With eq. 8's lambdas all 1, short CPU runs collapse to grey output; at 0.1 for the two
-  # adversarial terms and lr 1e-3, reconstruction leads and I_C shows A's layout by step 200.
-  steps: 200
+  # adversarial terms and lr 1e-3, reconstruction leads and I_C shows A's layout. 100 steps:
+  # the grids at 100 and 200 look the same and score within 0.03 dB PSNR and 0.14 colour
+  # distance of each other against the ground-truth swaps (QA), and `make smoke` stays under 2 min.
+  steps: 100
   batch: 4
   lr: 0.001
   lambda_adv: 0.1
   lambda_dec: 0.1
   resolution: [64, 128]
-  image_every: 100
-  checkpoint_every: 100
+  image_every: 50
+  checkpoint_every: 50
   ablation_steps: 20
   channels: [16, 32, 32]
   tex_branch: [8, 16, 32]
