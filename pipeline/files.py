@@ -30,11 +30,11 @@ _DIGESTS: dict[tuple, str] = {}
 def sha256_file(path: Path) -> str:
     """The file's SHA-256, remembered per process by its path and stat.
 
-    The runner keys every task by the digests of its inputs, and many tasks share inputs: each
-    of 270 dream tasks reads the dreamer's checkpoint and two houses' panoramas out of 61, so
-    without the memo planning a resumed default run hashes about 30 GB, 2.5 minutes. The
-    pipeline replaces files whole (a new inode, ``atomic_write_bytes``); a file edited in place
-    gets a new size or modification time, either of which is a new key.
+    The runner keys every task by the digests of its inputs, twice for a task it runs (its key
+    and its scratch key), and many tasks share inputs: each of 270 dream tasks reads the
+    dreamer's checkpoint and the panoramas of two of the 61 train houses. The pipeline replaces
+    files whole (a new inode, ``atomic_write_bytes``); a file edited in place gets a new size or
+    modification time, either of which is a new key.
     """
     st = os.stat(path)
     key = (os.fspath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)

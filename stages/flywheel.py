@@ -66,8 +66,8 @@ def follow_scores(policy, env, episodes, graphs) -> dict[str, np.ndarray]:
 
 
 def train_follower(data, env, source, pool, p: FlywheelConfig, seed: int, vocab: int):
-    from stages.validate.agents import agent_config, make_policy
     from pipeline.progress import step_range
+    from stages.validate.agents import agent_config, make_policy
     from stages.validate.train import Pool, train
 
     cfg = agent_config("envdrop")
