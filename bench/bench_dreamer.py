@@ -34,6 +34,8 @@ def run() -> list[dict]:
     torch.manual_seed(0)
     model = for_generation(Dreamer(cfg.net()))  # as load_dreamer gives it to the dream stage
     panos = torch.rand(BATCH, 3, h, w)
+    if cfg.class_stats:  # a class map as the fourth channel: a few classes in horizontal bands
+        panos = torch.cat([panos, (torch.arange(h) * 5 // h).float().view(1, 1, h, 1).expand(BATCH, 1, h, w)], 1)
     f_tex = model.E.texture(panos[:1]).detach().expand(BATCH, -1, -1, -1)
 
     @torch.no_grad()

@@ -52,6 +52,7 @@ class DreamerConfig(BaseModel):
     tex_every_stage: bool = Field(False, description="f^T also biases every later stage of G and its RGB output, per elevation band.")
     decoder: Literal["synth", "modulate"] = Field("modulate", description="G's output: the image, or per-pixel affine colour on A's standardised luminance (f^S carries it), so edges stay A's.")
     colour_stats: bool = Field(True, description="f^T also carries each elevation band's RGB mean and spread, and a modulating G matches its output's to them.")
+    class_stats: bool = Field(True, description="Match colour per semantic class, not per elevation band: f^T carries B's per-class RGB statistics, f^S A's class map (needs the panoramas' .sem.png).")
     gan_loss: Literal["bce", "lsgan"] = Field("lsgan", description="Adversarial terms: KED's log losses, or least squares (keeps eq. 7's alpha in [0, 1]).")
     clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
     speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
@@ -62,7 +63,7 @@ class DreamerConfig(BaseModel):
             tex_branch=tuple(self.tex_branch), tex_channels=self.tex_channels, tex_rows=self.tex_rows, dec_blocks=self.dec_blocks,
             tex_dim=self.tex_dim, disc_channels=tuple(self.disc_channels), sem_stride=self.sem_stride,
             upsample=self.upsample, tex_every_stage=self.tex_every_stage, decoder=self.decoder,
-            colour_stats=self.colour_stats,
+            colour_stats=self.colour_stats, class_stats=self.class_stats,
         )
 
     def settings(self, regularise: bool = True) -> LossSettings:

@@ -23,10 +23,36 @@ def read_pano(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
     return np.ascontiguousarray(img[:, :, ::-1])
 
 
-def to_tensor(images: list[np.ndarray], device="cpu") -> torch.Tensor:
-    """uint8 [H,W,3] images -> float [B,3,H,W] in [0,1]."""
-    batch = torch.from_numpy(np.stack(images)).to(device)
-    return batch.permute(0, 3, 1, 2).float().div_(255)
+def read_classes(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """A 16-bit semantic class map [H,W] (``panos/<scan>/<vp>.sem.png``), resized (nearest) to
+    ``size`` = (H, W) when given."""
+    sem = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if sem is None or sem.ndim != 2:
+        raise DataError(path, "-", None, "unreadable or not a one-channel class map")
+    if size is not None and sem.shape != tuple(size):
+        sem = cv2.resize(sem, (size[1], size[0]), interpolation=cv2.INTER_NEAREST)
+    return sem
+
+
+def to_tensor(images: list[np.ndarray], device="cpu", classes: list[np.ndarray] | None = None) -> torch.Tensor:
+    """uint8 [H,W,3] images -> float [B,3,H,W] in [0,1]; with ``classes`` (their class maps)
+    [B,4,H,W], the class ids as a fourth channel (what a class-aware dreamer reads)."""
+    batch = torch.from_numpy(np.stack(images)).to(device).permute(0, 3, 1, 2).float().div_(255)
+    if classes is None:
+        return batch
+    ids = torch.from_numpy(np.stack(classes).astype(np.float32)).to(device)
+    return torch.cat([batch, ids[:, None]], dim=1)
+
+
+def load_panos(ds: Dataset, scan: str, vps: list[str], size: tuple[int, int] | None, device="cpu",
+               classes: bool = False) -> torch.Tensor:
+    """The panoramas of ``vps`` as one tensor at ``size`` (each its own size when None), with
+    their class maps as a fourth channel when ``classes``."""
+    images = [read_pano(ds.pano_path(scan, vp), size) for vp in vps]
+    if not classes:
+        return to_tensor(images, device)
+    maps = [read_classes(ds.pano_path(scan, vp, "sem"), img.shape[:2]) for vp, img in zip(vps, images)]
+    return to_tensor(images, device, maps)
 
 
 def to_uint8(images: torch.Tensor) -> np.ndarray:

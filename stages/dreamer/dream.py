@@ -30,7 +30,7 @@ from schemas.errors import DataError
 from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource
 from schemas.layout import Dataset
 from schemas.rooms import RoomsFile, dump_rooms
-from stages.dreamer.data import House, load_house, read_pano, to_tensor, to_uint8
+from stages.dreamer.data import House, load_house, load_panos, read_classes, read_pano, to_tensor, to_uint8
 from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
 from stages.dreamer.model import Dreamer, load_dreamer
 from stages.dreamer.transfer import colour_transfer
@@ -115,20 +115,23 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
                     size: tuple[int, int], batch: int, device) -> dict[str, np.ndarray]:
     """{viewpoint of A: dreamt uint8 RGB panorama at A's own size}, per ``plan``."""
     dev = torch.device(device)
+    ds = Dataset(root)
+    classes = model.cfg.class_stats
     sources = sorted(set(plan.texture_source.values()))
     codes = {}
     for i in range(0, len(sources), batch):
         chunk = sources[i : i + batch]
         with _autocast(dev):
-            f_tex = model.E.texture(to_tensor([read_pano(Dataset(root).pano_path(b.scan, vp), size) for vp in chunk], dev))
+            f_tex = model.E.texture(load_panos(ds, b.scan, chunk, size, dev, classes))
         codes.update(zip(chunk, f_tex.float()))
     vps = [vp for vp in a.viewpoints if vp in plan.texture_source]
     out = {}
     for i in range(0, len(vps), batch):
         chunk = vps[i : i + batch]
-        native = [read_pano(Dataset(root).pano_path(a.scan, vp)) for vp in chunk]
-        x = to_tensor([cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
-                       if img.shape[:2] != tuple(size) else img for img in native], dev)
+        native = [read_pano(ds.pano_path(a.scan, vp)) for vp in chunk]
+        resized = [cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+                   if img.shape[:2] != tuple(size) else img for img in native]
+        x = to_tensor(resized, dev, [read_classes(ds.pano_path(a.scan, vp, "sem"), size) for vp in chunk] if classes else None)
         f_tex = torch.stack([codes[plan.texture_source[vp]] for vp in chunk])
         with _autocast(dev):
             images = to_uint8(model.G(f_tex, model.E.semantic(x)))
@@ -137,14 +140,6 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
                 img = cv2.resize(img, (src.shape[1], src.shape[0]), interpolation=cv2.INTER_LINEAR)
             out[vp] = img
     return out
-
-
-def read_classes(path: Path) -> np.ndarray:
-    """A 16-bit semantic class map [H,W] (``panos/<scan>/<vp>.sem.png``)."""
-    sem = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if sem is None or sem.ndim != 2:
-        raise DataError(path, "-", None, "unreadable or not a one-channel class map")
-    return sem
 
 
 def transfer_panoramas(root: Path, a: House, b: House, plan: DreamPlan) -> dict[str, np.ndarray]:
@@ -215,7 +210,8 @@ class DreamStage(Stage):
             files += [ds.house_path(scan), ds.rooms_path(scan), ds.connectivity_path(scan)]
         vps_a, vps_b = ds.included_viewpoints(a), ds.included_viewpoints(b)
         files += [ds.pano_path(a, vp, kind) for vp in vps_a for kind in ("rgb", *COPIED)]
-        files += [ds.pano_path(b, vp, kind) for vp in vps_b for kind in (("rgb",) if ked else ("rgb", "sem"))]
+        # B's class maps: the transfer's statistics are per class, and so are a class-aware dreamer's.
+        files += [ds.pano_path(b, vp, kind) for vp in vps_b for kind in ("rgb", "sem")]
         return files
 
     def run(self, ctx: TaskContext) -> dict[str, float]:

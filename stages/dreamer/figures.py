@@ -22,7 +22,7 @@ def write_figures(model: Dreamer, preview, history: dict, out_dir: Path, prefix:
     pano_c = model.G(f_tex_b, f_sem_a)
     pano_d = model.G(f_tex_a, f_sem_b)
     model.train(was_training)
-    grid = image_grid([pano_a, pano_b, pano_c, pano_d],
+    grid = image_grid([pano_a[:, :3], pano_b[:, :3], pano_c, pano_d],
                       ["I_A (semantics)", "I_B (texture)", "I_C = G(f_B^T, f_A^S)", "I_D = G(f_A^T, f_B^S)"],
                       f"{prefix} step {step}")
     ok, png = cv2.imencode(".png", grid[:, :, ::-1])

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from stages.dreamer.model import Dreamer
+from stages.dreamer.model import Dreamer, with_classes
 from stages.text import PAD_ID
 
 HORIZON_VIEWS = tuple(range(12, 24))
@@ -208,6 +208,9 @@ def generator_step(model: Dreamer, pano_a: torch.Tensor, pano_b: torch.Tensor, s
     out = model.G(torch.cat([f_tex, f_tex_b, f_tex_a]), torch.cat([f_sem, f_sem_a, f_sem_b]))
     recon, pano_c, pano_d = out[: 2 * b], out[2 * b : 3 * b], out[3 * b :]
     logits = model.D(out)
+    # With a class-aware dreamer the inputs carry class maps as a fourth channel; D, CLIP and the
+    # reconstruction see RGB only, and a swap is re-encoded with the class map it was dreamt on.
+    pano_a, pano_b, classes_a = pano_a[:, :3], pano_b[:, :3], pano_a
     real = torch.cat([pano_a, pano_b])
     terms = {
         "rec": reconstruction_loss(real.float(), recon.float()),
@@ -215,7 +218,7 @@ def generator_step(model: Dreamer, pano_a: torch.Tensor, pano_b: torch.Tensor, s
         "dec": decomposition_loss(logits[2 * b : 3 * b], logits[3 * b :], s.gan_loss),
     }
     zero = terms["rec"].new_zeros(())
-    terms["tex"] = texture_loss(model, f_tex_b.detach(), model.E.texture(pano_c)) if s.use_tex else zero
+    terms["tex"] = texture_loss(model, f_tex_b.detach(), model.E.texture(with_classes(pano_c, classes_a))) if s.use_tex else zero
     terms["sec"] = (semantic_loss(frozen, pano_a, pano_c, s.sec_views)
                     if s.use_sec and frozen.clip is not None else zero)
     terms["ins"] = (instruction_loss(model, frozen, list(trajectories))

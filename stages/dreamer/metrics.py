@@ -36,8 +36,8 @@ import torch
 from schemas.layout import Dataset
 from stages.dreamer import fidelity
 from stages.dreamer.config import ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION
-from stages.dreamer.data import House, load_house, read_pano, to_tensor
-from stages.dreamer.dream import DreamPlan, dream_panoramas, house_pairs, plan_dream, read_classes, transfer_panoramas
+from stages.dreamer.data import House, load_house, read_classes, read_pano, to_tensor
+from stages.dreamer.dream import DreamPlan, dream_panoramas, house_pairs, plan_dream, transfer_panoramas
 from stages.dreamer.losses import HORIZON_VIEWS, Frozen
 from stages.dreamer.model import load_dreamer
 from stages.dreamer.truth import GroundTruth

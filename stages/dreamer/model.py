@@ -10,7 +10,10 @@ discriminator; M maps f^T to the global texture vector of eq. 4.
 With ``decoder="modulate"`` f^S also carries A's standardised luminance at full resolution and G
 outputs per-pixel colour gains and offsets for it instead of the image, so the swap keeps A's
 edges by construction; with ``colour_stats`` f^T also carries each elevation band's colour
-statistics, which G's output is matched to (see ``Decoder``).
+statistics, which G's output is matched to (see ``Decoder``). With ``class_stats`` the matching is
+per semantic class instead: a panorama tensor then carries its class map as a fourth channel
+(``with_classes``), f^T the colour statistics of each class of B's view, f^S A's class map, and G
+matches each class of its output to B's statistics of that class.
 
 Panoramas wrap around horizontally, so every convolution pads circularly along the width
 (zeros along the height), which makes the whole model equivariant to heading rotations by a
@@ -26,6 +29,13 @@ import torch.nn.functional as F
 
 STATS = 6
 """Colour statistics per elevation band with ``colour_stats``: RGB mean, then RGB spread."""
+
+CLASS_STATS = 7
+"""Per semantic class with ``class_stats``: RGB mean, RGB spread, and whether B's view shows the class."""
+NUM_CLASSES = 42
+"""Class ids of the class maps (mpcat40, 0 = void): ``stages.world.catalog.MPCAT40``."""
+MIN_CLASS_PIXELS = 16
+"""A class B's view shows on fewer pixels takes B's whole-view statistics (as ``transfer.py``)."""
 
 STRIDE = 8
 """The deepest downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE
@@ -67,10 +77,16 @@ class DreamerNetConfig:
     """f^T also carries each elevation band's RGB mean and spread, and a modulating G matches
     its output's to them band by band (AdaIN on the image): B's colours then have a direct path
     into the swap, and what G learns is the layout-dependent remainder."""
+    class_stats: bool = False
+    """Match per semantic class, not per elevation band: panoramas carry their class map as a
+    fourth channel, f^T B's RGB mean and spread per class, f^S A's class map, and a modulating
+    G's output is matched class by class (the classical transfer's statistics, with G's learned
+    image inside them instead of A's)."""
 
     def tex_width(self) -> int:
-        """Channels of f^T: the learned code, then 6 colour statistics with ``colour_stats``."""
-        return self.tex_channels + STATS * self.colour_stats
+        """Channels of f^T: the learned code, then 6 colour statistics with ``colour_stats``, then
+        7 per class with ``class_stats``."""
+        return self.tex_channels + STATS * self.colour_stats + CLASS_STATS * NUM_CLASSES * self.class_stats
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -138,7 +154,7 @@ class Encoder(nn.Module):
         self.tex_convs = nn.ModuleList([PanoConv(3, t1, stride=2), PanoConv(t1, t2, stride=2),
                                         PanoConv(t2, t3, stride=2), PanoConv(t3, cfg.tex_channels, stride=2)])
         self.tex_rows = cfg.tex_rows
-        self.colour_stats = cfg.colour_stats
+        self.colour_stats, self.class_stats = cfg.colour_stats, cfg.class_stats
         widths = semantic_widths(cfg)
         self.sem_convs = nn.ModuleList([PanoConv(cin, cout, stride=2) for cin, cout in zip((1, *widths), widths)])
         self.sem_blocks = nn.Sequential(*(ResBlock(widths[-1]) for _ in range(cfg.sem_blocks)))
@@ -147,29 +163,38 @@ class Encoder(nn.Module):
         self.register_buffer("luma", torch.tensor([0.299, 0.587, 0.114]).view(1, 3, 1, 1), persistent=False)
 
     def texture(self, images: torch.Tensor) -> torch.Tensor:
-        """[B,3,H,W] in [0,1] -> f^T [B,Ct,rows,1]."""
-        x = images * 2 - 1
+        """[B,3,H,W] in [0,1] (with ``class_stats`` [B,4,H,W], the class map last) -> f^T [B,Ct,rows,1]."""
+        rgb = images[:, :3]
+        x = rgb * 2 - 1
         for conv in self.tex_convs:
             x = F.relu(conv(x), inplace=True)
         # Mean over azimuth first: a heading rotation of the panorama leaves f^T unchanged.
         code = F.adaptive_avg_pool2d(x.mean(dim=3, keepdim=True), (self.tex_rows, 1))
-        if not self.colour_stats:
-            return code
-        return torch.cat([code, band_stats(images, self.tex_rows).to(code.dtype)], dim=1)
+        parts = [code]
+        if self.colour_stats:
+            parts.append(band_stats(rgb, self.tex_rows).to(code.dtype))
+        if self.class_stats:
+            # Per class, one vector for the whole view, repeated on every elevation row.
+            per_class = class_targets(rgb.float(), class_map(images))
+            parts.append(per_class.flatten(1)[..., None, None].expand(-1, -1, self.tex_rows, 1).to(code.dtype))
+        return torch.cat(parts, dim=1) if len(parts) > 1 else code
 
     def semantic(self, images: torch.Tensor) -> torch.Tensor:
         """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``; with the modulating
         decoder, [B,Cs+s*s,H/s,W/s]: the code, then the structure map (``structure_map``)."""
-        luma = F.instance_norm((images * self.luma.to(images.dtype)).sum(1, keepdim=True))
+        luma = F.instance_norm((images[:, :3] * self.luma.to(images.dtype)).sum(1, keepdim=True))
         x = luma
         for conv in self.sem_convs:
             x = F.relu(conv(x), inplace=True)
         code = F.instance_norm(self.sem_head(self.sem_blocks(x)))
         if not self.modulate:
             return code
-        # The full-resolution luminance rides along as s*s channels at the code's stride
-        # (space to depth), so f^S stays one tensor that batches, splits and indexes as before.
-        return torch.cat([code, F.pixel_unshuffle(luma, self.sem_stride).to(code.dtype)], dim=1)
+        # The full-resolution luminance (and class map) rides along as s*s channels at the code's
+        # stride (space to depth), so f^S stays one tensor that batches, splits and indexes as before.
+        parts = [code, F.pixel_unshuffle(luma, self.sem_stride).to(code.dtype)]
+        if self.class_stats:
+            parts.append(F.pixel_unshuffle(class_map(images)[:, None].to(code.dtype), self.sem_stride))
+        return torch.cat(parts, dim=1)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """E(I) = (f^T, f^S)."""
@@ -198,9 +223,9 @@ class Decoder(nn.Module):
         top = widths[0]
         self.sem_channels, self.sem_stride = cfg.sem_channels, cfg.sem_stride
         self.modulate = modulating(cfg)
-        self.colour_stats = cfg.colour_stats
-        if self.colour_stats and not self.modulate:
-            raise ValueError("colour_stats needs decoder 'modulate'")
+        self.colour_stats, self.class_stats = cfg.colour_stats, cfg.class_stats
+        if (self.colour_stats or self.class_stats) and not self.modulate:
+            raise ValueError("colour_stats and class_stats need decoder 'modulate'")
         # G's first layer is a 1x1 convolution of [f^T, f^S]. It is linear, so it splits into
         # a map of f^T (applied on its few rows, then broadcast) plus a map of f^S: the same
         # function as convolving the broadcast concatenation, at a fraction of the cost.
@@ -254,6 +279,10 @@ class Decoder(nn.Module):
         if self.modulate:
             gain, offset = x.chunk(2, dim=1)
             x = gain * luma.to(x.dtype) + offset
+            if self.class_stats:
+                classes = F.pixel_shuffle(f_sem[:, self.sem_channels + self.sem_stride**2 :], self.sem_stride)
+                targets = f_tex[:, -CLASS_STATS * NUM_CLASSES :, 0, 0].float().view(-1, NUM_CLASSES, CLASS_STATS)
+                return match_classes(x.float(), classes[:, 0].round().long(), targets).clamp(0, 1).to(x.dtype)
             if self.colour_stats:
                 return match_bands(x, f_tex[:, -STATS:].to(x.dtype)).clamp(0, 1)
         return torch.sigmoid(x)
@@ -283,6 +312,62 @@ def match_bands(x: torch.Tensor, stats: torch.Tensor) -> torch.Tensor:
     return (x - mean_x) / std_x * std_t + mean_t
 
 
+def with_classes(rgb: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """``rgb`` [B,3,H,W] with the class map of ``like`` (a panorama tensor of the same layout,
+    e.g. the A a swap was dreamt on) as its fourth channel; ``rgb`` itself when ``like`` has none."""
+    return torch.cat([rgb, like[:, 3:].to(rgb.dtype)], dim=1) if like.shape[1] > 3 else rgb
+
+
+def class_map(images: torch.Tensor) -> torch.Tensor:
+    """The class ids [B,H,W] of a panorama tensor that carries them as its fourth channel."""
+    if images.shape[1] != 4:
+        raise ValueError(f"a class-aware dreamer needs panoramas with their class map (4 channels), got {images.shape[1]}")
+    return images[:, 3].round().long().clamp_(0, NUM_CLASSES - 1)
+
+
+def _class_moments(x: torch.Tensor, classes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per image and class, the pixel count [B,K] and the RGB mean and spread [B,K,3] of ``x``
+    [B,3,H,W] over the pixels ``classes`` [B,H,W] labels so (0 for a class it does not show)."""
+    b = x.shape[0]
+    px = x.flatten(2).transpose(1, 2)  # [B,HW,3]
+    idx = classes.reshape(b, -1)
+    count = x.new_zeros(b, NUM_CLASSES).scatter_add_(1, idx, torch.ones_like(idx, dtype=x.dtype))
+    where = idx[..., None].expand(-1, -1, 3)
+    total = x.new_zeros(b, NUM_CLASSES, 3).scatter_add(1, where, px)
+    square = x.new_zeros(b, NUM_CLASSES, 3).scatter_add(1, where, px.square())
+    n = count.clamp_min(1)[..., None]
+    mean = total / n
+    return count, mean, (square / n - mean.square()).clamp_min(0).add(STD_EPS).sqrt()
+
+
+def class_targets(rgb: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
+    """[B,K,7] per class of each view: the RGB mean and spread its swap should take, then 1 if the
+    view shows the class on ``MIN_CLASS_PIXELS`` or more, else 0 and the whole view's statistics
+    instead (the choice of ``transfer.py``, so that an object A has and B's view lacks still
+    takes B's palette)."""
+    count, mean, std = _class_moments(rgb, classes)
+    whole_mean = rgb.mean((2, 3))
+    whole_std = rgb.flatten(2).std(2, unbiased=False).add(STD_EPS)
+    shown = (count >= MIN_CLASS_PIXELS).to(rgb.dtype)[..., None]
+    mean = shown * mean + (1 - shown) * whole_mean[:, None]
+    std = shown * std + (1 - shown) * whole_std[:, None]
+    return torch.cat([mean, std, shown], dim=2)
+
+
+def match_classes(x: torch.Tensor, classes: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """``x`` [B,3,H,W] shifted and scaled per RGB channel, class by class of ``classes`` [B,H,W],
+    to the mean and spread of ``targets`` [B,K,7] (``class_targets`` of the texture source)."""
+    b, _, h, w = x.shape
+    _, mean_x, std_x = _class_moments(x, classes)
+    idx = classes.reshape(b, -1, 1).expand(-1, -1, 3)
+
+    def per_pixel(t: torch.Tensor) -> torch.Tensor:  # [B,K,3] -> [B,3,H,W]
+        return t.gather(1, idx).transpose(1, 2).reshape(b, 3, h, w)
+
+    scale = per_pixel(targets[..., 3:6] / std_x)
+    return (x - per_pixel(mean_x)) * scale + per_pixel(targets[..., :3])
+
+
 def modulating(cfg: DreamerNetConfig) -> bool:
     if cfg.decoder not in ("synth", "modulate"):
         raise ValueError(f"decoder must be 'synth' or 'modulate', not {cfg.decoder!r}")
@@ -291,7 +376,7 @@ def modulating(cfg: DreamerNetConfig) -> bool:
 
 def structure_map(f_sem: torch.Tensor, sem_channels: int, stride: int) -> torch.Tensor:
     """The full-resolution structure map [B,1,H,W] a modulating dreamer's f^S carries after its code."""
-    return F.pixel_shuffle(f_sem[:, sem_channels:], stride)
+    return F.pixel_shuffle(f_sem[:, sem_channels : sem_channels + stride * stride], stride)
 
 
 def bands(t: torch.Tensor, height: int) -> torch.Tensor:
@@ -373,7 +458,7 @@ class Dreamer(nn.Module):
 
     @torch.no_grad()
     def swap(self, texture_source: torch.Tensor, semantic_source: torch.Tensor) -> torch.Tensor:
-        """G([E(texture_source)^T, E(semantic_source)^S])."""
+        """G([E(texture_source)^T, E(semantic_source)^S]) (panoramas with class maps when ``cfg.class_stats``)."""
         return self.G(self.E.texture(texture_source), self.E.semantic(semantic_source))
 
 

@@ -11,7 +11,7 @@ from schemas.errors import DataError
 from schemas.layout import Dataset
 from schemas.r2r import load_r2r
 from stages.dreamer.config import SOURCE_EPISODES
-from stages.dreamer.data import load_house, read_pano, to_tensor
+from stages.dreamer.data import load_house, load_panos
 from stages.dreamer.losses import Trajectory
 
 
@@ -19,8 +19,10 @@ class PanoSampler:
     """Pairs of panoramas from different train houses, and seed episodes for L_ins."""
 
     def __init__(self, root: Path, resolution: tuple[int, int], episodes: bool = False, tokenizer=None,
-                 max_tokens: int | None = None):
+                 max_tokens: int | None = None, classes: bool = False):
+        """``classes``: every panorama comes with its class map as a fourth channel (a class-aware dreamer)."""
         self.root = root
+        self.classes = classes
         self.size = tuple(resolution)
         self.ds = Dataset(root)
         self.scans = self.ds.houses(["train"])
@@ -47,7 +49,7 @@ class PanoSampler:
         self.max_tokens = max_tokens
 
     def load(self, scan: str, vps: list[str], device) -> torch.Tensor:
-        return to_tensor([read_pano(self.ds.pano_path(scan, vp), self.size) for vp in vps], device)
+        return load_panos(self.ds, scan, vps, self.size, device, self.classes)
 
     def _other_house(self, rng: np.random.Generator, a: int) -> int:
         b = int(rng.integers(len(self.scans) - 1))

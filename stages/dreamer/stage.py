@@ -55,7 +55,8 @@ class TrainDreamerStage(Stage):
         # Train houses only: generated houses written later must not make this task stale.
         for scan in ds.houses(["train"]):
             files += [ds.house_path(scan), ds.connectivity_path(scan)]
-            files += [ds.pano_path(scan, vp) for vp in ds.included_viewpoints(scan)]
+            kinds = ("rgb", "sem") if self.params.class_stats else ("rgb",)
+            files += [ds.pano_path(scan, vp, kind) for vp in ds.included_viewpoints(scan) for kind in kinds]
         p = self.params
         if p.use_sec or p.use_ins:
             files.append(root / p.clip_checkpoint)
@@ -77,7 +78,8 @@ class TrainDreamerStage(Stage):
         speaker = frozen.speaker
         sampler = PanoSampler(ctx.root, p.resolution, episodes=p.use_ins,
                               tokenizer=speaker.tokenizer if speaker is not None else None,
-                              max_tokens=speaker.cfg.max_len if speaker is not None else None)
+                              max_tokens=speaker.cfg.max_len if speaker is not None else None,
+                              classes=p.class_stats)
         scratch = ctx.scratch
         stats: dict[str, float] = {}
         for run in self.runs():

@@ -14,8 +14,8 @@ from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
 from schemas.layout import Dataset
 from stages.dreamer import fidelity
-from stages.dreamer.data import load_house
-from stages.dreamer.dream import dream_panoramas, plan_dream, read_classes
+from stages.dreamer.data import load_house, read_classes
+from stages.dreamer.dream import dream_panoramas, plan_dream
 from stages.dreamer.losses import Frozen
 from stages.dreamer.metrics import resize_to
 from stages.dreamer.truth import GroundTruth
@@ -38,7 +38,7 @@ def trained(tmp_path_factory):
                  echo=lambda *_: None)
     torch.set_num_threads(1)
     params = DreamerConfig(**PARAMS)
-    sampler = PanoSampler(root, params.resolution)
+    sampler = PanoSampler(root, params.resolution, classes=params.class_stats)
     final, _ = fit(params, Run("t", params.steps, params.settings(), "t.pt", "t"), sampler, Frozen(), 0, "cpu",
                    root / "scratch", logging.getLogger("test"))
     untrained = fit(params.model_copy(update={"steps": 1, "lr": 1e-12}), Run("u", 1, params.settings(), "u.pt", "u"),
@@ -70,17 +70,20 @@ def edge_correlation(x, y) -> torch.Tensor:
 def test_reconstruction_loss_falls(trained):
     model, untrained, final, pano_a, _, _ = trained
     rec = final["history"]["rec"]
-    assert np.mean(rec[-10:]) < 0.6 * np.mean(rec[:10])
+    # Matched class by class to A's own statistics, even the untrained G's grey luminance is near
+    # A, so the loss starts low (about 0.023 here) and training takes a fifth off, not half.
+    assert np.mean(rec[-10:]) < 0.8 * np.mean(rec[:10])
     with torch.no_grad():
-        before = (untrained.swap(pano_a, pano_a) - pano_a).abs().mean()
-        after = (model.swap(pano_a, pano_a) - pano_a).abs().mean()
-    assert after < 0.6 * before
+        before = (untrained.swap(pano_a, pano_a) - pano_a[:, :3]).abs().mean()
+        after = (model.swap(pano_a, pano_a) - pano_a[:, :3]).abs().mean()
+    assert after < 0.8 * before
 
 
 def test_swap_takes_texture_from_b_and_structure_from_a(trained):
     model, _, _, pano_a, pano_b, _ = trained
     with torch.no_grad():
         pano_c = model.swap(pano_b, pano_a)  # G([f_B^T, f_A^S])
+    pano_a, pano_b = pano_a[:, :3], pano_b[:, :3]  # RGB; the class maps ride along as a fourth channel
     to_b, to_a = histogram_distance(pano_c, pano_b).mean(), histogram_distance(pano_c, pano_a).mean()
     assert to_b < to_a, f"C's colours are nearer A's ({to_a:.3f}) than B's ({to_b:.3f})"
     like_a, like_b = edge_correlation(pano_c, pano_a).mean(), edge_correlation(pano_c, pano_b).mean()

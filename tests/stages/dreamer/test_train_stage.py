@@ -70,7 +70,7 @@ class DiesAt:
 def test_resumed_run_equals_uninterrupted(root):
     params = DreamerConfig(steps=4, image_every=2, checkpoint_every=2, ablation_steps=0, use_ins=False, **SMALL)
     frozen = load_frozen(root, params, "cpu")
-    sampler = PanoSampler(root, params.resolution)
+    sampler = PanoSampler(root, params.resolution, classes=params.class_stats)
     run = Run("full", 4, params.settings(), "x.pt", "full")
     log = logging.getLogger("test")
     whole, figs = fit(params, run, sampler, frozen, 1, "cpu", root / "a", log)
@@ -87,7 +87,7 @@ def test_resumed_run_equals_uninterrupted(root):
 def test_a_killed_run_goes_on_with_more_steps_and_keeps_its_snapshot_step(root):
     params = DreamerConfig(steps=6, image_every=3, checkpoint_every=2, ablation_steps=0, use_ins=False, **SMALL)
     frozen = load_frozen(root, params, "cpu")
-    sampler = PanoSampler(root, params.resolution)
+    sampler = PanoSampler(root, params.resolution, classes=params.class_stats)
     log = logging.getLogger("test")
     whole, _ = fit(params, Run("full", 6, params.settings(), "x.pt", "full", snapshot_at=1), sampler, frozen,
                    1, "cpu", root / "a", log)
