@@ -162,3 +162,33 @@ def test_pano_conv_equals_circular_padding(stride, width):
     # The wrapped neighbour matters: rolling the input along the width rolls the output.
     if stride == 1:
         assert torch.allclose(conv(x.roll(3, -1)), out.roll(3, -1), atol=1e-5)
+
+
+def test_class_aware_swap_takes_each_class_colour_from_b_and_keeps_a_classes():
+    """With ``class_stats`` every class of A's panorama comes out with the mean colour that class
+    has in B's view; a class B's view does not show takes B's whole-view mean."""
+    torch.manual_seed(0)
+    cfg = replace(SMALL, decoder="modulate", colour_stats=True, class_stats=True, sem_stride=4, upsample="resize")
+    model = Dreamer(cfg).eval()
+    h, w = 32, 64
+    classes_a = torch.zeros(1, 1, h, w)
+    classes_a[..., 20:, :] = 2  # floor below, wall above
+    classes_a[..., 8:16, 10:30] = 5  # a picture B's view lacks
+    rgb_a = torch.rand(1, 3, h, w) * 0.2 + 0.4
+    classes_b = torch.zeros(1, 1, h, w)
+    classes_b[..., 16:, :] = 2
+    rgb_b = torch.empty(1, 3, h, w)
+    rgb_b[:, :, :16] = torch.tensor([0.7, 0.2, 0.1]).view(1, 3, 1, 1)
+    rgb_b[:, :, 16:] = torch.tensor([0.1, 0.3, 0.8]).view(1, 3, 1, 1)
+    rgb_b += torch.rand(1, 3, h, w) * 0.1
+    with torch.no_grad():
+        out = model.swap(torch.cat([rgb_b, classes_b], 1), torch.cat([rgb_a, classes_a], 1))
+    assert out.shape == (1, 3, h, w)
+    for cls in (0, 2):
+        got = out[0][:, classes_a[0, 0] == cls].mean(1)
+        want = rgb_b[0][:, classes_b[0, 0] == cls].mean(1)
+        assert torch.allclose(got, want, atol=0.02), (cls, got, want)
+    picture = out[0][:, classes_a[0, 0] == 5].mean(1)
+    assert torch.allclose(picture, rgb_b[0].flatten(1).mean(1), atol=0.02), picture
+    with pytest.raises(ValueError, match="class map"):
+        model.swap(rgb_b, rgb_a)
