@@ -27,13 +27,15 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from stages.world.catalog import MPCAT40
+
 STATS = 6
 """Colour statistics per elevation band with ``colour_stats``: RGB mean, then RGB spread."""
 
 CLASS_STATS = 7
 """Per semantic class with ``class_stats``: RGB mean, RGB spread, and whether B's view shows the class."""
-NUM_CLASSES = 42
-"""Class ids of the class maps (mpcat40, 0 = void): ``stages.world.catalog.MPCAT40``."""
+NUM_CLASSES = len(MPCAT40)
+"""Class ids of the class maps (mpcat40, 0 = void); a larger id counts as the last class."""
 MIN_CLASS_PIXELS = 16
 """A class B's view shows on fewer pixels takes B's whole-view statistics (as ``transfer.py``)."""
 
@@ -181,7 +183,8 @@ class Encoder(nn.Module):
 
     def semantic(self, images: torch.Tensor) -> torch.Tensor:
         """[B,3,H,W] in [0,1] -> f^S [B,Cs,H/s,W/s], s = ``sem_stride``; with the modulating
-        decoder, [B,Cs+s*s,H/s,W/s]: the code, then the structure map (``structure_map``)."""
+        decoder, [B,Cs+s*s,H/s,W/s]: the code, then the structure map (``structure_map``); with
+        ``class_stats`` s*s channels more, A's class map packed the same way."""
         luma = F.instance_norm((images[:, :3] * self.luma.to(images.dtype)).sum(1, keepdim=True))
         x = luma
         for conv in self.sem_convs:
@@ -214,7 +217,10 @@ class Decoder(nn.Module):
     standardised luminance L at full resolution) and outputs, per pixel and RGB channel, a
     gain a and an offset b: the image is sigmoid(a * L + b). Edges and layout are then A's by
     construction (they are L's), and what G learns is which colour and contrast each part of
-    the layout takes from f^T; L has no hue, tone or contrast of its own to leak.
+    the layout takes from f^T; L has no hue, tone or contrast of its own to leak. The modulated
+    image is then matched to B's colour statistics: per elevation band (``colour_stats``), or
+    per class of A's class map (``class_stats``, ``match_classes``), which a sofa and the wall
+    behind it need to come out in different colours.
     """
 
     def __init__(self, cfg: DreamerNetConfig):
