@@ -183,7 +183,7 @@ class DreamStage(Stage):
     needs = ("world", "partition", "train-dreamer")
     config_key = "dream"
     uses_gpu = True
-    reads = "train houses (graph, panoramas, rooms), checkpoints/dreamer.pt (method ked) or semantic maps (transfer)"
+    reads = "train houses (graph, panoramas, semantic maps, rooms), checkpoints/dreamer.pt (method ked)"
     writes = "generated houses: connectivity, panoramas (dreamt RGB, copied depth/semantics), houses/, rooms/"
     params: DreamConfig
 

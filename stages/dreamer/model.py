@@ -27,6 +27,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from stages.dreamer.fidelity import MIN_CLASS_PIXELS  # a class B's view shows on fewer pixels: as transfer.py
 from stages.world.catalog import MPCAT40
 
 STATS = 6
@@ -36,8 +37,6 @@ CLASS_STATS = 7
 """Per semantic class with ``class_stats``: RGB mean, RGB spread, and whether B's view shows the class."""
 NUM_CLASSES = len(MPCAT40)
 """Class ids of the class maps (mpcat40, 0 = void); a larger id counts as the last class."""
-MIN_CLASS_PIXELS = 16
-"""A class B's view shows on fewer pixels takes B's whole-view statistics (as ``transfer.py``)."""
 
 STRIDE = 8
 """The deepest downsampling of the semantic code; panorama sides must be multiples of 2 * STRIDE
