@@ -6,7 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from pipeline.config import RunOptions, config_from_dict, load_config
+# pipeline.config (yaml, the config models) is imported by the commands that read a config, so
+# that `envdream partition` starts as fast as a plain script.
 from pipeline.registry import ENTRIES, ConfigError, entry
 
 REPO = Path(__file__).resolve().parent.parent
@@ -29,6 +30,7 @@ def _stage_names(arg: str | None) -> list[str]:
 
 
 def cmd_run(args) -> int:
+    from pipeline.config import RunOptions, load_config
     from pipeline.runner import run_pipeline
 
     config = load_config(args.profile, args.config, args.set or [])
@@ -41,6 +43,8 @@ def cmd_run(args) -> int:
 
 
 def _config_for(out: Path, args):
+    from pipeline.config import config_from_dict, load_config
+
     manifest = out / "manifest.json"
     if manifest.exists():
         return config_from_dict(json.loads(manifest.read_text())["config"])
@@ -93,6 +97,7 @@ def cmd_world_preview(args) -> int:
 
 
 def cmd_qa(args) -> int:
+    from pipeline.config import RunOptions
     from pipeline.runner import run_pipeline
 
     out = Path(args.out)

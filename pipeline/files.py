@@ -9,14 +9,21 @@ from pathlib import Path
 TMP_SUFFIX = ".envdream-tmp"
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary name and rename, so a reader never sees half a file."""
+def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
+    """Write via a temporary name and rename, so a reader never sees half a file.
+
+    ``durable`` flushes the data to disk before the rename, so that the file survives a power
+    cut too. Without it the rename still keeps a killed writer from leaving half a file; it is
+    for many small outputs that a rerun remakes in seconds (``envdream partition``: 90 fsyncs
+    were a tenth of its time).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}{TMP_SUFFIX}")
     with open(tmp, "wb") as f:
         f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            f.flush()
+            os.fsync(f.fileno())
     os.replace(tmp, path)
 
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from schemas.errors import DataError, from_validation_error, read_json
-from schemas.ids import check_plain_id
+from schemas.ids import check_plain_id, is_plain_id
 
 SUFFIX = "_connectivity.json"
 
@@ -102,8 +103,7 @@ class ConnectivityArrays:
 
     ids: list[str]
     pose: np.ndarray  # (N, 16) row-major camera-to-world
-    included: np.ndarray  # (N,) bool
-    visible: np.ndarray  # (N, N) bool
+    included: np.ndarray  # (N,) bool (``visible`` is checked but not kept: nothing reads it as an array)
     unobstructed: np.ndarray  # (N, N) bool, symmetric
     height: np.ndarray  # (N,)
 
@@ -160,40 +160,49 @@ def _validate_each(raw: list, path: Path) -> list[ConnectivityEntry]:
 def _arrays_of(entries: list[ConnectivityEntry]) -> ConnectivityArrays:
     return ConnectivityArrays([e.image_id for e in entries], np.array([e.pose for e in entries], dtype=np.float64),
                               np.array([e.included for e in entries], dtype=bool),
-                              np.array([e.visible for e in entries], dtype=bool),
                               np.array([e.unobstructed for e in entries], dtype=bool),
                               np.array([e.height for e in entries], dtype=np.float64))
 
 
+def _types(values) -> set[type]:
+    return set(map(type, values))
+
+
+_NUMBER = {int, float}  # what the strict model takes for a float (bool is not one)
+
+
 def _columns(raw: list) -> ConnectivityArrays | None:
-    """The file as columns when every record passes the model's checks; None when one does not."""
+    """The file as columns when every record passes the model's checks; None when one does not.
+
+    The type checks map ``type`` over whole columns (C loops): a generator per pose number was
+    a fifth of what ``envdream partition`` spent on the 90 Matterport3D graphs.
+    """
+    n = len(raw)
+    if _types(raw) != {dict}:
+        return None
     try:
         cols = {f: [r[f] for r in raw] for f in _FIELDS}
-    except (TypeError, KeyError):  # a record that is not an object, or lacks a field
+    except KeyError:  # a record lacks a field
         return None
-    n = len(raw)
-    if not (all(type(r) is dict for r in raw) and all(type(x) is str for x in cols["image_id"])
-            and all(type(x) is bool for x in cols["included"])
-            and all(type(x) in (int, float) for x in cols["height"])
-            and all(type(p) is list and len(p) == 16 and all(type(x) in (int, float) for x in p) for p in cols["pose"])
-            and all(type(v) is list and len(v) == n for f in ("visible", "unobstructed") for v in cols[f])):
+    poses = cols["pose"]
+    if not (_types(cols["image_id"]) == {str} and _types(cols["included"]) == {bool}
+            and _types(cols["height"]) <= _NUMBER
+            and _types(poses) == {list} and set(map(len, poses)) == {16}
+            and _types(chain.from_iterable(poses)) <= _NUMBER
+            and all(_types(cols[f]) == {list} and set(map(len, cols[f])) == {n}
+                    for f in ("visible", "unobstructed"))
+            and all(map(is_plain_id, cols["image_id"]))):
         return None
     try:
-        pose = np.array(cols["pose"], dtype=np.float64)
+        pose = np.array(poses, dtype=np.float64)
         height = np.array(cols["height"], dtype=np.float64)
     except OverflowError:  # an integer too large for a float
         return None
-    visible, unobstructed = np.array(cols["visible"]), np.array(cols["unobstructed"])
-    if visible.dtype != bool or unobstructed.dtype != bool or not np.isfinite(pose).all() \
-            or not (np.isfinite(height) & (height > 0)).all():
+    unobstructed = np.array(cols["unobstructed"])  # its dtype is bool only if every value is one
+    if unobstructed.dtype != bool or _types(chain.from_iterable(cols["visible"])) != {bool} \
+            or not np.isfinite(pose).all() or not (np.isfinite(height) & (height > 0)).all():
         return None
-    try:
-        for x in cols["image_id"]:
-            check_plain_id(x, "image_id")
-    except ValueError:
-        return None
-    return ConnectivityArrays(cols["image_id"], pose, np.array(cols["included"], dtype=bool), visible,
-                              unobstructed, height)
+    return ConnectivityArrays(cols["image_id"], pose, np.array(cols["included"], dtype=bool), unobstructed, height)
 
 
 def check_rotations(poses: np.ndarray, path: str | Path) -> None:

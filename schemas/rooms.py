@@ -14,7 +14,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, model_validator
 
 from schemas.errors import DataError, from_validation_error, read_json
-from schemas.ids import check_plain_id
+from schemas.ids import check_plain_id, is_plain_id
 
 
 def key_node_count(fraction: float, n: int) -> int:
@@ -38,13 +38,16 @@ class RoomsFile(BaseModel):
             check_plain_id(self.scan, "scan id")
         except ValueError as exc:
             raise DataError(file, self.scan, "scan", str(exc)) from None
-        for vp, b in self.betweenness.items():
-            try:
-                check_plain_id(vp, "viewpoint id")
-            except ValueError as exc:
-                raise DataError(file, vp, "betweenness", str(exc)) from None
-            if not (math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9):
-                raise DataError(file, vp, "betweenness", f"{b} is not in [0, 1]")
+        # The common case in one pass (C loops); a failure is then found and named record by record.
+        if not (all(map(is_plain_id, self.betweenness))
+                and all(math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9 for b in self.betweenness.values())):
+            for vp, b in self.betweenness.items():
+                try:
+                    check_plain_id(vp, "viewpoint id")
+                except ValueError as exc:
+                    raise DataError(file, vp, "betweenness", str(exc)) from None
+                if not (math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9):
+                    raise DataError(file, vp, "betweenness", f"{b} is not in [0, 1]")
         n = len(self.betweenness)
         want = key_node_count(self.key_node_fraction, n)
         if len(self.key_nodes) != want:
@@ -67,7 +70,8 @@ class RoomsFile(BaseModel):
             raise DataError(file, missing[0], "rooms", "node is neither a key node nor in a room")
         if self.key_nodes:
             lowest_key = min(self.betweenness[v] for v in self.key_nodes)
-            rest = [v for v in self.betweenness if v not in set(self.key_nodes)]
+            keys = set(self.key_nodes)
+            rest = [v for v in self.betweenness if v not in keys]
             if rest and max(self.betweenness[v] for v in rest) > lowest_key + 1e-12:
                 raise DataError(file, self.scan, "key_nodes",
                                 "a node outside key_nodes has higher betweenness than a key node")
@@ -92,5 +96,7 @@ def load_rooms(path: str | Path) -> RoomsFile:
 
 
 def dump_rooms(rooms: RoomsFile) -> str:
-    """Deterministic JSON (floats as repr, so a load gives back the same values)."""
-    return json.dumps(rooms.model_dump(mode="json"), indent=1)
+    """Deterministic JSON (floats as repr, so a load gives back the same values). One line: an
+    indent makes ``json`` fall back from its C encoder to Python, which was a tenth of
+    ``envdream partition``'s time."""
+    return json.dumps(rooms.model_dump(mode="json"))

@@ -36,14 +36,14 @@ def partition_graph(scan: str, graph: Graph, key_node_fraction: float = 0.1,
                     weighted: bool = True, betweenness: np.ndarray | None = None) -> RoomsFile:
     """Key nodes and rooms of one house; ``betweenness`` may be given if already computed."""
     bc = graph.betweenness(weighted) if betweenness is None else np.asarray(betweenness)
-    ids = graph.ids
-    rank = sorted(range(graph.n), key=lambda i: (-round(float(bc[i]), TIE_DECIMALS), ids[i]))
-    key = [ids[i] for i in rank[:key_node_count(key_node_fraction, graph.n)]]
+    ids, values = graph.ids, [float(b) for b in bc]
+    order = sorted(zip((-round(b, TIE_DECIMALS) for b in values), ids))
+    key = [vp for _, vp in order[:key_node_count(key_node_fraction, graph.n)]]
     rest = set(ids) - set(key)
     return RoomsFile(
         scan=scan,
         key_node_fraction=key_node_fraction,
-        betweenness={ids[i]: float(bc[i]) for i in sorted(range(graph.n), key=ids.__getitem__)},
+        betweenness=dict(sorted(zip(ids, values))),
         key_nodes=key,
         rooms=graph.subgraph(rest).components(),
     )
@@ -86,7 +86,7 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
     """Partition every ``<scan>_connectivity.json`` of a folder into ``out/rooms/<scan>.json``.
 
     Every file is read and validated before anything is written, so a bad file leaves no
-    partial output; each output is written atomically. Returns one summary row per house; with
+    partial output; each output is renamed into place whole (not fsynced: a rerun remakes them in a second). Returns one summary row per house; with
     ``regions`` (a folder of ``<scan>.house`` files or a Matterport3D download) each row also has
     the partition's purity against the house's regions, and ``out/partition_purity.json`` has them.
     """
@@ -108,9 +108,9 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
         for row, rooms in zip(rows, results):
             row.update(region_purity(rooms, truth[rooms.scan]) if rooms.scan in truth else {"purity": None})
     for rooms in results:
-        atomic_write_bytes(Dataset(out).rooms_path(rooms.scan), dump_rooms(rooms).encode())
+        atomic_write_bytes(Dataset(out).rooms_path(rooms.scan), dump_rooms(rooms).encode(), durable=False)
     if regions is not None:
-        atomic_write_bytes(Path(out) / "partition_purity.json", json.dumps(rows, indent=1).encode())
+        atomic_write_bytes(Path(out) / "partition_purity.json", json.dumps(rows, indent=1).encode(), durable=False)
     return rows
 
 

@@ -50,13 +50,32 @@ class Graph:
             raise ValueError("self-loops are not allowed")
         if (w != w.T).nnz:
             raise ValueError("weights are not symmetric")
-        self.weights = w
         if positions is not None:
             positions = np.asarray(positions, dtype=np.float64)
             if positions.shape != (n, 3):
                 raise ValueError(f"positions have shape {positions.shape}, expected ({n}, 3)")
+        self._set(w, positions)
+
+    def _set(self, weights: sp.csr_array, positions: np.ndarray | None) -> None:
+        self.weights = weights
         self.positions = positions
         self._paths: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def _from_csr(cls, ids: list[str], rows: np.ndarray, cols: np.ndarray, data: np.ndarray,
+                  positions: np.ndarray | None) -> "Graph":
+        """A graph from edges already known good: unique ids, both directions of every edge,
+        positive finite weights, sorted by (row, col) -- a subgraph of a graph, or the edges of
+        arrays ``from_arrays`` checked. It skips ``__init__``'s checks and conversions, which were
+        most of the cost of partitioning the 90 Matterport3D graphs after betweenness."""
+        g = cls.__new__(cls)
+        g.ids = tuple(ids)
+        g.index = {v: i for i, v in enumerate(g.ids)}
+        n = len(g.ids)
+        indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        g._set(sp.csr_array((data.astype(np.float64), cols.astype(np.int32), indptr), shape=(n, n)), positions)
+        return g
 
     # -- construction ------------------------------------------------------------------------
 
@@ -114,9 +133,8 @@ class Graph:
             i, j = int(keep[a[zero[0]]]), int(keep[b[zero[0]]])
             raise DataError(file, i, "pose", f"same position as record {j}, to which it is "
                             "unobstructed: an edge needs a positive length")
-        m = len(keep)
-        weights = sp.csr_array((length, (a, b)), shape=(m, m))
-        return cls([ids[i] for i in keep], weights, pos[keep])
+        # np.nonzero lists a symmetric, diagonal-free matrix's entries sorted by (row, col).
+        return cls._from_csr([ids[i] for i in keep], a, b, length, pos[keep])
 
     @classmethod
     def from_connectivity(cls, entries: Sequence, file: str | Path = "<entries>") -> "Graph":
@@ -162,15 +180,23 @@ class Graph:
 
     def subgraph(self, nodes: Iterable[str]) -> "Graph":
         """The graph induced by ``nodes``, kept in this graph's node order."""
-        keep = np.array(sorted({self.index[v] for v in nodes}), dtype=np.int64)
+        keep = np.zeros(self.n, dtype=bool)
+        keep[[self.index[v] for v in nodes]] = True
+        new = np.cumsum(keep) - 1  # old index -> new index, order kept
+        w = self.weights
+        rows = np.repeat(np.arange(self.n), np.diff(w.indptr))
+        e = keep[rows] & keep[w.indices]
         pos = None if self.positions is None else self.positions[keep]
-        return Graph([self.ids[i] for i in keep], self.weights[keep][:, keep], pos)
+        return Graph._from_csr([v for v, k in zip(self.ids, keep) if k], new[rows[e]], new[w.indices[e]],
+                               w.data[e], pos)
 
     def components(self) -> list[list[str]]:
         """Connected components, each sorted by id, the list sorted by its first id."""
         if self.n == 0:
             return []
-        _, label = csgraph.connected_components(self.weights, directed=False)
+        # The weights are symmetric, so strong components are the components; asking for
+        # undirected ones would make scipy add the matrix to its transpose first.
+        _, label = csgraph.connected_components(self.weights, directed=True, connection="strong")
         groups: dict[int, list[str]] = {}
         for v, c in zip(self.ids, label):
             groups.setdefault(int(c), []).append(v)

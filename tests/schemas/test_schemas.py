@@ -71,6 +71,8 @@ def test_the_column_checks_give_what_the_model_gives(good):
     (lambda r: r[0].__setitem__("included", "yes"), 0, "included"),
     (lambda r: r[1].__setitem__("included", 1), 1, "included"),
     (lambda r: r[2].__setitem__("pose", [str(x) for x in r[2]["pose"]]), 2, "pose.0"),
+    (lambda r: r[2]["pose"].__setitem__(5, True), 2, "pose.5"),  # a bool is no number here
+    (lambda r: r[1]["unobstructed"].__setitem__(0, 0), 1, "unobstructed.0"),
     (lambda r: r[1].__setitem__("height", -1.5), 1, "height"),
     (lambda r: r[1].__setitem__("height", "1.5"), 1, "height"),
     (lambda r: r[0]["visible"].__setitem__(1, 1), 0, "visible.1"),
