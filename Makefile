@@ -31,9 +31,12 @@ validate: setup
 	$(PY) -m pipeline.cli run --profile $(PROFILE) --out $(OUT) --stages views,validate,qa \
 	  $(if $(AGENTS),--set 'validation.agents=[$(AGENTS)]') $(ARGS)
 
+# One pytest-xdist worker per core (TEST_WORKERS=1 runs in one process); tests/conftest.py keeps
+# the files that share a session fixture on one worker and starts the slowest first.
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 test: setup
 	@bash scripts/system-deps.sh test
-	$(PY) -m pytest -q --durations=10
+	$(PY) -m pytest -q --durations=10 $(if $(filter-out 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder)
 
 bench: setup
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
