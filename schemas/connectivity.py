@@ -99,11 +99,12 @@ _FIELDS = ("image_id", "pose", "included", "visible", "unobstructed", "height")
 
 @dataclass
 class ConnectivityArrays:
-    """A validated connectivity file as columns: N viewpoints, included or not, in file order."""
+    """A validated connectivity file as columns: N viewpoints, included or not, in file order.
+    ``visible`` is validated but not kept: nothing reads it as an array."""
 
     ids: list[str]
     pose: np.ndarray  # (N, 16) row-major camera-to-world
-    included: np.ndarray  # (N,) bool (``visible`` is checked but not kept: nothing reads it as an array)
+    included: np.ndarray  # (N,) bool
     unobstructed: np.ndarray  # (N, N) bool, symmetric
     height: np.ndarray  # (N,)
 

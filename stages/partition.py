@@ -86,9 +86,10 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
     """Partition every ``<scan>_connectivity.json`` of a folder into ``out/rooms/<scan>.json``.
 
     Every file is read and validated before anything is written, so a bad file leaves no
-    partial output; each output is renamed into place whole (not fsynced: a rerun remakes them in a second). Returns one summary row per house; with
-    ``regions`` (a folder of ``<scan>.house`` files or a Matterport3D download) each row also has
-    the partition's purity against the house's regions, and ``out/partition_purity.json`` has them.
+    partial output; each output is renamed into place whole (not fsynced: a rerun remakes them
+    in seconds). Returns one summary row per house; with ``regions`` (a folder of
+    ``<scan>.house`` files or a Matterport3D download) each row also has the partition's purity
+    against the house's regions, and ``out/partition_purity.json`` has them.
     """
     connectivity_dir = Path(connectivity_dir)
     paths = [connectivity_dir / f"{s}{SUFFIX}" for s in dataset_scans(connectivity_dir)]

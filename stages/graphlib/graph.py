@@ -66,8 +66,8 @@ class Graph:
                   positions: np.ndarray | None) -> "Graph":
         """A graph from edges already known good: unique ids, both directions of every edge,
         positive finite weights, sorted by (row, col) -- a subgraph of a graph, or the edges of
-        arrays ``from_arrays`` checked. It skips ``__init__``'s checks and conversions, which were
-        most of the cost of partitioning the 90 Matterport3D graphs after betweenness."""
+        arrays ``from_arrays`` checked. It skips ``__init__``'s conversions and checks: with the
+        subgraph of every house's rooms, they were about a tenth of ``envdream partition``."""
         g = cls.__new__(cls)
         g.ids = tuple(ids)
         g.index = {v: i for i, v in enumerate(g.ids)}

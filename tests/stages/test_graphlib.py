@@ -237,6 +237,18 @@ def test_subgraph_keeps_induced_edges():
     assert sub.ids == ("c0", "c1", "c2", "c4")
     assert sub.edges() == [("c0", "c1", 1.0), ("c1", "c2", 1.0)]
     assert sub.components() == [["c0", "c1", "c2"], ["c4"]]
+    # Built from the parent's arrays without __init__'s checks: the same graph as one built
+    # through them from the induced edges, positions kept.
+    for seed in range(10):
+        ids, edges = random_graph(seed, "sparse")
+        pos = np.random.default_rng(seed).normal(size=(len(ids), 3))
+        g = Graph.from_edges(ids, edges, pos)
+        keep = [v for k, v in enumerate(ids) if k % 3]
+        sub = g.subgraph(reversed(keep))
+        ref = Graph.from_edges(keep, [(a, b, w) for a, b, w in edges if a in keep and b in keep])
+        assert sub.ids == ref.ids and sub.edges() == ref.edges() and (sub.weights != ref.weights).nnz == 0
+        assert np.array_equal(sub.positions, pos[[k for k, v in enumerate(ids) if k % 3]])
+        assert sub.components() == ref.components()
 
 
 def test_graph_rejects_bad_weights():
