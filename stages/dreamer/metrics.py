@@ -264,7 +264,11 @@ class Measurer:
         """Per checkpoint, its dreams of the exported pairs afresh: the ablation's table (without
         class maps, only its spectral peaks and the CLIP-like measures)."""
         out = {}
-        for name, (_, ckpt) in self.models.items():
+        for name, (model, ckpt) in self.models.items():
+            twin = next((done for done in out if same_weights(self.models[done][0], model)), None)
+            if twin is not None:  # the snapshot at the ablation's step when that is the last step
+                out[name] = dict(out[twin])
+                continue
             scores, sem_mae, sem_cos, gen_feats, src_feats = Scores(), [], [], [], []
             size = tuple(ckpt["resolution"])
             for k, pair in enumerate(pairs):
@@ -292,6 +296,12 @@ class Measurer:
                 row["frechet_clip"] = frechet_distance(np.concatenate(gen_feats), np.concatenate(src_feats))
             out[name] = row
         return out
+
+
+def same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    """Whether two models hold the same tensors (then their dreams are the same)."""
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
 def missing_classes(ds: Dataset, pairs: list[PairToMeasure]) -> str | None:

@@ -110,3 +110,24 @@ def test_dream_is_reproducible(dataset):
     assert files == sorted(p.relative_to(two) for p in two.rglob("*") if p.is_file())
     assert all((one / f).read_bytes() == (two / f).read_bytes() for f in files)
     assert cv2.imread(str(next(one.rglob("*.rgb.jpg")))) is not None
+
+
+def test_qa_dreams_a_checkpoint_once_when_another_holds_the_same_weights():
+    """With ablation_steps == steps the snapshot at the ablation's step is the final model:
+    QA's per-checkpoint table reuses its row instead of dreaming the pairs again."""
+    from stages.dreamer.metrics import Measurer, same_weights
+
+    torch.manual_seed(0)
+    full, other = Dreamer(SMALL).eval(), Dreamer(SMALL).eval()
+    twin = Dreamer(SMALL).eval()
+    twin.load_state_dict(full.state_dict())
+    assert same_weights(full, twin) and not same_weights(full, other)
+    dreamt = []
+    pair = SimpleNamespace(a=House("A", ["a0"], rooms=[["a0"]], key_nodes=[]))
+    stub = SimpleNamespace(models={"full": (full, {"resolution": [32, 64], "step": 9}),
+                                   "full_at_ablation": (twin, {"resolution": [32, 64], "step": 9}),
+                                   "noreg": (other, {"resolution": [32, 64], "step": 9})},
+                           dream=lambda name, p: dreamt.append(name) or {})
+    rows = Measurer.model_rows(stub, [pair], "no truth here", SimpleNamespace(clip=None), classes=False)
+    assert dreamt == ["full", "noreg"]
+    assert rows["full_at_ablation"] == rows["full"] and set(rows) == {"full", "full_at_ablation", "noreg"}
