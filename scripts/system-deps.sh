@@ -5,9 +5,12 @@
 # to install. Does nothing when everything is there.
 set -euo pipefail
 missing=()
+# The cache is read once, not piped into `grep -q`: grep exits at its first match, ldconfig then
+# dies of SIGPIPE, and pipefail would count a library that is there as missing.
+libs=$(ldconfig -p 2>/dev/null || true)
 for lib in libusb-1.0.so.0:libusb-1.0-0 libgomp.so.1:libgomp1; do
   so=${lib%%:*}; pkg=${lib##*:}
-  if ! ldconfig -p 2>/dev/null | grep -q "$so"; then missing+=("$pkg"); fi
+  if ! grep -qF "$so" <<<"$libs"; then missing+=("$pkg"); fi
 done
 if [ "${1:-}" = test ] && ! command -v chromium >/dev/null; then missing+=(chromium); fi
 [ ${#missing[@]} -eq 0 ] && exit 0
