@@ -22,6 +22,11 @@ def key_node_count(fraction: float, n: int) -> int:
     return min(n, math.ceil(round(fraction * n, 9)))
 
 
+def _normalised(b: float) -> bool:
+    """A normalised betweenness: finite, in [0, 1] (up to float noise)."""
+    return math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9
+
+
 class RoomsFile(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
@@ -39,14 +44,13 @@ class RoomsFile(BaseModel):
         except ValueError as exc:
             raise DataError(file, self.scan, "scan", str(exc)) from None
         # The common case in one pass (C loops); a failure is then found and named record by record.
-        if not (all(map(is_plain_id, self.betweenness))
-                and all(math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9 for b in self.betweenness.values())):
+        if not (all(map(is_plain_id, self.betweenness)) and all(map(_normalised, self.betweenness.values()))):
             for vp, b in self.betweenness.items():
                 try:
                     check_plain_id(vp, "viewpoint id")
                 except ValueError as exc:
                     raise DataError(file, vp, "betweenness", str(exc)) from None
-                if not (math.isfinite(b) and 0.0 <= b <= 1.0 + 1e-9):
+                if not _normalised(b):
                     raise DataError(file, vp, "betweenness", f"{b} is not in [0, 1]")
         n = len(self.betweenness)
         want = key_node_count(self.key_node_fraction, n)

@@ -32,7 +32,13 @@ GROUPS = {
 # The slowest groups first (`make test --durations` on a 2-core machine: validate 13 min, the tiny
 # end to end 6, the Matterport3D one 4), so that no worker is left alone with one at the end.
 SLOW_FIRST = ("validate", "test_end_to_end.py", "test_mp3d_end_to_end.py", "ray", "models")
-_GROUP_OF = {f"tests/{f}": g for g, files in GROUPS.items() for f in files}
+_GROUP_OF = {f: g for g, files in GROUPS.items() for f in files}
+
+
+def _group(item) -> str:
+    """The test's group: its file's entry in GROUPS, else its file (relative to tests/)."""
+    path = item.nodeid.split("::")[0].removeprefix("tests/")
+    return _GROUP_OF.get(path, path)
 
 
 def pytest_collection_modifyitems(config, items):
@@ -40,15 +46,9 @@ def pytest_collection_modifyitems(config, items):
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         return
     for item in items:
-        path = item.nodeid.split("::")[0]
-        item.add_marker(pytest.mark.xdist_group(_GROUP_OF.get(path, path)))
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
     rank = {g: i for i, g in enumerate(SLOW_FIRST)}
-
-    def order(item):
-        path = item.nodeid.split("::")[0]
-        return rank.get(_GROUP_OF.get(path, path.removeprefix("tests/")), len(rank))
-
-    items.sort(key=order)  # stable: collection order within a group and among the rest
+    items.sort(key=lambda item: rank.get(_group(item), len(rank)))  # stable: collection order otherwise
 
 
 @pytest.fixture(scope="session")
