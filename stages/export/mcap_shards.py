@@ -176,8 +176,8 @@ class EpisodeBuilder:
 
     At each step the agent faces the next viewpoint and sees the discrete view that best shows
     it (the candidate file's view); at the goal it keeps its last heading. A house's graph and
-    views are kept while consecutive episodes stay in the same house (the episode order groups
-    them), and each (viewpoint, view) is JPEG-encoded once.
+    panoramas are kept while consecutive episodes stay in the same house (the episode order
+    groups them), and each (viewpoint, view) is sampled and JPEG-encoded once.
     """
 
     def __init__(self, root: Path, view_width: int, jpeg_quality: int, device: str = "cpu"):
@@ -199,31 +199,31 @@ class EpisodeBuilder:
         self.graph = Graph.from_connectivity(entries, file=ds.connectivity_path(scan))
         self.poses = {e.image_id: [float(x) for x in e.pose] for e in entries}
         self.cands = candidates(self.graph)
-        self.views: dict[str, np.ndarray] = {}
+        self.panos: dict = {}  # viewpoint -> its panorama, (1, 3, H, W) float in [0, 1]
         self.jpegs: dict[tuple[str, int], bytes] = {}
 
     def _view(self, vp: str, ix: int) -> bytes:
         key = (vp, ix)
         if key not in self.jpegs:
-            if vp not in self.views:
-                self.views[vp] = self._render(vp)
-            self.jpegs[key] = encode_jpeg(self.views[vp][ix], self.quality)
+            self.jpegs[key] = encode_jpeg(self._render(vp, ix), self.quality)
             self.encoded += 1
         return self.jpegs[key]
 
-    def _render(self, vp: str) -> np.ndarray:
-        """(36, h, w, 3) uint8 views of one panorama."""
+    def _render(self, vp: str, ix: int) -> np.ndarray:
+        """(h, w, 3) uint8: view ``ix`` of one panorama. Paths show about 3 of a viewpoint's 36
+        views, so each is sampled on its own when first needed."""
         import torch
 
         from schemas.layout import Dataset
         from stages.features import read_pano
         from stages.world.views import pano_to_views
 
-        pano = read_pano(Dataset(self.root).pano_path(self.scan, vp))
         with torch.inference_mode():
-            x = torch.from_numpy(pano).to(self.device).permute(2, 0, 1)[None].float().div_(255)
-            views = pano_to_views(x, self.size)[0]
-            return views.mul(255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).cpu().numpy()
+            if vp not in self.panos:
+                pano = read_pano(Dataset(self.root).pano_path(self.scan, vp))
+                self.panos[vp] = torch.from_numpy(pano).to(self.device).permute(2, 0, 1)[None].float().div_(255)
+            view = pano_to_views(self.panos[vp], self.size, views=[ix])[0, 0]
+            return view.mul(255).round_().clamp_(0, 255).to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
     def build(self, index: int, split: str, ep, instruction_index: int, source: str = "annotations") -> Episode:
         from schemas.errors import DataError
@@ -235,14 +235,14 @@ class EpisodeBuilder:
         problem = path_problem(ep, self.graph)
         if problem is not None:
             raise DataError(source, f"path_id {ep.path_id}", *problem)
-        _, elevations = view_angles()
+        headings, elevations = view_angles()
         heading = float(ep.heading)
         steps = []
         for s, vp in enumerate(ep.path):
             if s + 1 < len(ep.path):
                 ix, _, rel_h, _ = self.cands[vp][ep.path[s + 1]]
                 ix = int(ix)
-                heading = float(wrap_heading(view_angles()[0][ix] + rel_h))
+                heading = float(wrap_heading(headings[ix] + rel_h))
             else:
                 ix = 12 + int(round(wrap_heading(heading) / (math.pi / 6))) % 12
             steps.append(Step(vp, self.poses[vp], heading, float(elevations[ix]), ix, self._view(vp, ix)))

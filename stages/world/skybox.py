@@ -31,6 +31,7 @@ file helpers convert to and from OpenCV's BGR.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -104,6 +105,18 @@ def _pano_coords(dirs: np.ndarray, height: int, width: int) -> tuple[np.ndarray,
     return x.astype(np.float32), y.astype(np.float32)
 
 
+@functools.lru_cache(maxsize=8)
+def _face_maps(rotation: bytes, face_size: int, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.remap``'s maps from the six faces to the panorama, kept for the next call with the
+    same pose: a viewpoint's RGB and depth share them, and procedural houses share one pose."""
+    rot = np.frombuffer(rotation, dtype=np.float64).reshape(3, 3)
+    dirs = face_directions(face_size, rot).reshape(6 * face_size, face_size, 3)
+    maps = _pano_coords(dirs, height, width)
+    for m in maps:
+        m.flags.writeable = False  # shared between calls
+    return maps
+
+
 def _interp(nearest: bool) -> int:
     return cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
 
@@ -115,8 +128,8 @@ def pano_to_faces(pano: np.ndarray, rotation: np.ndarray, face_size: int = FACE_
     ``nearest`` for depth and label maps; bilinear otherwise.
     """
     h, w = pano.shape[:2]
-    dirs = face_directions(face_size, rotation).reshape(6 * face_size, face_size, 3)
-    x, y = _pano_coords(dirs, h, w)
+    rotation = np.ascontiguousarray(rotation, dtype=np.float64)
+    x, y = _face_maps(rotation.tobytes(), face_size, h, w)
     padded = np.concatenate([pano[:, -1:], pano, pano[:, :1]], axis=1)  # heading wraps round
     out = cv2.remap(padded, x, y, _interp(nearest), borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(6, face_size, face_size, *pano.shape[2:])

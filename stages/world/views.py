@@ -72,10 +72,12 @@ def _grid(pano_w: int, size: tuple[int, int], device, dtype) -> torch.Tensor:
     return grid
 
 
-def pano_to_views(panos: torch.Tensor, size: tuple[int, int] = (48, 64), mode: str = "bilinear") -> torch.Tensor:
-    """The 36 views (B, 36, C, h, w) of panoramas (B, C, H, W).
+def pano_to_views(panos: torch.Tensor, size: tuple[int, int] = (48, 64), mode: str = "bilinear",
+                  views: list[int] | None = None) -> torch.Tensor:
+    """The 36 views (B, 36, C, h, w) of panoramas (B, C, H, W), or only ``views`` (B, len(views), ...).
 
-    ``mode="nearest"`` for label maps (classes, instances), bilinear for images.
+    ``mode="nearest"`` for label maps (classes, instances), bilinear for images. A view's pixels
+    are the same whether it is sampled alone or with the others.
     """
     if panos.ndim != 4:
         raise ValueError(f"panos must be (B, C, H, W), got {tuple(panos.shape)}")
@@ -84,9 +86,13 @@ def pano_to_views(panos: torch.Tensor, size: tuple[int, int] = (48, 64), mode: s
     padded = torch.cat([panos[..., -1:], panos, panos[..., :1]], dim=-1)  # heading wraps round
     dtype = panos.dtype if panos.is_floating_point() else torch.float32
     src = padded if panos.is_floating_point() else padded.to(dtype)
-    grid = _grid(w, (h_out, w_out), panos.device, dtype).expand(b, -1, -1, -1)
-    out = F.grid_sample(src, grid, mode=mode, padding_mode="border", align_corners=False)
-    out = out.view(b, c, N_VIEWS, h_out, w_out).permute(0, 2, 1, 3, 4)
+    grid = _grid(w, (h_out, w_out), panos.device, dtype)
+    k = N_VIEWS
+    if views is not None:
+        k = len(views)
+        grid = grid.view(N_VIEWS, h_out, w_out, 2)[list(views)].reshape(1, k * h_out, w_out, 2)
+    out = F.grid_sample(src, grid.expand(b, -1, -1, -1), mode=mode, padding_mode="border", align_corners=False)
+    out = out.view(b, c, k, h_out, w_out).permute(0, 2, 1, 3, 4)
     return out if panos.is_floating_point() else out.round().to(panos.dtype)
 
 

@@ -164,6 +164,18 @@ def test_pano_to_views_batched_differentiable_and_labels(scene):
     assert from_pano.dtype == np.int32 and np.mean(from_pano == direct) > 0.9
 
 
+def test_views_sampled_alone_equal_the_full_set():
+    # The MCAP export samples only the views a path shows; its JPEGs must be the full set's.
+    panos = torch.rand(2, 3, 64, 128)
+    full = pano_to_views(panos, (12, 16))
+    some = pano_to_views(panos, (12, 16), views=[35, 0, 17])
+    assert some.shape == (2, 3, 3, 12, 16)
+    assert torch.equal(some, full[:, [35, 0, 17]])
+    labels = torch.randint(0, 40, (1, 1, 64, 128), dtype=torch.int32)
+    assert torch.equal(pano_to_views(labels, (12, 16), "nearest", views=[5])[:, 0],
+                       pano_to_views(labels, (12, 16), "nearest")[:, 5])
+
+
 def test_png16_round_trips_through_cv2_and_pillow():
     import io
 
