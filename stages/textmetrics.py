@@ -39,33 +39,36 @@ def ngrams(words: Sequence[str], n: int) -> list[tuple[str, ...]]:
     return [tuple(words[i : i + n]) for i in range(len(words) - n + 1)]
 
 
-def ngram_counts(texts: Sequence[str], n: int) -> Counter:
-    return Counter(g for t in texts for g in ngrams(tokens(t), n))
+def ngram_counts(texts: Sequence[str], n: int, toks: Sequence[Sequence[str]] | None = None) -> Counter:
+    """Counts of the corpus's n-grams; ``toks`` are its texts' ``tokens`` when already split."""
+    return Counter(g for ws in (toks if toks is not None else map(tokens, texts)) for g in ngrams(ws, n))
 
 
-def duplicate_rate(texts: Sequence[str]) -> float:
+def duplicate_rate(texts: Sequence[str], toks: Sequence[Sequence[str]] | None = None) -> float:
     """Share of instructions whose words repeat an earlier instruction's exactly."""
     if not texts:
         return 0.0
-    return 1.0 - len({" ".join(tokens(t)) for t in texts}) / len(texts)
+    return 1.0 - len({" ".join(ws) for ws in (toks if toks is not None else map(tokens, texts))}) / len(texts)
 
 
-def distinct_n(texts: Sequence[str], n: int) -> float:
+def distinct_n(texts: Sequence[str], n: int, counts: Counter | None = None) -> float:
     """Distinct n-grams over all n-grams of the corpus (0 for a corpus without any)."""
-    counts = ngram_counts(texts, n)
+    counts = ngram_counts(texts, n) if counts is None else counts
     total = sum(counts.values())
     return len(counts) / total if total else 0.0
 
 
 def diversity(texts: Sequence[str]) -> dict[str, float]:
     """Duplicate rate, distinct-1/2, vocabulary and mean length (words) of a corpus."""
+    toks = [tokens(t) for t in texts]  # once: QA scores 500K instructions
+    unigrams = ngram_counts(texts, 1, toks)
     return {
         "instructions": len(texts),
-        "duplicate_rate": duplicate_rate(texts),
-        "distinct_1": distinct_n(texts, 1),
-        "distinct_2": distinct_n(texts, 2),
-        "vocabulary": len(ngram_counts(texts, 1)),
-        "mean_words": sum(len(tokens(t)) for t in texts) / len(texts) if texts else 0.0,
+        "duplicate_rate": duplicate_rate(texts, toks),
+        "distinct_1": distinct_n(texts, 1, unigrams),
+        "distinct_2": distinct_n(texts, 2, ngram_counts(texts, 2, toks)),
+        "vocabulary": len(unigrams),
+        "mean_words": sum(map(len, toks)) / len(texts) if texts else 0.0,
     }
 
 

@@ -174,8 +174,9 @@ def r2r_comparison(texts: Sequence[str], rng: np.random.Generator, ref: dict | N
         return {}
     sizes = sorted(int(n) for n in ref["sizes"])
     fit = [n for n in sizes if n <= len(texts)]
-    out: dict = {"js_unigram": tm.js_divergence(tm.ngram_counts(texts, 1), {(w,): c for w, c in ref["unigrams"].items()}),
-                 "js_bigram": tm.js_divergence(tm.ngram_counts(texts, 2),
+    toks = [tm.tokens(t) for t in texts]
+    out: dict = {"js_unigram": tm.js_divergence(tm.ngram_counts(texts, 1, toks), {(w,): c for w, c in ref["unigrams"].items()}),
+                 "js_bigram": tm.js_divergence(tm.ngram_counts(texts, 2, toks),
                                                {tuple(g.split()): c for g, c in ref["bigrams"].items()},
                                                q_total=ref["bigram_total"])}
     if fit:
