@@ -10,6 +10,14 @@ world:
   pano_height: 256
 partition:
   key_node_fraction: 0.1   # KED: the top 10% by betweenness are key nodes
+clip:
+  # Measured at half the steps on the default world (2026-12-24, `--stages train-clip`): at 1,500
+  # steps held-out image-to-text recall@1/@5 was 0.268/0.622 against 0.314/0.720 at 3,000.
+  steps: 3000
+speaker:
+  # At 2,000 steps BLEU-4 0.360 and CIDEr 0.781 on the 825 held-out paths, against 0.370 and
+  # 0.799 at 4,000 (the same CLIP-like encoder); 4,000 costs about 4 minutes more on 2 cores.
+  steps: 4000
 dreamer:
   # Sized for a 2-core CPU: trains and dreams at 256x128, about 3 s a step. 300 steps, not
   # 1000: on the full default run the model at step 300 dreamt within 0.05 dB PSNR, 0.23 colour
