@@ -107,6 +107,12 @@ class LocalExecutor:
             for fut in pending:
                 fut.cancel()
 
+    def release_workers(self) -> None:
+        """Stop the worker processes between stages. A worker keeps the memory of its last
+        tasks (a captioning worker about 1.8 GB); a stage that runs in the driver gets it back,
+        and the next parallel stage starts fresh workers (a few seconds)."""
+        self.close()
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)

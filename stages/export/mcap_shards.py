@@ -199,7 +199,7 @@ class EpisodeBuilder:
         self.graph = Graph.from_connectivity(entries, file=ds.connectivity_path(scan))
         self.poses = {e.image_id: [float(x) for x in e.pose] for e in entries}
         self.cands = candidates(self.graph)
-        self.panos: dict = {}  # viewpoint -> its panorama, (1, 3, H, W) float in [0, 1]
+        self.panos: dict[str, np.ndarray] = {}  # viewpoint -> its panorama, (H, W, 3) uint8
         self.jpegs: dict[tuple[str, int], bytes] = {}
 
     def _view(self, vp: str, ix: int) -> bytes:
@@ -218,11 +218,11 @@ class EpisodeBuilder:
         from stages.features import read_pano
         from stages.world.views import pano_to_views
 
+        if vp not in self.panos:  # kept as uint8: a float copy of every panorama of a big house is GBs
+            self.panos[vp] = read_pano(Dataset(self.root).pano_path(self.scan, vp))
         with torch.inference_mode():
-            if vp not in self.panos:
-                pano = read_pano(Dataset(self.root).pano_path(self.scan, vp))
-                self.panos[vp] = torch.from_numpy(pano).to(self.device).permute(2, 0, 1)[None].float().div_(255)
-            view = pano_to_views(self.panos[vp], self.size, views=[ix])[0, 0]
+            x = torch.from_numpy(self.panos[vp]).to(self.device).permute(2, 0, 1)[None].float().div_(255)
+            view = pano_to_views(x, self.size, views=[ix])[0, 0]
             return view.mul(255).round_().clamp_(0, 255).to(torch.uint8).permute(1, 2, 0).cpu().numpy()
 
     def build(self, index: int, split: str, ep, instruction_index: int, source: str = "annotations") -> Episode:

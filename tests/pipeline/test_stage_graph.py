@@ -44,6 +44,14 @@ def test_outputs_equal_a_sequential_run(tmp_path):
     assert differ == {"meet/left.json"}  # what the sequential run could not do; every other byte is equal
 
 
+def test_a_stage_in_the_driver_runs_without_idle_workers(tmp_path):
+    """make's tasks ran in two worker processes; census (not parallel) runs in the driver, where
+    the workers would only hold memory (the default run's filter: 8 GB with them, measured)."""
+    summaries = toy_stages.run(tmp_path, workers=2, stages=["make", "census"])
+    assert summaries[0].ran > 1
+    assert json.loads((tmp_path / "census.json").read_text()) == {"workers": 0}
+
+
 def test_a_failing_stage_stops_the_run_and_leaves_its_neighbours_resumable(tmp_path):
     """sum fails on a bad record while left and right run beside it: the run raises the sum's
     error (not a broken pool: it crossed from a worker process), keeps what finished, and a

@@ -155,6 +155,26 @@ class AfterStage(Stage):
         return {}
 
 
+class CensusStage(Stage):
+    """Runs in the driver (not parallel) and counts the pool workers still alive there: the
+    runner stops them first, so that their memory is this stage's."""
+
+    name = "census"
+    config_key = "meet"
+    needs = ("make",)
+    parallel = False
+
+    def tasks(self, root: Path) -> list[str]:
+        return ["census"]
+
+    def run(self, ctx: TaskContext) -> dict:
+        import psutil
+
+        workers = [p for p in psutil.Process().children(recursive=True) if "spawn_main" in " ".join(p.cmdline())]
+        ctx.write_json("census.json", {"workers": len(workers)})
+        return {}
+
+
 ENTRIES = (
     StageEntry("make", "make", "tests.pipeline.toy_stages:MakeStage", "tests.pipeline.toy_stages:MakeConfig"),
     StageEntry("sum", "sum", "tests.pipeline.toy_stages:SumStage", "tests.pipeline.toy_stages:SumConfig"),
@@ -162,6 +182,7 @@ ENTRIES = (
     StageEntry("left", "meet", "tests.pipeline.toy_stages:LeftStage", "tests.pipeline.toy_stages:MeetConfig"),
     StageEntry("right", "meet", "tests.pipeline.toy_stages:RightStage", "tests.pipeline.toy_stages:MeetConfig"),
     StageEntry("after", "meet", "tests.pipeline.toy_stages:AfterStage", "tests.pipeline.toy_stages:MeetConfig"),
+    StageEntry("census", "meet", "tests.pipeline.toy_stages:CensusStage", "tests.pipeline.toy_stages:MeetConfig"),
 )
 
 
