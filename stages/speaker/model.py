@@ -24,6 +24,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from stages.layers import Dropout
 from stages.text import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Tokenizer
 
 ANGLE_DIM = 4
@@ -85,7 +86,7 @@ class TrajectoryEncoder(nn.Module):
         self.view_query = nn.Linear(cfg.hidden, width, bias=False)
         self.view_out = nn.Linear(cfg.hidden + width, cfg.hidden, bias=False)
         self.post = nn.LSTM(cfg.hidden, cfg.hidden, batch_first=True)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
 
     def forward(self, pano, chosen, mask):
         """``pano`` [B,T,36,F] and ``chosen`` [B,T,F] (features with their angles) -> ([B,T,H], state)."""
@@ -123,7 +124,7 @@ class InstructionDecoder(nn.Module):
         self.embed = nn.Embedding(cfg.vocab_size, cfg.word_dim, padding_idx=PAD_ID)
         self.lstm = nn.LSTM(cfg.word_dim, cfg.hidden, batch_first=True)
         self.attn = Attention(cfg.hidden)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
         self.head = nn.Linear(cfg.hidden, cfg.vocab_size)
 
     def forward(self, words, state, ctx, mask):
