@@ -19,7 +19,7 @@ speaker:
   # 0.799 at 4,000 (the same CLIP-like encoder); 4,000 costs about 4 minutes more on 2 cores.
   steps: 4000
 dreamer:
-  # Sized for a 2-core CPU: trains and dreams at 256x128, about 3 s a step. 300 steps, not
+  # Sized for a 2-core CPU: trains and dreams at 256x128, 1-1.5 s a step. 300 steps, not
   # 1000: on the full default run the model at step 300 dreamt within 0.05 dB PSNR, 0.23 colour
   # distance and 0.002 structure of the one at step 1000, against the ground-truth swaps (QA's
   # dreamer table), so the last 700 steps bought nothing for 35 minutes. With a GPU,
@@ -29,9 +29,10 @@ dreamer:
   lambda_adv: 0.1   # see tiny.yaml: at 1.0 short CPU runs collapse to grey
   lambda_dec: 0.1
   resolution: [128, 256]
-  # The ablation without L_reg is compared with the full model's weights at the same step. At
-  # 300 steps the two dreamt within 0.02 dB PSNR of each other (18.27 and 18.25 dB against the
-  # ground-truth swaps); 150 halves its 3.6 minutes.
+  # The ablation without L_reg is compared with the full model's weights at the same step. On
+  # the full default run it found the same at 150 steps as at 300: PSNR 0.01 dB higher without
+  # L_reg, a worse semantic match (CLIP cosine distance 0.341 against 0.324 at 150 and 0.318 at
+  # 300; Frechet CLIP 0.072 against 0.057 and 0.054). 150 steps halve its 3.6 minutes.
   ablation_steps: 150
   image_every: 150
 dream:
