@@ -5,12 +5,17 @@ not only on the dataset: the figures are those of the run that made each stage's
 """
 from __future__ import annotations
 
+from stages import REGISTRY
 from stages.qa import report as html
 from stages.qa.builder import Report, section, table
 
 
 def build(r: Report) -> dict:
-    stages = {k: v for k, v in r.data.manifest.get("stages", {}).items() if v.get("cost")}
+    # In pipeline order (the manifest keeps them sorted by name), so the chart reads top to bottom
+    # as the run went; names the registry lacks (an older dataset's) come last.
+    order = {row[0]: k for k, row in enumerate(REGISTRY)}
+    stages = {k: v for k, v in sorted(r.data.manifest.get("stages", {}).items(),
+                                      key=lambda kv: (order.get(kv[0], len(order)), kv[0])) if v.get("cost")}
     r.metrics["timing"] = {k: v["cost"] for k, v in stages.items()}
     if not stages:
         return section("timing", "Time and memory per stage", absent="No stage costs in manifest.json.")
