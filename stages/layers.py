@@ -11,7 +11,7 @@ class Dropout(nn.Module):
 
     Why not ``nn.Dropout``: on the CPU its ``bernoulli_`` draws the mask two to three times
     slower (2 cores: 21.8 ms against 8.7 ms for the speaker's [64, 7, 36, 132] panorama
-    features), and dropout was a sixth of the speaker's training time. The validation agents
+    features); 400 speaker steps took 99 s instead of 104 s. The validation agents
     keep ``nn.Dropout``: theirs acts on small hidden states, and their measured figures were
     drawn with its random stream.
     """
