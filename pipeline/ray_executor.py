@@ -62,6 +62,10 @@ class RayExecutor:
             for ref in pending:
                 ray.cancel(ref)
 
+    def release_workers(self) -> None:
+        """Nothing to do: Ray keeps and reaps its own worker pool, which may serve other
+        drivers, so the runner does not stop its workers between stages."""
+
     def close(self) -> None:
         if self._started_here:
             self._ray.shutdown()

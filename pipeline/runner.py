@@ -292,7 +292,7 @@ class _Scheduler:
             if not (stage.parallel and self.side_by_side):
                 if running or ready:  # it needs the machine to itself: wait, and let none overtake it
                     break
-                if not stage.parallel and hasattr(self.executor, "release_workers"):
+                if not stage.parallel:
                     # Nothing else runs: the idle workers would only hold memory (before the
                     # plan, whose meter starts the stage's peak).
                     self.executor.release_workers()
