@@ -292,7 +292,7 @@ class _Scheduler:
             if not (stage.parallel and self.side_by_side):
                 if running or ready:  # it needs the machine to itself: wait, and let none overtake it
                     break
-                if not stage.parallel:
+                if not stage.parallel and self.executor is not None:
                     # Nothing else runs: the idle workers would only hold memory (before the
                     # plan, whose meter starts the stage's peak).
                     self.executor.release_workers()
