@@ -4,6 +4,7 @@ python-igraph script (bench/igraph_partition.py, a C core). Issue 22's goal: a r
 """
 from __future__ import annotations
 
+import resource
 import subprocess
 import sys
 import tempfile
@@ -16,13 +17,19 @@ HERE = Path(__file__).resolve().parent
 REPEATS = 5
 
 
-def _best(cmd: list[str]) -> float:
-    best = float("inf")
+def _cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _best(cmd: list[str]) -> tuple[float, float]:
+    """(wall, CPU seconds) of the fastest of REPEATS runs; CPU counts every process of the run."""
+    best = (float("inf"), float("nan"))
     for _ in range(REPEATS):
         with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
+            cpu, start = _cpu(), time.perf_counter()
             subprocess.run(cmd + [out], check=True, stdout=subprocess.DEVNULL, cwd=HERE.parent)
-            best = min(best, time.perf_counter() - start)
+            best = min(best, (time.perf_counter() - start, _cpu() - cpu))
     return best
 
 
@@ -30,18 +37,19 @@ def run() -> list[dict]:
     if not CONNECTIVITY.is_dir():
         return [{"name": "partition end to end, 90 MP3D graphs", "value": float("nan"), "unit": "s",
                  "target": None, "note": f"skipped: {CONNECTIVITY} absent"}]
-    ours = _best([sys.executable, "-m", "pipeline.cli", "partition", str(CONNECTIVITY), "--out"])
+    ours, ours_cpu = _best([sys.executable, "-m", "pipeline.cli", "partition", str(CONNECTIVITY), "--out"])
     rows = [{"name": "envdream partition, 90 MP3D graphs, end to end", "value": ours, "unit": "s",
-             "target": None, "note": f"a fresh process each time, min of {REPEATS}"}]
+             "target": None, "note": f"a fresh process each time, min of {REPEATS}; "
+                                     f"{ours_cpu:.2f} s CPU (its processes share the cores)"}]
     try:
         import igraph  # noqa: F401  (benchmark-only: requirements-bench.txt)
     except ImportError:
         rows.append({"name": "igraph script, same job", "value": float("nan"), "unit": "s", "target": None,
                      "note": "skipped: igraph not installed (pip install -r requirements-bench.txt)"})
         return rows
-    theirs = _best([sys.executable, str(HERE / "igraph_partition.py"), str(CONNECTIVITY)])
+    theirs, theirs_cpu = _best([sys.executable, str(HERE / "igraph_partition.py"), str(CONNECTIVITY)])
     rows += [{"name": "igraph script, same job, end to end", "value": theirs, "unit": "s", "target": None,
-              "note": "python-igraph 1.0 betweenness and components"},
+              "note": f"python-igraph 1.0 betweenness and components; {theirs_cpu:.2f} s CPU (one core)"},
              {"name": "envdream partition / igraph script", "value": ours / theirs, "unit": "ratio",
               "target": 1.0, "note": "issue 22: no slower than the igraph script"}]
     return rows

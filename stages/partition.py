@@ -6,6 +6,9 @@ corridors every route passes -- and the connected blocks left between them as ro
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -81,8 +84,28 @@ def region_purity(rooms: RoomsFile, house_path: Path) -> dict:
             "adjusted_rand_index": adjusted_rand_index(truth, pred) if common else None}
 
 
+def _partition_files(paths: list[Path], key_node_fraction: float, weighted: bool,
+                     threads: int | None) -> list[RoomsFile]:
+    houses = [read_graph(p) for p in paths]
+    bcs = betweenness_centrality([g for _, g in houses], weighted, threads=threads)
+    return [partition_graph(scan, g, key_node_fraction, weighted, bc) for (scan, g), bc in zip(houses, bcs)]
+
+
+def _split_by_size(paths: list[Path], parts: int) -> list[list[Path]]:
+    """``paths`` in ``parts`` groups of about equal bytes (largest first, each to the lightest
+    group): reading, validating and betweenness all grow with a file's n^2 booleans."""
+    groups: list[list[Path]] = [[] for _ in range(parts)]
+    load = [0] * parts
+    for path in sorted(paths, key=lambda p: -p.stat().st_size):
+        k = load.index(min(load))
+        groups[k].append(path)
+        load[k] += path.stat().st_size
+    return groups
+
+
 def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float = 0.1,
-                     weighted: bool = True, regions: Path | None = None) -> list[dict]:
+                     weighted: bool = True, regions: Path | None = None,
+                     workers: int | None = None) -> list[dict]:
     """Partition every ``<scan>_connectivity.json`` of a folder into ``out/rooms/<scan>.json``.
 
     Every file is read and validated before anything is written, so a bad file leaves no
@@ -90,20 +113,32 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
     in seconds). Returns one summary row per house; with ``regions`` (a folder of
     ``<scan>.house`` files or a Matterport3D download) each row also has the partition's purity
     against the house's regions, and ``out/partition_purity.json`` has them.
+
+    The files are split over ``workers`` processes (default: the usable cores): this process
+    and forked children, which start with its imports, so a child costs milliseconds. Reading
+    JSON holds the GIL, so threads could not share it; on 2 cores the 90 Matterport3D houses
+    take half the time. Results do not depend on the split.
     """
     connectivity_dir = Path(connectivity_dir)
     paths = [connectivity_dir / f"{s}{SUFFIX}" for s in dataset_scans(connectivity_dir)]
     if not paths:
         raise DataError(connectivity_dir, "-", None, f"no *{SUFFIX} files in this folder")
-    houses = [read_graph(p) for p in paths]
+    parts = max(1, min(workers or len(os.sched_getaffinity(0)), len(paths)))
+    if parts == 1:
+        results = _partition_files(paths, key_node_fraction, weighted, threads=None)
+    else:
+        mine, *theirs = _split_by_size(paths, parts)
+        with ProcessPoolExecutor(parts - 1, mp_context=multiprocessing.get_context("fork")) as pool:
+            futures = [pool.submit(_partition_files, g, key_node_fraction, weighted, 1) for g in theirs]
+            done = dict(zip(mine, _partition_files(mine, key_node_fraction, weighted, threads=1)))
+            for group, future in zip(theirs, futures):
+                done.update(zip(group, future.result()))
+        results = [done[p] for p in paths]
     truth = {}
     if regions is not None:
-        truth = {scan: path for scan, _ in houses if (path := house_file(regions, scan)) is not None}
+        truth = {r.scan: path for r in results if (path := house_file(regions, r.scan)) is not None}
         if not truth:
-            raise DataError(regions, "-", None, f"no <scan>.house file for any of the {len(houses)} scans")
-    bcs = betweenness_centrality([g for _, g in houses], weighted)
-    results = [partition_graph(scan, g, key_node_fraction, weighted, bc)
-               for (scan, g), bc in zip(houses, bcs)]
+            raise DataError(regions, "-", None, f"no <scan>.house file for any of the {len(results)} scans")
     rows = [summary(r) for r in results]
     if regions is not None:
         for row, rooms in zip(rows, results):

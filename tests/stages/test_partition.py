@@ -135,6 +135,35 @@ def test_partition_folder_leaves_nothing_when_a_house_is_bad(tmp_path):
         partition_folder(tmp_path / "nothing-here", tmp_path / "out")
 
 
+@pytest.mark.parametrize("bad_size", [5, 9])
+def test_partition_folder_in_processes_reports_a_bad_house_from_either(tmp_path, bad_size):
+    # The largest file stays in this process and the next goes to the forked child, so a bad
+    # house of 9 viewpoints is read here and one of 5 in the child: both errors must arrive
+    # whole, and neither may leave output.
+    src = tmp_path / "connectivity"
+    write_house(src, "alpha", 9 if bad_size == 5 else 5)
+    bad = write_house(src, "beta", bad_size)
+    records = json.loads(bad.read_text())
+    records[3]["unobstructed"][2] = False
+    bad.write_text(json.dumps(records))
+    with pytest.raises(DataError) as err:
+        partition_folder(src, tmp_path / "out", workers=2)
+    assert (err.value.file, err.value.record, err.value.field) == (str(bad), 2, "unobstructed[3]")
+    assert not (tmp_path / "out").exists()
+
+
+def test_partition_folder_gives_the_same_files_in_one_process_or_three(tmp_path):
+    src = tmp_path / "connectivity"
+    for k, n in enumerate([4, 12, 7, 5, 9]):
+        write_house(src, f"h{k}", n)
+    one = partition_folder(src, tmp_path / "one", workers=1)
+    three = partition_folder(src, tmp_path / "three", workers=3)
+    assert one == three and [r["scan"] for r in one] == ["h0", "h1", "h2", "h3", "h4"]
+    for k in range(5):
+        name = f"rooms/h{k}.json"
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "three" / name).read_bytes()
+
+
 class _Config:
     seed = 0
     partition = PartitionConfig(key_node_fraction=0.2)
