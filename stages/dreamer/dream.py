@@ -11,7 +11,6 @@ classical baseline the learned dreamer (``method: ked``) is measured against.
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ from stages.dreamer.data import House, load_house, load_panos, read_classes, rea
 from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
 from stages.dreamer.model import Dreamer, load_dreamer
 from stages.dreamer.transfer import colour_transfer
+from stages.precision import autocast
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
@@ -104,12 +104,6 @@ def new_image_ids(scan: str, old_ids: list[str]) -> dict[str, str]:
     return dict(zip(sorted(old_ids), fresh))
 
 
-def _autocast(device: torch.device):
-    if device.type == "cuda":
-        return torch.autocast("cuda", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
-
-
 @torch.no_grad()
 def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamPlan,
                     size: tuple[int, int], batch: int, device) -> dict[str, np.ndarray]:
@@ -121,7 +115,7 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
     codes = {}
     for i in range(0, len(sources), batch):
         chunk = sources[i : i + batch]
-        with _autocast(dev):
+        with autocast(dev):
             f_tex = model.E.texture(load_panos(ds, b.scan, chunk, size, dev, classes))
         codes.update(zip(chunk, f_tex.float()))
     vps = [vp for vp in a.viewpoints if vp in plan.texture_source]
@@ -133,7 +127,7 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
                    if img.shape[:2] != tuple(size) else img for img in native]
         x = to_tensor(resized, dev, [read_classes(ds.pano_path(a.scan, vp, "sem"), size) for vp in chunk] if classes else None)
         f_tex = torch.stack([codes[plan.texture_source[vp]] for vp in chunk])
-        with _autocast(dev):
+        with autocast(dev):
             images = to_uint8(model.G(f_tex, model.E.semantic(x)))
         for vp, img, src in zip(chunk, images, native):
             if img.shape[:2] != src.shape[:2]:

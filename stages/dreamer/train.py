@@ -8,7 +8,6 @@ killed part-way may also be restarted with more ``steps``: it goes on from its l
 """
 from __future__ import annotations
 
-import contextlib
 import shutil
 import time
 from dataclasses import asdict, dataclass
@@ -23,6 +22,7 @@ from stages.dreamer.figures import write_figures
 from stages.dreamer.losses import Frozen, LossSettings, discriminator_step, generator_step
 from stages.dreamer.model import Dreamer, check_resolution, checkpoint_dict
 from stages.dreamer.sampler import PanoSampler
+from stages.precision import autocast
 from stages.training import save_checkpoint
 
 
@@ -37,12 +37,6 @@ class Run:
     figure_prefix: str
     snapshot_at: int = 0
     """Also keep the weights at this step (the full model, to compare with the ablation)."""
-
-
-def _autocast(device: torch.device):
-    if device.type == "cuda":
-        return torch.autocast("cuda", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
 
 
 def _resumable(ckpt: dict, run: Run) -> bool:
@@ -99,7 +93,7 @@ def fit(params: DreamerConfig, run: Run, sampler: PanoSampler, frozen: Frozen, s
 
         # Generator side: E, G, M under eq. 8; D is only read.
         model.D.requires_grad_(False)
-        with _autocast(dev):
+        with autocast(dev):
             g = generator_step(model, pano_a, pano_b, run.settings, frozen, trajectories)
         opt_g.zero_grad(set_to_none=True)
         g.losses["total"].backward()
@@ -107,7 +101,7 @@ def fit(params: DreamerConfig, run: Run, sampler: PanoSampler, frozen: Frozen, s
         model.D.requires_grad_(True)
 
         # Discriminator side: real panoramas against the reconstructions and both swaps.
-        with _autocast(dev):
+        with autocast(dev):
             d = discriminator_step(model, g, run.settings)
         opt_d.zero_grad(set_to_none=True)
         d["d_total"].backward()

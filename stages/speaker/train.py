@@ -26,6 +26,7 @@ from stages import textmetrics
 from stages.speaker.data import TrajectoryFeatures, house_trajectory_features
 from stages.speaker.decoding import Decoding
 from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
+from stages.precision import autocast
 from stages.text import Tokenizer, pad_batch
 from stages.training import TrainerConfig, fit, loss_curve_png, save_checkpoint
 
@@ -93,7 +94,10 @@ def train_speaker(p: SpeakerConfig, data: EpisodeSet, tok: Tokenizer, seed: int,
         rows = torch.tensor([pairs[k][0] for k in pick], device=device)
         ids, lengths = pad_batch([pairs[k][1] for k in pick])
         pano, view_ix, angles, steps = traj.batch(rows)
-        return model.nll(pano, view_ix, angles, torch.tensor(ids, device=device), lengths, steps).mean()
+        # Mixed precision for training only: decoding (evaluation, captions) stays fp32, since a
+        # bf16 LSTM state would drift over an 80-word instruction.
+        with autocast(device):
+            return model.nll(pano, view_ix, angles, torch.tensor(ids, device=device), lengths, steps).mean()
 
     losses = fit(model, p, step_loss, seed, "train-speaker", resume_path, stop_after, log)
     return model, losses
