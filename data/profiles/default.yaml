@@ -16,11 +16,12 @@ clip:
   steps: 3000
 speaker:
   # At 2,000 steps BLEU-4 0.360 and CIDEr 0.781 on the 825 held-out paths, against 0.370 and
-  # 0.799 at 4,000 (the same CLIP-like encoder); 4,000 costs about 4 minutes more on 2 cores.
+  # 0.799 at 4,000 (the same CLIP-like encoder); 4,000 costs about 2 minutes more on 2 cores
+  # with bf16 steps (0.066 s a step in the full run of 2026-12-24 14:52; 4 minutes in fp32).
   steps: 4000
 dreamer:
-  # Sized for a 2-core CPU: trains and dreams at 256x128, 1-1.5 s a step. 300 steps, not
-  # 1000: on the full default run the model at step 300 dreamt within 0.05 dB PSNR, 0.23 colour
+  # Sized for a 2-core CPU: trains and dreams at 256x128, 0.8 s a step in bf16 (1-1.5 s in fp32).
+  # 300 steps, not 1000: on the full default run the model at step 300 dreamt within 0.05 dB PSNR, 0.23 colour
   # distance and 0.002 structure of the one at step 1000, against the ground-truth swaps (QA's
   # dreamer table), so the last 700 steps bought nothing for 35 minutes. With a GPU,
   # `--set dreamer.resolution=[256,512] --set dreamer.steps=3000` is KED-sized.
