@@ -3,7 +3,7 @@
 One thread, batch 32, on the real Matterport3D graphs and R2R val_unseen instructions in
 ``../shared/data`` (random unit-norm 36 x 128 view features: the real ones are not public here;
 for the seed agents random depth statistics and up to 8 random detections a view). An update
-is the agent's recipe (``stages.validate.train``): IL + A2C (EnvDrop, VLN-BERT), a scheduled
+is the agent's recipe (``stages.nav.train``): IL + A2C (EnvDrop, VLN-BERT), a scheduled
 sampling rollout (cnngru, kimnet, khvr; KIM-Net's matching pre-training is left out of the
 timing; VLN-KHVR's knowledge sentences get random text embeddings). SSR is not timed here: its
 object-goal episodes need the houses' objects, which the Matterport3D graphs do not carry.
@@ -25,7 +25,7 @@ UPDATES = 20
 
 def random_views(data, rng: np.random.Generator) -> None:
     """Random depth statistics and detections (3 objects a view) on ``data``, in place."""
-    from stages.validate.views import DEPTH_STATS, MAX_OBJECTS, OBJECT_GEOM
+    from stages.nav.viewstats import DEPTH_STATS, MAX_OBJECTS, OBJECT_GEOM
 
     n = data.graphs.num_nodes
     data.depth = rng.uniform(0, 5, (n, 36, len(DEPTH_STATS))).astype(np.float32)
@@ -44,10 +44,10 @@ def run() -> list[dict]:
 
     import torch
 
-    from stages.text import Tokenizer
-    from stages.validate.agents import AGENTS, agent_config, make_policy
-    from stages.validate.env import GraphNavEnv
-    from stages.validate.train import seconds_per_update
+    from stages.lib.text import Tokenizer
+    from stages.nav.agents import AGENTS, agent_config, make_policy
+    from stages.nav.env import GraphNavEnv
+    from stages.nav.train import seconds_per_update
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)

@@ -20,8 +20,8 @@ def _features(device: str) -> list[dict]:
     import cv2
 
     from stages.clip.model import ClipLike, ClipModelConfig
-    from stages.features import encode_viewpoints
-    from stages.text import Tokenizer
+    from stages.features.stage import encode_viewpoints
+    from stages.lib.text import Tokenizer
 
     torch.manual_seed(0)
     tok = Tokenizer.build(["a room"])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.graphlib import Graph, betweenness_centrality, read_graph
+from stages.lib.graphlib import Graph, betweenness_centrality, read_graph
 
 CONNECTIVITY = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mp3d" / "connectivity"
 TARGET_S = 0.25
@@ -44,7 +44,7 @@ def run() -> list[dict]:
     if not CONNECTIVITY.is_dir():
         return [{"name": "betweenness, 90 MP3D graphs", "value": float("nan"), "unit": "s",
                  "target": TARGET_S, "note": f"skipped: {CONNECTIVITY} absent"}]
-    from stages.partition import partition_graph
+    from stages.partition.stage import partition_graph
 
     houses = load_real_graphs()
     graphs = [g for _, g in houses]

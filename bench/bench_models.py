@@ -10,13 +10,13 @@ import time
 
 import torch
 
-from stages.caption import CaptionConfig
+from stages.caption.stage import CaptionConfig
 from stages.speaker.decoding import Decoding
 from stages.clip.model import ClipLike
 from stages.clip.train import ClipConfig, model_config
 from stages.speaker.model import Speaker, SpeakerModelConfig
 from stages.speaker.train import SpeakerConfig
-from stages.text import Tokenizer
+from stages.lib.text import Tokenizer
 
 VOCAB = 1000
 TOKENS = 32

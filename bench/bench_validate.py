@@ -36,8 +36,8 @@ def val_unseen_data(tmp: Path, rng):
     """(R2R val_unseen episodes, EnvData of their houses with random unit-norm view features,
     the raw R2R records), from ``../shared/data`` laid out as a dataset in ``tmp``."""
     from schemas.layout import Dataset
-    from stages.validate.env import r2r_episodes
-    from stages.validate.envdata import EnvData
+    from stages.nav.env import r2r_episodes
+    from stages.nav.envdata import EnvData
 
     ds = Dataset(_layout(tmp))
     raw = ds.episodes("val_unseen")
@@ -48,7 +48,7 @@ def val_unseen_data(tmp: Path, rng):
 
 
 def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
-    from stages.validate.env import GraphNavEnv, Low
+    from stages.nav.env import GraphNavEnv, Low
 
     env = GraphNavEnv(data, space)
     best, steps_done, cpu_best = 0.0, 0, 0.0
@@ -88,8 +88,8 @@ def run() -> list[dict]:
     import tempfile
 
     from schemas.layout import Dataset
-    from stages.validate.baselines import random_walk_predictions
-    from stages.validate.evaluate import R2REvaluation
+    from stages.nav.baselines import random_walk_predictions
+    from stages.nav.evaluate import R2REvaluation
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:

@@ -71,7 +71,7 @@ def cmd_stages(args) -> int:
 
 
 def cmd_partition(args) -> int:
-    from stages.partition import partition_folder
+    from stages.partition.stage import partition_folder
 
     regions = Path(args.regions) if args.regions else None
     rows = partition_folder(Path(args.connectivity_dir), Path(args.out), regions=regions)
@@ -108,8 +108,8 @@ def cmd_qa(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from stages.validate.evaluate import evaluate_file
-    from stages.validate.metrics import MetricOptions
+    from stages.nav.evaluate import evaluate_file
+    from stages.nav.metrics import MetricOptions
 
     options = MetricOptions(spl_reference=args.spl_reference, sdtw_success=args.sdtw_success,
                             collapse_repeats=not args.keep_repeats)

@@ -17,7 +17,7 @@ from schemas.r2r import R2REpisode, load_r2r
 from schemas.rooms import RoomsFile, load_rooms
 
 if TYPE_CHECKING:
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
 PanoKind = Literal["rgb", "depth", "sem", "inst"]
 _SPLITS: dict[tuple, str] = {}
@@ -139,7 +139,7 @@ class Dataset:
 
     def graph(self, scan: str) -> "Graph":
         """The navigation graph of a house (edges where unobstructed and both ends included)."""
-        from stages.graphlib import Graph  # schemas stay importable without the stages
+        from stages.lib.graphlib import Graph  # schemas stay importable without the stages
 
         path = self.connectivity_path(scan)
         return Graph.from_connectivity(load_connectivity(path)[1], file=path)

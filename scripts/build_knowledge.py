@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from schemas.layout import Dataset  # noqa: E402
-from stages.text import split_words  # noqa: E402
+from stages.lib.text import split_words  # noqa: E402
 from stages.world.catalog import CATEGORIES, MPCAT40_INDEX, ROOM_TYPES, spoken_name  # noqa: E402
 
 OUT = REPO / "data" / "knowledge"

@@ -35,8 +35,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from stages import textmetrics as tm  # noqa: E402
-from stages.text import split_words  # noqa: E402
+from stages.lib import textmetrics as tm  # noqa: E402
+from stages.lib.text import split_words  # noqa: E402
 from stages.world import lexicon as lx  # noqa: E402
 
 MIN_COUNT = 5

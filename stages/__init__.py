@@ -7,20 +7,20 @@ from __future__ import annotations
 
 # (stage name, config section, "module:StageClass", "module:ConfigClass")
 REGISTRY: list[tuple[str, str, str, str]] = [
-    ("world", "world", "stages.world:WorldStage", "stages.world:WorldConfig"),
-    ("partition", "partition", "stages.partition:PartitionStage", "stages.partition:PartitionConfig"),
-    ("train-clip", "clip", "stages.clip:TrainClipStage", "stages.clip:ClipConfig"),
-    ("train-speaker", "speaker", "stages.speaker:TrainSpeakerStage", "stages.speaker:SpeakerConfig"),
-    ("train-dreamer", "dreamer", "stages.dreamer:TrainDreamerStage", "stages.dreamer:DreamerConfig"),
-    ("dream", "dream", "stages.dreamer:DreamStage", "stages.dreamer:DreamConfig"),
-    ("sample", "sample", "stages.sample:SampleStage", "stages.sample:SampleConfig"),
-    ("caption", "caption", "stages.caption:CaptionStage", "stages.caption:CaptionConfig"),
-    ("features", "features", "stages.features:FeaturesStage", "stages.features:FeaturesConfig"),
-    ("filter", "flywheel", "stages.flywheel:FilterStage", "stages.flywheel:FlywheelConfig"),
-    ("export", "export", "stages.export:ExportStage", "stages.export:ExportConfig"),
-    ("views", "views", "stages.views:ViewsStage", "stages.views:ViewsConfig"),
-    ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidationConfig"),
-    ("qa", "qa", "stages.qa:QAStage", "stages.qa:QAConfig"),
+    ("world", "world", "stages.world.stage:WorldStage", "stages.world.stage:WorldConfig"),
+    ("partition", "partition", "stages.partition.stage:PartitionStage", "stages.partition.stage:PartitionConfig"),
+    ("train-clip", "clip", "stages.clip.stage:TrainClipStage", "stages.clip.stage:ClipConfig"),
+    ("train-speaker", "speaker", "stages.speaker.stage:TrainSpeakerStage", "stages.speaker.stage:SpeakerConfig"),
+    ("train-dreamer", "dreamer", "stages.dreamer.stage:TrainDreamerStage", "stages.dreamer.stage:DreamerConfig"),
+    ("dream", "dream", "stages.dreamer.stage:DreamStage", "stages.dreamer.stage:DreamConfig"),
+    ("sample", "sample", "stages.sample.stage:SampleStage", "stages.sample.stage:SampleConfig"),
+    ("caption", "caption", "stages.caption.stage:CaptionStage", "stages.caption.stage:CaptionConfig"),
+    ("features", "features", "stages.features.stage:FeaturesStage", "stages.features.stage:FeaturesConfig"),
+    ("filter", "filter", "stages.filter.stage:FilterStage", "stages.filter.stage:FilterConfig"),
+    ("export", "export", "stages.export.stage:ExportStage", "stages.export.stage:ExportConfig"),
+    ("views", "views", "stages.views.stage:ViewsStage", "stages.views.stage:ViewsConfig"),
+    ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidateConfig"),
+    ("qa", "qa", "stages.qa.stage:QAStage", "stages.qa.stage:QAConfig"),
 ]
 OPT_IN = frozenset({"views", "validate"})
 """Stages a run without ``--stages`` leaves out: ``validate`` trains agents for tens of minutes

@@ -24,9 +24,9 @@ if _WORKERS > 1:
 # other file is its own group: its module fixtures are built once.
 GROUPS = {
     "models": ("stages/clip/test_train.py", "stages/speaker/test_train.py", "stages/test_sample_caption.py"),
-    "validate": ("stages/validate/test_seed_agents.py", "stages/validate/test_agents.py",
-                 "stages/validate/test_validate_stage.py", "stages/validate/test_flywheel.py",
-                 "stages/validate/test_evaluate.py", "stages/validate/test_knowledge.py"),
+    "validate": ("stages/nav/test_seed_agents.py", "stages/nav/test_agents.py",
+                 "stages/nav/test_validate_stage.py", "stages/nav/test_flywheel.py",
+                 "stages/nav/test_evaluate.py", "stages/nav/test_knowledge.py"),
     "ray": ("pipeline/test_runner.py", "pipeline/test_stage_graph.py"),
 }
 # The slowest groups first (`make test --durations` on a 2-core machine: validate 13 min, the tiny

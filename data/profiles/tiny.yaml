@@ -67,7 +67,7 @@ qa:
   bleu_hypotheses: 500
 validation:
   # 34 runs (6 agents x 3 conditions, SSR 2, x 2 seeds) and 6 key-ablation runs; the agents learn the 36
-  # training episodes within these updates (tests/stages/validate/test_agents.py).
+  # training episodes within these updates (tests/stages/nav/test_agents.py).
   updates: {envdrop: 80, vlnbert: 60, cnngru: 60, kimnet: 60, ssr: 60, khvr: 60}
   agent: {kimnet: {pretrain_updates: 20}, ssr: {pretrain_updates: 60}}
   objectgoal: {min_train_houses: 1, min_heldout_houses: 1}
@@ -75,6 +75,6 @@ validation:
   curve_every: 20
   curve_episodes: 30
   bootstrap: 2000
-flywheel:
+filter:
   follower_updates: 60
   speaker_steps: 30

@@ -14,7 +14,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from stages.text import PAD_ID, Tokenizer, pad_batch
+from stages.lib.text import PAD_ID, Tokenizer, pad_batch
 
 # Channel statistics of natural images (the usual ImageNet values); views are rendered RGB.
 _MEAN = (0.485, 0.456, 0.406)

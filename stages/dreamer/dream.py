@@ -1,4 +1,4 @@
-"""Stage ``dream``: new houses, room by room, as KED's Algorithm 1 (section 3.4).
+"""Dreaming new houses, room by room, as KED's Algorithm 1 (section 3.4; stage ``dream`` in ``stage.py``).
 
 For a pair (A, B) of different train houses, each room of A takes the texture code of one
 random view of one random room of B and decodes every view of that room with it; each key
@@ -23,17 +23,13 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import dump_connectivity
-from schemas.errors import DataError
-from schemas.house import DreamMetadata, HouseFile, KeyNodeSource, RoomSource
+from schemas.house import DreamMetadata, KeyNodeSource, RoomSource
 from schemas.layout import Dataset
-from schemas.rooms import RoomsFile, dump_rooms
-from stages.dreamer.data import House, load_house, load_panos, read_classes, read_pano, to_tensor, to_uint8
+from stages.dreamer.data import House, load_panos, read_classes, read_pano, to_tensor, to_uint8
 from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
-from stages.dreamer.model import Dreamer, load_dreamer
+from stages.dreamer.model import Dreamer
 from stages.dreamer.transfer import colour_transfer
-from stages.precision import autocast
+from stages.lib.precision import autocast
 
 COPIED = ("depth", "sem", "inst")
 """A's structure, copied byte for byte under the new ids."""
@@ -171,79 +167,3 @@ def generated_rooms_record(rooms_a: dict, scan: str, new_of: dict[str, str]) -> 
         "key_node_fraction": rooms_a.get("key_node_fraction"),
     }
 
-
-class DreamStage(Stage):
-    name = "dream"
-    needs = ("world", "partition", "train-dreamer")
-    config_key = "dream"
-    uses_gpu = True
-    reads = "train houses (graph, panoramas, semantic maps, rooms), checkpoints/dreamer.pt (method ked)"
-    writes = "generated houses: connectivity, panoramas (dreamt RGB, copied depth/semantics), houses/, rooms/"
-    params: DreamConfig
-
-    def tasks(self, root: Path) -> list[str]:
-        return [f"{self.params.prefix}{i:04d}" for i in range(self.params.num_houses)]
-
-    def pair(self, root: Path, task: str) -> tuple[str, str]:
-        index = int(task[len(self.params.prefix):])
-        scans = Dataset(root).houses(["train"])
-        pairs = house_pairs(scans, self.params.num_houses, self.config.seed)
-        if not pairs:
-            raise DataError(Dataset(root).root / "houses", "-", "split",
-                            f"dreaming needs 2 or more train houses, found {len(scans)}")
-        return pairs[index]
-
-    def inputs(self, root: Path, task: str) -> list[Path]:
-        ds = Dataset(root)
-        if not (ds.root / "houses").is_dir():
-            return []
-        a, b = self.pair(root, task)
-        ked = self.params.method == "ked"
-        files = [ds.root / self.params.checkpoint] if ked else []
-        for scan in (a, b):
-            files += [ds.house_path(scan), ds.rooms_path(scan), ds.connectivity_path(scan)]
-        vps_a, vps_b = ds.included_viewpoints(a), ds.included_viewpoints(b)
-        files += [ds.pano_path(a, vp, kind) for vp in vps_a for kind in ("rgb", *COPIED)]
-        # B's class maps: the transfer's statistics are per class, and so are a class-aware dreamer's.
-        files += [ds.pano_path(b, vp, kind) for vp in vps_b for kind in ("rgb", "sem")]
-        return files
-
-    def run(self, ctx: TaskContext) -> dict[str, float]:
-        root, scan, ds, out = ctx.root, ctx.task, ctx.data, ctx.out
-        a_scan, b_scan = self.pair(root, scan)
-        a, b = load_house(root, a_scan), load_house(root, b_scan)
-        plan = plan_dream(a, b, np.random.default_rng(ctx.seed))
-        step = 0
-        if self.params.method == "ked":
-            model, ckpt = load_dreamer(root / self.params.checkpoint, ctx.device)
-            step = int(ckpt.get("step", 0))
-            images = dream_panoramas(model, root, a, b, plan, tuple(ckpt["resolution"]), self.params.batch, ctx.device)
-        else:
-            images = transfer_panoramas(root, a, b, plan)
-
-        new_of = new_image_ids(scan, [e.image_id for e in a.entries])
-        for old, img in images.items():
-            ok, jpg = cv2.imencode(".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
-            ctx.write_bytes(out.pano_path(scan, new_of[old]), jpg.tobytes())
-            for kind in COPIED:
-                src = ds.pano_path(a_scan, old, kind)
-                if src.is_file():
-                    ctx.write_bytes(out.pano_path(scan, new_of[old], kind), src.read_bytes())
-
-        entries = [e.model_copy(update={"image_id": new_of[e.image_id]}) for e in a.entries]
-        ctx.write_text(out.connectivity_path(scan), dump_connectivity(entries))
-        meta = DreamMetadata(
-            house_a=a_scan, house_b=b_scan, method=self.params.method, checkpoint_step=step,
-            room_mapping=plan.rooms, key_node_mapping=plan.key_nodes,
-            vp_mapping={new_of[e.image_id]: e.image_id for e in a.entries},
-        )
-        # Through the schemas both ways: A's files are checked on read, C's before they are written.
-        house_a = ds.house(a_scan).model_dump(mode="json")
-        house_c = generated_house_record(house_a, scan, meta.vp_mapping, meta)
-        ctx.write_text(out.house_path(scan), HouseFile.model_validate(house_c).check(f"houses/{scan}.json").dumps())
-        rooms_a = ds.rooms(a_scan).model_dump(mode="json")
-        rooms_c = RoomsFile.model_validate(generated_rooms_record(rooms_a, scan, new_of),
-                                           context={"file": f"rooms/{scan}.json"})
-        ctx.write_text(out.rooms_path(scan), dump_rooms(rooms_c))
-        return {"houses": 1, "panoramas": len(images), "rooms": len(plan.rooms),
-                "key_nodes": len(a.key_nodes), "uncovered": len(plan.uncovered)}

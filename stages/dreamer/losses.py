@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from stages.dreamer.model import Dreamer, with_classes
-from stages.text import PAD_ID
+from stages.lib.text import PAD_ID
 
 HORIZON_VIEWS = tuple(range(12, 24))
 """The 12 views at elevation 0 (view index 12*e + h with e = 1)."""

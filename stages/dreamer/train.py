@@ -22,8 +22,8 @@ from stages.dreamer.figures import write_figures
 from stages.dreamer.losses import Frozen, LossSettings, discriminator_step, generator_step
 from stages.dreamer.model import Dreamer, check_resolution, checkpoint_dict
 from stages.dreamer.sampler import PanoSampler
-from stages.precision import autocast
-from stages.training import save_checkpoint
+from stages.lib.precision import autocast
+from stages.lib.training import save_checkpoint
 
 
 @dataclass

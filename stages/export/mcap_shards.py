@@ -191,7 +191,7 @@ class EpisodeBuilder:
     def _enter(self, scan: str) -> None:
         from schemas.layout import Dataset
         from stages.export.trainer_files import candidates
-        from stages.graphlib import Graph
+        from stages.lib.graphlib import Graph
 
         ds = Dataset(self.root)
         entries = ds.connectivity(scan)
@@ -215,7 +215,7 @@ class EpisodeBuilder:
         import torch
 
         from schemas.layout import Dataset
-        from stages.features import read_pano
+        from stages.features.stage import read_pano
         from stages.world.views import pano_to_views
 
         if vp not in self.panos:  # kept as uint8: a float copy of every panorama of a big house is GBs

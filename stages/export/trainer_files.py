@@ -1,7 +1,7 @@
 """The files MP3D-based trainers read as they are: scans.txt, R2R splits, the candidate file,
 the probe graph, vocabularies and BERT-encoded annotations.
 
-The navigation graph (stages.graphlib) is the one EnvDrop, HAMT and DUET build: an edge wherever
+The navigation graph (stages.lib.graphlib) is the one EnvDrop, HAMT and DUET build: an edge wherever
 ``unobstructed`` holds and both ends are ``included``, weighted by the Euclidean distance between
 the pose translations. Every path the export writes is checked against it.
 

@@ -77,7 +77,7 @@ def write_scene(usd_path: Path, inp: SceneInputs, texture_dir: Path | None = Non
     world.GetPrim().CreateAttribute("envdream:scanId", Sdf.ValueTypeNames.String, custom=True).Set(inp.scan)
     UsdGeom.Scope.Define(stage, "/World/Looks")
     UsdGeom.Scope.Define(stage, "/World/Geometry")
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
     graph = Graph.from_connectivity(inp.entries, file=f"{inp.scan}_connectivity.json")
     stats = {"meshes": 0, "triangles": 0}

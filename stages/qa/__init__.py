@@ -1,4 +1,1 @@
 """The dataset QA report: export checks, statistics against Matterport3D/R2R, the models' metrics."""
-from stages.qa.stage import QAConfig, QAStage
-
-__all__ = ["QAConfig", "QAStage"]

@@ -23,7 +23,7 @@ R2R_REFERENCE = {"mean_words_paper": 29.0, "mean_words_whitespace": 26.3, "path_
 
 
 def graph_statistics(graphs: Sequence) -> dict:
-    """Statistics of stages.graphlib graphs pooled over houses (edges and degrees of all houses)."""
+    """Statistics of stages.lib.graphlib graphs pooled over houses (edges and degrees of all houses)."""
     if not graphs:
         return {"houses": 0}
     lengths = np.concatenate([np.array([w for _, _, w in g.edges()], dtype=np.float64) for g in graphs])
@@ -135,7 +135,7 @@ def landmark_counts(texts: Sequence[str], landmarks: Sequence[str], top: int = 1
 
 def instruction_statistics(texts: Sequence[str], landmarks: Sequence[str]) -> dict:
     """Lengths (whitespace words, as R2R's 26.3 counts them), diversity and landmarks of a corpus."""
-    from stages import textmetrics as tm
+    from stages.lib import textmetrics as tm
 
     if not texts:
         return {"instructions": 0}
@@ -167,7 +167,7 @@ def r2r_comparison(texts: Sequence[str], rng: np.random.Generator, ref: dict | N
     Jensen-Shannon divergences are of the whole corpus's unigram and bigram distributions to
     R2R train's (bigrams R2R saw once are one remainder bucket, see ``textmetrics``).
     """
-    from stages import textmetrics as tm
+    from stages.lib import textmetrics as tm
 
     ref = ref or r2r_language()
     if not texts:

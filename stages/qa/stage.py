@@ -17,7 +17,7 @@ from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.errors import read_json
 from schemas.layout import Dataset
 from stages import REGISTRY
-from stages.features import feature_name
+from stages.features.stage import feature_name
 from stages.qa import checks as qa_checks
 from stages.qa.builder import build_report, finite
 

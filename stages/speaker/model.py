@@ -24,8 +24,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from stages.layers import Dropout
-from stages.text import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Tokenizer
+from stages.lib.layers import Dropout
+from stages.lib.text import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Tokenizer
 
 ANGLE_DIM = 4
 VIEWS = 36

@@ -1,4 +1,4 @@
-"""Stage ``train-speaker``: the speaker, trained with teacher forcing on the seed pairs.
+"""Training the speaker with teacher forcing on the seed pairs (stage ``train-speaker``, ``stage.py``).
 
 Reads top to bottom: the seed episodes of the train and held-out houses, their view features
 from the frozen CLIP-like encoder, the vocabulary of the train instructions, the training
@@ -8,7 +8,6 @@ common training instruction, then the checkpoint, its loss curve and its metrics
 """
 from __future__ import annotations
 
-import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,18 +16,15 @@ import numpy as np
 import torch
 from pydantic import Field
 
-from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.layout import Dataset
-from stages.clip.model import load_clip
-from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
-from stages import textmetrics
+from stages.lib import textmetrics
 from stages.speaker.data import TrajectoryFeatures, house_trajectory_features
 from stages.speaker.decoding import Decoding
-from stages.speaker.model import Speaker, SpeakerModelConfig, checkpoint_dict
-from stages.precision import autocast
-from stages.text import Tokenizer, pad_batch
-from stages.training import TrainerConfig, fit, loss_curve_png, save_checkpoint
+from stages.speaker.model import Speaker, SpeakerModelConfig
+from stages.lib.precision import autocast
+from stages.lib.text import Tokenizer, pad_batch
+from stages.lib.training import TrainerConfig, fit
 
 CHECKPOINT = "checkpoints/speaker.pt"
 CURVE = "checkpoints/speaker_loss.png"
@@ -130,44 +126,3 @@ def evaluate(model: Speaker, held: EpisodeSet, train_texts: list[list[str]], dec
         "examples": [{"generated": h, "reference": r[0]} for h, r in zip(hyps[:12], held.instructions[:12])],
     }
 
-
-class TrainSpeakerStage(Stage):
-    name = "train-speaker"
-    needs = ("world", "train-clip")
-    config_key = "speaker"
-    reads = f"annotations/R2R_source.json, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
-    writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"
-    parallel = False
-
-    def tasks(self, root: Path) -> list[str]:
-        return ["speaker"]
-
-    def inputs(self, root: Path, task: str) -> list[Path]:
-        ds = Dataset(root)
-        scans = ds.houses(self.params.train_splits + self.params.eval_splits)
-        # The seed paths' views come from the panoramas, their view indices from connectivity.
-        files = [ds.r2r_path("source"), ds.root / CLIP_CHECKPOINT]
-        for s in scans:
-            files += [ds.house_path(s), ds.connectivity_path(s)]
-            files += [ds.pano_path(s, vp) for vp in ds.included_viewpoints(s)]
-        return files
-
-    def run(self, ctx: TaskContext) -> dict[str, float]:
-        p: SpeakerConfig = self.params
-        root, ds = Path(ctx.root), Dataset(ctx.root)
-        clip = load_clip(root / CLIP_CHECKPOINT, ctx.device)
-        train = load_episodes(root, ds.houses(p.train_splits), clip, ctx.device)
-        held = load_episodes(root, ds.houses(p.eval_splits), clip, ctx.device)
-        tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
-        resume = ctx.scratch / "resume.pt"
-        model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)
-        metrics = evaluate(model, held, train.instructions, p.eval_decoding, ctx.seed, p.java_metrics)
-        metrics.update(train_paths=len(train.trajectories), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
-                       last_loss=float(np.mean(losses[-20:])) if losses else None, vocab=len(tok))
-        save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
-        ctx.write_bytes(CURVE, loss_curve_png(losses, "speaker: teacher-forced cross-entropy"))
-        ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
-        stats = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
-        for who in ("speaker", "most_common_instruction"):
-            stats.update({f"{who}_{m}": float(metrics[who][m]) for m in ("bleu4", "cider")})
-        return stats

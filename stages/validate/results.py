@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.layout import Dataset
-from stages.validate.metrics import METRICS, hierarchical_bootstrap, paired_difference, seed_t_interval
+from stages.nav.metrics import METRICS, hierarchical_bootstrap, paired_difference, seed_t_interval
 
 SPLITS = ("val_seen", "val_unseen")
 PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"))
@@ -42,7 +42,7 @@ def with_inference_variants(runs: list[dict]) -> list[dict]:
 
 def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
     """``validate/metrics.json``: see the module docstring."""
-    from stages.validate.agents import PAPER
+    from stages.nav.agents import PAPER
 
     n_boot = params.bootstrap
     runs = with_inference_variants(runs)
@@ -104,11 +104,11 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
 
 def sanity_rows(ds: Dataset, params) -> dict:
     """Random walk (the R2R paper's) and stop-at-start on both splits."""
-    from stages.validate.baselines import random_walk_predictions, stop_predictions
-    from stages.validate.data import split_val_seen
-    from stages.validate.envdata import EnvData
-    from stages.validate.env import r2r_episodes
-    from stages.validate.evaluate import R2REvaluation
+    from stages.nav.baselines import random_walk_predictions, stop_predictions
+    from stages.nav.data import split_val_seen
+    from stages.nav.envdata import EnvData
+    from stages.nav.env import r2r_episodes
+    from stages.nav.evaluate import R2REvaluation
 
     _, val_seen = split_val_seen(ds.episodes("train"), params.val_seen_paths)
     splits = {"val_seen": val_seen, "val_unseen": ds.episodes("heldout")}

@@ -37,11 +37,11 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from pipeline.progress import step_range
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.layout import Dataset
-from stages.validate import data as vdata
-from stages.validate.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, make_policy, switch_overrides
-from stages.validate.agents.common import SUCCESS_M
-from stages.validate.episodes import ObjectGoalConfig
-from stages.validate.metrics import METRICS
+from stages.nav import data as vdata
+from stages.nav.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, make_policy, switch_overrides
+from stages.nav.agents.common import SUCCESS_M
+from stages.nav.episodes import ObjectGoalConfig
+from stages.nav.metrics import METRICS
 
 Condition = Literal["S", "S+G", "S+B", "S+Gf"]
 RUNS = "validate/runs"
@@ -49,11 +49,11 @@ METRICS_FILE = "validate/metrics.json"
 CURVES_PNG = "validate/learning_curves.png"
 
 
-class ValidationConfig(BaseModel):
+class ValidateConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"]] = Field(
-        ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"], description="Agents to train (stages.validate.agents).")
+        ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"], description="Agents to train (stages.nav.agents).")
     conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
     agent_conditions: dict[str, list[Condition]] = Field(
         {"cnngru": ["S", "S+G"], "kimnet": ["S", "S+G"]},
@@ -81,7 +81,7 @@ class ValidationConfig(BaseModel):
     ablation_seeds: int = Field(1, ge=1, description="Seeds per ablation run.")
     episodes_from: Literal["mcap", "r2r"] = Field(
         "r2r", description="Read training episodes from the R2R JSON (annotations/) or the MCAP shards (their "
-                           "/episode records; the same episodes, tests/stages/validate/test_validate_stage.py). "
+                           "/episode records; the same episodes, tests/stages/nav/test_validate_stage.py). "
                            "The JSON reads in 0.2 s, the shards in 10-20 s per split of the validation-sized dataset.")
     val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
     backtranslate_paths: int = Field(3000, description="New paths in the train houses the speaker captions (S+B).")
@@ -151,7 +151,7 @@ class ValidateStage(Stage):
         return hashlib.sha256(blob.encode()).hexdigest()
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        from stages.views import table_path
+        from stages.views.stage import table_path
 
         ds = Dataset(root)
         agent, condition, _, _ = parse_task(task)
@@ -172,12 +172,12 @@ class ValidateStage(Stage):
     def run(self, ctx: TaskContext) -> dict[str, float]:
         import dataclasses
 
-        from stages.validate.envdata import EnvData, speaker_tokenizer
-        from stages.validate.env import GraphNavEnv, r2r_episodes
-        from stages.validate.evaluate import R2REvaluation
-        from stages.validate.agents.common import predict
-        from stages.validate.train import Pool, train
-        from stages.views import load_view_tables
+        from stages.nav.envdata import EnvData, speaker_tokenizer
+        from stages.nav.env import GraphNavEnv, r2r_episodes
+        from stages.nav.evaluate import R2REvaluation
+        from stages.nav.agents.common import predict
+        from stages.nav.train import Pool, train
+        from stages.views.stage import load_view_tables
 
         p = self.params
         agent, condition, seed, switch = parse_task(ctx.task)
@@ -272,13 +272,13 @@ class ValidateStage(Stage):
         scored on held-out train-house episodes (val_seen) and the held-out houses (val_unseen)
         by SR / SPL in metres and in actions, at 1.5 m and 3 m, and without DONE."""
         from stages.clip.model import load_clip
-        from stages.validate.agents.common import rollout
-        from stages.validate.agents.ssr import ACTIONS as SSR_ACTIONS
-        from stages.validate.envdata import EnvData
-        from stages.validate.env import GraphNavEnv
-        from stages.validate.episodes import goal_categories, house_episodes, nav_episodes, objectgoal_scores, summarise_objectgoal
-        from stages.validate.train import Pool, train
-        from stages.views import load_view_tables
+        from stages.nav.agents.common import rollout
+        from stages.nav.agents.ssr import ACTIONS as SSR_ACTIONS
+        from stages.nav.envdata import EnvData
+        from stages.nav.env import GraphNavEnv
+        from stages.nav.episodes import goal_categories, house_episodes, nav_episodes, objectgoal_scores, summarise_objectgoal
+        from stages.nav.train import Pool, train
+        from stages.views.stage import load_view_tables
 
         p = self.params
         og = p.objectgoal

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stages.graphlib import Graph
+from stages.lib.graphlib import Graph
 
 from stages.world import lexicon as lx
 from stages.world import phrasebook

@@ -72,13 +72,13 @@ def test_a_bug_in_a_command_is_a_traceback_not_a_user_error(monkeypatch, tmp_pat
     file raised by the code itself is a bug and must show as one."""
     import pytest
 
-    import stages.partition
+    import stages.partition.stage
 
     for exc in (KeyError("a bug"), FileNotFoundError("a bug")):
         def broken(*args, exc=exc, **kwargs):
             raise exc
 
-        monkeypatch.setattr(stages.partition, "partition_folder", broken)
+        monkeypatch.setattr(stages.partition.stage, "partition_folder", broken)
         with pytest.raises(type(exc)):
             main(["partition", str(tmp_path), "--out", str(tmp_path / "out")])
 

@@ -88,8 +88,8 @@ def test_reading_an_undeclared_field_of_another_section_is_a_bug():
 
 
 @pytest.mark.parametrize("stage_ref,override", [
-    ("stages.sample:SampleStage", "caption.instructions_per_path=1"),
-    ("stages.caption:CaptionStage", "sample.splits=[train]"),
+    ("stages.sample.stage:SampleStage", "caption.instructions_per_path=1"),
+    ("stages.caption.stage:CaptionStage", "sample.splits=[train]"),
     ("stages.qa:QAStage", "features.encoder=resnet152"),
 ])
 def test_pipeline_stages_fingerprint_the_fields_they_read_from_other_sections(stage_ref, override):

@@ -13,8 +13,8 @@ import pytest
 from pipeline.stage import TaskContext
 from schemas.errors import DataError
 from schemas.rooms import load_rooms
-from stages.graphlib import Graph, read_graph
-from stages.partition import PartitionConfig, PartitionStage, partition_folder, partition_graph
+from stages.lib.graphlib import Graph, read_graph
+from stages.partition.stage import PartitionConfig, PartitionStage, partition_folder, partition_graph
 
 ROT = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
 
@@ -29,7 +29,7 @@ def random_graph(seed: int) -> Graph:
 
 
 def check_partition(g: Graph, fraction: float) -> None:
-    from tests.stages.test_graphlib import brute_betweenness
+    from tests.stages.lib.test_graphlib import brute_betweenness
 
     rooms = partition_graph("house", g, fraction)
     bc = rooms.betweenness

@@ -7,8 +7,8 @@ import pytest
 
 from schemas.r2r import load_r2r
 from schemas.layout import Dataset
-from stages.graphlib import read_graph
-from stages.sample import PATH_ID_STRIDE, SampleConfig, candidate_paths, sample_house, water_fill
+from stages.lib.graphlib import read_graph
+from stages.sample.stage import PATH_ID_STRIDE, SampleConfig, candidate_paths, sample_house, water_fill
 from tests.stages.conftest import run_stages
 
 SPLITS = ['sample.splits=["train","heldout"]', "sample.target_pairs=120", "caption.instructions_per_path=2",
@@ -52,7 +52,7 @@ def test_sampled_paths_are_r2r_like_shortest_paths(captioned):
 
 
 def test_candidates_are_every_fitting_pair_once():
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
     # A corridor of 8 viewpoints 2 m apart: paths of 4-7 viewpoints are 6-12 m.
     pos = np.array([[2.0 * i, 0, 0] for i in range(8)])
@@ -95,7 +95,7 @@ def test_captioning_is_deterministic(captioned, tmp_path):
     from types import SimpleNamespace
 
     from pipeline.stage import TaskContext
-    from stages.caption import CaptionConfig, CaptionStage
+    from stages.caption.stage import CaptionConfig, CaptionStage
 
     scan = Dataset(captioned).houses(["heldout"])[0]
     cfg = SimpleNamespace(seed=0, sample=SampleConfig(splits=["heldout"]),

@@ -5,7 +5,7 @@ import numpy as np
 
 from schemas.errors import read_json
 from stages.qa import report as html
-from stages.flywheel import SCORES
+from stages.filter.stage import SCORES
 from stages.qa.builder import Report, section, table
 
 
@@ -17,7 +17,7 @@ def build(r: Report) -> dict:
     m = read_json(path)
     rounds = m.get("rounds", [])
     if not rounds:
-        return section("flywheel", title, absent="flywheel.rounds is 0: every generated pair is kept (as KED).")
+        return section("flywheel", title, absent="filter.rounds is 0: every generated pair is kept (as KED).")
     r.metrics["flywheel"] = [{k: v for k, v in x.items() if not isinstance(v, list)} for x in rounds]
     rows = [[x["round"], x["pairs"], x["kept"], f"{100 * x['kept_fraction']:.1f}", f"{x['mean_ndtw']:.3f}",
              f"{x['mean_spl']:.3f}", f"{x['kept_mean_ndtw']:.3f}"] for x in rounds]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages import textmetrics as tm
+from stages.lib import textmetrics as tm
 from stages.qa import metrics as m
 from stages.qa import report as html
 from stages.qa.builder import GROUPS, Report, section, table

@@ -42,7 +42,7 @@ from schemas.house import EQUIRECT_CONVENTION, DoorRecord, HouseFile, PanoInfo, 
 from schemas.mp3d_download import DepthCamera, Mp3dDownload, load_camera_parameters
 from schemas.mp3d_house import REGION_TYPES, HouseSegmentation, load_house
 from schemas.r2r import R2REpisode, load_r2r
-from stages.graphlib import Graph
+from stages.lib.graphlib import Graph
 from stages.world.render import Frame, encode_frame
 from stages.world.skybox import faces_to_pano, pose_rotation
 from stages.world.sources.mp3d_depth import skybox_depth_pano, undistorted_depth_pano

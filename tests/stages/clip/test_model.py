@@ -7,7 +7,7 @@ import torch
 
 from stages.clip.model import ClipLike, ClipModelConfig, checkpoint_dict, load_clip
 from stages.clip.train import _chance_any_in_top_k
-from stages.text import Tokenizer
+from stages.lib.text import Tokenizer
 
 
 def _clip():

@@ -8,7 +8,7 @@ from schemas.layout import Dataset
 from stages.clip.data import view_images
 from stages.clip.model import load_clip
 from stages.clip.train import ClipConfig, gather_pairs, train_clip
-from stages.text import Tokenizer
+from stages.lib.text import Tokenizer
 from tests.checks import assert_is_a_plot
 
 
@@ -68,7 +68,7 @@ def test_stage_with_external_clip_writes_a_pointer_checkpoint_and_metrics(models
     from types import SimpleNamespace
 
     from pipeline.stage import TaskContext
-    from stages.clip import TrainClipStage
+    from stages.clip.stage import TrainClipStage
     from tests.stages.clip.test_model import _tiny_hf_clip
 
     (tmp_path / "hf").mkdir()
@@ -90,7 +90,7 @@ def test_stage_rejects_an_external_path_without_clip_weights(models_root, tmp_pa
 
     from pipeline.stage import TaskContext
     from schemas.errors import DataError
-    from stages.clip import TrainClipStage
+    from stages.clip.stage import TrainClipStage
 
     cfg = SimpleNamespace(seed=0, clip=ClipConfig(external_path=str(tmp_path / "nothing-here")))
     with pytest.raises(DataError, match="external_path"):

@@ -136,7 +136,7 @@ def write_frozen_checkpoints(root: Path, seed: int = 0) -> None:
     from stages.clip.model import checkpoint_dict as clip_ckpt
     from stages.speaker.model import Speaker, SpeakerModelConfig
     from stages.speaker.model import checkpoint_dict as speaker_ckpt
-    from stages.text import Tokenizer
+    from stages.lib.text import Tokenizer
 
     torch.manual_seed(seed)
     tok = Tokenizer.build([" ".join(WORDS)])

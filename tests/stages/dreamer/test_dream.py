@@ -13,7 +13,8 @@ import fakes
 from pipeline.stage import TaskContext
 from schemas.connectivity import load_connectivity
 from stages.dreamer.data import House, load_house, read_pano, to_tensor
-from stages.dreamer.dream import DreamConfig, DreamStage, house_pairs, plan_dream
+from stages.dreamer.dream import DreamConfig, house_pairs, plan_dream
+from stages.dreamer.stage import DreamStage
 from stages.dreamer.model import Dreamer, DreamerNetConfig, checkpoint_dict
 
 SMALL = DreamerNetConfig(channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16, tex_dim=8,

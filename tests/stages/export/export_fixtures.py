@@ -68,7 +68,7 @@ def pano_images(rng: np.random.Generator, p) -> tuple[bytes, bytes]:
 
 
 def shortest_episodes(scan: str, start_id: int, instructions: int, rng) -> list[dict]:
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
     g = Graph.from_connectivity(connectivity(scan))
     pairs = [(0, 5), (2, 3), (0, 2), (3, 1)]
@@ -125,7 +125,7 @@ def clip_checkpoint(path: Path) -> None:
     import torch
 
     from stages.clip.model import ClipLike, ClipModelConfig, checkpoint_dict
-    from stages.text import Tokenizer
+    from stages.lib.text import Tokenizer
 
     tok = Tokenizer.build(["a kitchen with a table", "walk past the sofa"])
     torch.manual_seed(0)

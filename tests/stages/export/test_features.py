@@ -3,7 +3,7 @@ import h5py
 import numpy as np
 import torch
 
-from stages.features import read_pano, read_tsv
+from stages.features.stage import read_pano, read_tsv
 from tests.stages.export import export_fixtures as fx
 
 

@@ -25,7 +25,7 @@ def test_probe_graph_opens_the_trainers_viewpoint_and_is_no_house(exported):
     assert [e.image_id for e in entries] == [PROBE_VIEWPOINT] and entries[0].included
     assert PROBE_SCAN in (conn / "scans.txt").read_text().split()
     assert dataset_scans(conn) == Dataset(exported).scans() == sorted(fx.SCANS)
-    from stages.partition import PartitionStage
+    from stages.partition.stage import PartitionStage
 
     assert PROBE_SCAN not in PartitionStage.__new__(PartitionStage).tasks(exported)
     qa = json.loads((exported / "qa" / "metrics.json").read_text())

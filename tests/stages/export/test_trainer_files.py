@@ -12,7 +12,7 @@ import pytest
 from schemas.errors import DataError
 from schemas.r2r import R2REpisode
 from stages.export.trainer_files import candidates, path_problem
-from stages.graphlib import Graph
+from stages.lib.graphlib import Graph
 from tests.stages.export import export_fixtures as fx
 
 

@@ -65,7 +65,7 @@ def test_shipped_r2r_reference_table():
 
 
 def test_graph_statistics():
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
     g = Graph.from_edges(["a", "b", "c"], [("a", "b", 2.0), ("b", "c", 4.0)])
     s = m.graph_statistics([g])

@@ -6,7 +6,7 @@ import pytest
 
 from stages.speaker.model import (DecoderStep, Speaker, SpeakerModelConfig, _block_repeats, _sample, checkpoint_dict,
                                   load_speaker, pano_angle_features)
-from stages.text import EOS_ID, Tokenizer, pad_batch
+from stages.lib.text import EOS_ID, Tokenizer, pad_batch
 
 
 def _speaker(seed=0, dropout=0.0):

@@ -7,7 +7,7 @@ from schemas.layout import Dataset
 from stages.clip.model import load_clip
 from stages.speaker.model import load_speaker
 from stages.speaker.train import SpeakerConfig, load_episodes, train_speaker
-from stages.text import Tokenizer, pad_batch
+from stages.lib.text import Tokenizer, pad_batch
 from tests.checks import assert_is_a_plot
 
 

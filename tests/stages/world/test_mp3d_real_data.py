@@ -14,9 +14,9 @@ import pytest
 from pipeline.config import ConfigError
 from schemas.errors import DataError
 from schemas.r2r import load_r2r
-from stages.partition import partition_folder
-from stages.sample import SampleConfig, candidate_paths
-from stages.text import UNK_ID, Tokenizer
+from stages.partition.stage import partition_folder
+from stages.sample.stage import SampleConfig, candidate_paths
+from stages.lib.text import UNK_ID, Tokenizer
 from stages.world.sources.mp3d import Mp3dSource, kept_entries
 from stages.world.stage import WorldConfig
 
@@ -60,7 +60,7 @@ def test_without_images_partition_sampling_and_language_run(source, shared_data,
     (row,) = partition_folder(folder, tmp_path / "out")
     assert row["scan"] == scan and row["rooms"] > 1 and (tmp_path / "out" / "rooms" / f"{scan}.json").is_file()
 
-    from stages.graphlib import Graph
+    from stages.lib.graphlib import Graph
 
     graph = Graph.from_connectivity(source.connectivity(scan))
     paths = candidate_paths(graph, SampleConfig())

@@ -1,0 +1,1 @@
+"""Stage ``caption``: instructions for the sampled trajectories, written by the speaker."""

@@ -1,0 +1,1 @@
+"""Stage ``features``: per-view features (36 views) of every house."""

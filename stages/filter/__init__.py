@@ -1,0 +1,1 @@
+"""Stage ``filter``: the data flywheel over the generated pairs (``stages.nav`` follower)."""

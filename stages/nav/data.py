@@ -1,0 +1,154 @@
+"""What a validation run reads from a dataset: its episodes, splits and augmentation pools.
+
+* Training episodes come through the MCAP shards' ``McapEpisodes`` (as a downstream trainer
+  reads them; ``source="mcap"``) or from ``annotations/R2R_<split>.json`` (``source="r2r"``);
+  both give the same ``NavEpisode`` lists (a test checks it).
+* ``val_seen`` is ``per_house`` paths of every train house held out of training by a fixed
+  seed (VALIDATION.md section 0), ``val_unseen`` all of ``R2R_heldout.json``.
+* The S+B pool (EnvDrop's back-translation): new shortest paths in the train houses, by the
+  sample stage's rules, that share no (start, goal) with a source path, captioned by the
+  dataset's speaker under one environmental-dropout mask per chunk; the follower trains on a
+  chunk with the same mask.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from schemas.errors import DataError
+from schemas.layout import Dataset
+from schemas.r2r import R2REpisode
+from stages.nav.env import NavEpisode, r2r_episodes
+
+REQUIRED = {
+    "annotations/R2R_train.json": "export",
+    "annotations/R2R_heldout.json": "export",
+    "annotations/scanvp_candview_relangles.json": "export",
+    "features/clip.hdf5": "features",
+}
+"""What every validation run reads, and the stage that writes it."""
+FOR_CONDITION = {
+    "S+G": {"annotations/R2R_generated.json": "caption", "shards/index.json": "export"},
+    "S+B": {"checkpoints/speaker.pt": "train-speaker", "checkpoints/clip.pt": "train-clip"},
+    "S+Gf": {"annotations/R2R_generated_filtered.json": "filter"},
+}
+VAL_SEEN_SEED = 20190601
+"""Fixed: every condition and seed holds out the same val_seen paths."""
+
+
+def check_dataset(root: Path, conditions: Sequence[str], source: str, views: bool = False) -> None:
+    """One clear error naming the stage to run when a file validation needs is missing
+    (``views``: an agent reads the per-view depth and detections)."""
+    need = dict(REQUIRED)
+    if views:
+        need["features/views"] = "views"
+    for c in conditions:
+        need.update(FOR_CONDITION.get(c, {}))
+    if source == "mcap":
+        need["shards/index.json"] = "export"
+    for rel, stage in need.items():
+        if not (Path(root) / rel).exists():
+            raise DataError(Path(root) / rel, "-", None,
+                            f"missing: validation needs it; run the {stage!r} stage first "
+                            f"(envdream run --stages ...,{stage},... or make augment)")
+
+
+def split_val_seen(train: Sequence[R2REpisode], per_house: int) -> tuple[list[R2REpisode], list[R2REpisode]]:
+    """(training paths, val_seen paths): ``per_house`` paths of each house, by a fixed seed."""
+    rng = np.random.default_rng(VAL_SEEN_SEED)
+    by_house: dict[str, list[R2REpisode]] = {}
+    for e in sorted(train, key=lambda e: e.path_id):
+        by_house.setdefault(e.scan, []).append(e)
+    held: set[int] = set()
+    for scan in sorted(by_house):
+        eps = by_house[scan]
+        k = min(per_house, max(0, len(eps) - 1))  # a house keeps at least one training path
+        held.update(eps[i].path_id for i in rng.choice(len(eps), size=k, replace=False))
+    return [e for e in train if e.path_id not in held], [e for e in train if e.path_id in held]
+
+
+def mcap_episodes(root: Path, splits: set[str]) -> list[NavEpisode]:
+    """NavEpisodes of ``splits`` from the MCAP shards' /episode records, in (path_id,
+    instruction) order. The agents read their own features, so the steps and camera images
+    are not parsed: a full read through ``McapEpisodes`` cost each validation run about a minute."""
+    from stages.export.dataset import shard_files
+    from stages.export.mcap_shards import read_headers
+
+    out = [NavEpisode(f"{ep['path_id']}_{ep['instruction_index']}", ep["scan"], tuple(ep["path"]),
+                      float(ep["heading"]), ep["instruction"])
+           for path in shard_files(Path(root) / "shards") for ep in read_headers(path) if ep["split"] in splits]
+    return sorted(out, key=_order)
+
+
+def json_episodes(root: Path, split: str) -> list[NavEpisode]:
+    return sorted(r2r_episodes(Dataset(root).episodes(split)), key=_order)
+
+
+def _order(e: NavEpisode) -> tuple[int, int]:
+    path_id, k = e.instr_id.rsplit("_", 1)
+    return int(path_id), int(k)
+
+
+def training_episodes(root: Path, split: str, source: str) -> list[NavEpisode]:
+    if source == "mcap":
+        return mcap_episodes(root, {split})
+    if source == "r2r":
+        return json_episodes(root, split)
+    raise ValueError(f"unknown episode source {source!r} (mcap or r2r)")
+
+
+def backtranslation_paths(ds: Dataset, houses: Sequence[str], exclude: Sequence[R2REpisode], n_paths: int,
+                          seed: int) -> list[dict]:
+    """New shortest paths in ``houses`` (the sample stage's limits), none sharing a (start, goal)
+    with ``exclude``; R2R records without instructions, spread evenly over the houses."""
+    from stages.sample.stage import SampleConfig, candidate_paths
+
+    rng = np.random.default_rng(seed)
+    taken = {(e.scan, e.path[0], e.path[-1]) for e in exclude}
+    per_house = {}
+    for scan in houses:
+        graph = ds.graph(scan)
+        cands = [(p, d) for p, d in candidate_paths(graph, SampleConfig()) if (scan, p[0], p[-1]) not in taken]
+        per_house[scan] = [cands[i] for i in rng.permutation(len(cands))]
+    records, k = [], 0
+    while len(records) < n_paths and any(per_house.values()):
+        for scan in houses:
+            if per_house[scan] and len(records) < n_paths:
+                path, dist = per_house[scan].pop()
+                records.append({"path_id": 10_000_000 + k, "scan": scan, "path": path,
+                                "heading": float(rng.uniform(0, 2 * np.pi)), "distance": dist})
+                k += 1
+    return records
+
+
+@torch.inference_mode()
+def backtranslate(ds: Dataset, records: list[dict], chunk: int, drop: float, seed: int, device: str = "cpu"):
+    """The speaker's instructions for ``records``, one environmental-dropout mask per chunk of
+    ``chunk`` paths: [(NavEpisodes, mask (1, D) or None)]."""
+    from stages.clip.model import load_clip
+    from stages.speaker.data import house_trajectory_features
+    from stages.speaker.model import load_speaker
+
+    speaker = load_speaker(ds.checkpoint_path("speaker"), device)
+    clip = load_clip(ds.checkpoint_path("clip"), device)
+    gen = torch.Generator().manual_seed(seed)
+    by_house: dict[str, list[dict]] = {}
+    for r in records:
+        by_house.setdefault(r["scan"], []).append(r)
+    chunks = []
+    for scan, recs in by_house.items():
+        traj = house_trajectory_features(clip, ds.root, scan, [(r["path"], r["heading"]) for r in recs], device)
+        for lo in range(0, len(recs), chunk):
+            pano, view_ix, angles, steps = traj.batch(slice(lo, lo + chunk))
+            mask = None
+            if drop > 0:
+                mask = (torch.rand((1, pano.shape[-1]), generator=gen) >= drop).float() / (1 - drop)
+                pano = pano * mask
+            ids = speaker.generate(pano, view_ix, angles, steps, generator=gen)
+            eps = [NavEpisode(f"{r['path_id']}_0", scan, tuple(r["path"]), r["heading"], text)
+                   for r, text in zip(recs[lo:lo + chunk], speaker.decode_texts(ids))]
+            chunks.append((eps, mask))
+    return chunks

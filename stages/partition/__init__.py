@@ -1,0 +1,1 @@
+"""Stage ``partition``: rooms of each house graph by betweenness centrality."""

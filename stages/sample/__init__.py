@@ -1,0 +1,1 @@
+"""Stage ``sample``: R2R-like trajectories in the generated houses."""

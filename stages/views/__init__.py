@@ -1,0 +1,1 @@
+"""Stage ``views``: per-view depth statistics and object detections (``stages.nav.viewstats``)."""
