@@ -1,4 +1,4 @@
-"""Seconds per update of each validation agent (VALIDATION.md 3.7's calibration).
+"""Seconds per update of each validation agent (docs/validation.md 3.7's calibration).
 
 One thread, batch 32, on the real Matterport3D graphs and R2R val_unseen instructions in
 ``../shared/data`` (random unit-norm 36 x 128 view features: the real ones are not public here;
@@ -25,14 +25,15 @@ UPDATES = 20
 
 def random_views(data, rng: np.random.Generator) -> None:
     """Random depth statistics and detections (3 objects a view) on ``data``, in place."""
+    from schemas.views import N_VIEWS
     from stages.nav.viewstats import DEPTH_STATS, MAX_OBJECTS, OBJECT_GEOM
 
     n = data.graphs.num_nodes
-    data.depth = rng.uniform(0, 5, (n, 36, len(DEPTH_STATS))).astype(np.float32)
-    cls = np.full((n, 36, MAX_OBJECTS), -1, dtype=np.int16)
-    cls[..., :3] = rng.integers(3, 40, (n, 36, 3))
+    data.depth = rng.uniform(0, 5, (n, N_VIEWS, len(DEPTH_STATS))).astype(np.float32)
+    cls = np.full((n, N_VIEWS, MAX_OBJECTS), -1, dtype=np.int16)
+    cls[..., :3] = rng.integers(3, 40, (n, N_VIEWS, 3))
     data.objects = {"class": cls, "category": cls.copy(), "instance": np.where(cls >= 0, 1, 0).astype(np.int32),
-                    "geom": rng.uniform(0, 1, (n, 36, MAX_OBJECTS, len(OBJECT_GEOM))).astype(np.float32)}
+                    "geom": rng.uniform(0, 1, (n, N_VIEWS, MAX_OBJECTS, len(OBJECT_GEOM))).astype(np.float32)}
 
 
 def run() -> list[dict]:
@@ -46,7 +47,7 @@ def run() -> list[dict]:
 
     from stages.lib.text import Tokenizer
     from stages.nav.agents import AGENTS, agent_config, make_policy
-    from stages.nav.env import GraphNavEnv
+    from stages.nav.spaces import make_env
     from stages.nav.train import seconds_per_update
 
     torch.set_num_threads(1)
@@ -58,7 +59,7 @@ def run() -> list[dict]:
         random_views(data, rng)
         for name in names:
             kind = AGENTS[name][1]
-            env = GraphNavEnv(data, kind.space, backward=kind.backward, tokenizer=tok, depth=kind.views,
+            env = make_env(data, kind.space, backward=kind.backward, tokenizer=tok, depth=kind.views,
                               objects=kind.views)
             cfg = agent_config(name)
             if hasattr(cfg, "pretrain_updates"):

@@ -10,6 +10,7 @@ import time
 
 import torch
 
+from schemas.views import N_VIEWS
 from stages.caption.stage import CaptionConfig
 from stages.speaker.decoding import Decoding
 from stages.clip.model import ClipLike
@@ -46,8 +47,8 @@ def _speaker(device) -> Speaker:
 def _trajectories(model: Speaker, batch: int, device):
     """Random inputs of the caption stage's shape: 36 view features per step, a view walked along."""
     g = torch.Generator().manual_seed(0)
-    pano = torch.randn(batch, STEPS, 36, model.cfg.feat_dim, generator=g).to(device)
-    view_ix = torch.randint(0, 36, (batch, STEPS), generator=g).to(device)
+    pano = torch.randn(batch, STEPS, N_VIEWS, model.cfg.feat_dim, generator=g).to(device)
+    view_ix = torch.randint(0, N_VIEWS, (batch, STEPS), generator=g).to(device)
     angles = torch.randn(batch, STEPS, 4, generator=g).to(device)
     return pano, view_ix, angles
 

@@ -36,21 +36,22 @@ def val_unseen_data(tmp: Path, rng):
     """(R2R val_unseen episodes, EnvData of their houses with random unit-norm view features,
     the raw R2R records), from ``../shared/data`` laid out as a dataset in ``tmp``."""
     from schemas.layout import Dataset
+    from schemas.views import N_VIEWS
     from stages.nav.env import r2r_episodes
     from stages.nav.envdata import EnvData
 
     ds = Dataset(_layout(tmp))
     raw = ds.episodes("val_unseen")
     plain = EnvData.from_dataset(ds, {e.scan for e in raw}, encoder=None)
-    feats = rng.standard_normal((plain.graphs.num_nodes, 36, 128)).astype(np.float32)
+    feats = rng.standard_normal((plain.graphs.num_nodes, N_VIEWS, 128)).astype(np.float32)
     feats /= np.linalg.norm(feats, axis=-1, keepdims=True)
     return r2r_episodes(raw), EnvData(plain.graphs, None, feats), raw
 
 
 def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
-    from stages.nav.env import GraphNavEnv, Low
+    from stages.nav.spaces import Low, make_env
 
-    env = GraphNavEnv(data, space)
+    env = make_env(data, space)
     best, steps_done, cpu_best = 0.0, 0, 0.0
     for _ in range(REPEATS):
         order = rng.permutation(len(episodes))
@@ -62,11 +63,12 @@ def _env_rate(data, episodes, space: str, rng) -> tuple[float, int]:
                 if space == "lowlevel":
                     act = rng.integers(Low.LEFT, Low.FORWARD + 1, len(obs))
                 elif space == "panoramic":
-                    count = obs.cand_mask.sum(1).numpy() - 1
+                    count = obs.cand.mask.sum(1).numpy() - 1
                     act = 1 + (rng.random(len(obs)) * count).astype(np.int64)
                 else:
-                    count = obs.map_mask.sum(1).numpy() - 1
+                    count = obs.map.mask.sum(1).numpy() - 1
                     act = 1 + (rng.random(len(obs)) * count).astype(np.int64)
+                env.teacher()  # a training rollout asks for the teacher at every step
                 steps += len(obs)
                 obs = env.step(act)
             if time.perf_counter() - start > 5.0:

@@ -45,7 +45,9 @@ def cmd_run(args) -> int:
 def _config_for(out: Path, args):
     from pipeline.config import config_from_dict, load_config
 
-    manifest = out / "manifest.json"
+    from schemas.layout import Dataset
+
+    manifest = Dataset(out).manifest_path
     if manifest.exists():
         return config_from_dict(json.loads(manifest.read_text())["config"])
     return load_config(args.profile)
@@ -99,11 +101,12 @@ def cmd_world_preview(args) -> int:
 def cmd_qa(args) -> int:
     from pipeline.config import RunOptions
     from pipeline.runner import run_pipeline
+    from schemas.layout import Dataset
 
     out = Path(args.out)
     config = _config_for(out, args)
     run_pipeline(config, out, ["qa"], RunOptions(progress=not args.no_progress))
-    print(f"report at {out / 'qa' / 'report.html'}")
+    print(f"report at {Dataset(out).qa_report_path}")
     return 0
 
 

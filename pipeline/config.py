@@ -14,6 +14,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from pipeline.registry import ENTRIES, ConfigError, StageEntry
+from schemas.layout import LAYOUT
 
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "data" / "profiles"
 
@@ -110,7 +111,7 @@ def load_config(
 
 
 def config_from_dict(data: dict, entries: tuple[StageEntry, ...] = tuple(ENTRIES),
-                     source: str = "manifest.json") -> BaseModel:
+                     source: str = LAYOUT.manifest_path.name) -> BaseModel:
     """Validate a config mapping (a resolved profile, or the one saved in a manifest)."""
     try:
         return pipeline_config_model(tuple(entries)).model_validate(data)

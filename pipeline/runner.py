@@ -31,12 +31,13 @@ from pipeline.metering import Meter
 from pipeline.registry import ENTRIES, StageEntry, entry
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
+from schemas.layout import Dataset
 
 FINISH = "_finish"
 
 
 def state_dir(root: Path) -> Path:
-    return root / ".state"
+    return Dataset(root).state_dir
 
 
 def marker_path(root: Path, stage: str, task: str) -> Path:
@@ -419,7 +420,7 @@ def _versions() -> dict[str, str]:
 
 
 def _update_manifest(root: Path, config: BaseModel, stage: Stage, summary: StageSummary) -> None:
-    path = root / "manifest.json"
+    path = Dataset(root).manifest_path
     try:
         manifest = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from schemas.errors import DataError, from_validation_error, read_json
 from schemas.ids import check_plain_id
+from schemas.views import N_VIEWS
 
 EQUIRECT_CONVENTION = (
     "equirectangular; column u: heading ((u+0.5)/W-0.5)*2pi, centre column = heading 0 = world +y, "
@@ -29,7 +30,6 @@ EQUIRECT_CONVENTION = (
     "(0.5-(v+0.5)/H)*pi, top row looks up; world-aligned (pose rotation = heading-0 camera); "
     "depth = ray distance in mm, 0 = no hit"
 )
-N_VIEWS = 36
 N_MPCAT40 = 42
 
 

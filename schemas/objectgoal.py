@@ -1,4 +1,4 @@
-"""Object-goal episodes (VALIDATION.md section 4): ``validate/objectgoal/<scan>.json``.
+"""Object-goal episodes (docs/validation.md section 4): ``validate/objectgoal/<scan>.json``.
 
 One file per house: the house's split, the settings that made the episodes, and the episodes.
 An episode asks the agent to find an object of one mpcat40 class: it starts at ``start``

@@ -70,3 +70,28 @@ def load_r2r(path: str | Path) -> list[R2REpisode]:
 
 def dump_r2r(episodes: list[R2REpisode]) -> str:
     return json.dumps([e.model_dump(mode="json", exclude_none=True) for e in episodes])
+
+
+DISTANCE_TOL = 0.01  # metres; R2R's own distances match their paths to 0.005 m
+
+
+def path_problem(ep: R2REpisode, graph) -> tuple[str, str] | None:
+    """(field, message) of the first way ``ep`` is not a valid trainer path on ``graph`` (a
+    stages.lib.graphlib Graph of its house), or None. The contract of the file, so here: the
+    world's sources and the export both check it."""
+    for k, vp in enumerate(ep.path):
+        if vp not in graph.index:
+            return f"path[{k}]", f"viewpoint {vp!r} is not an included viewpoint of {ep.scan}"
+    try:
+        length = graph.path_length(ep.path)
+    except KeyError:
+        for k, (a, b) in enumerate(zip(ep.path[:-1], ep.path[1:])):
+            if b not in graph.neighbors(a):
+                return f"path[{k + 1}]", f"{a!r} -> {b!r} is not an edge"
+        raise
+    if ep.distance is not None and abs(ep.distance - length) > DISTANCE_TOL:
+        return "distance", f"distance {ep.distance:.3f} but the path is {length:.3f} m long"
+    shortest = graph.distances()[graph.index[ep.path[0]], graph.index[ep.path[-1]]]
+    if length > shortest + 1e-3:
+        return "path", f"the path is {length:.3f} m, the shortest is {shortest:.3f} m"
+    return None

@@ -8,13 +8,13 @@ alone is enough): the script counts, over the rooms of its *train* houses, which
 classes and which objects (by their spoken names) occur together in one room and in which room
 types. Writes, beside ``data/knowledge/PROVENANCE.md``:
 
-- ``data/knowledge/graph.json``: the prior knowledge graph (VALIDATION.md 3.5): nodes are the
+- ``data/knowledge/graph.json``: the prior knowledge graph (docs/validation.md 3.5): nodes are the
   mpcat40 object classes present in the houses and the room types; an object-object edge when
   the pointwise mutual information (PMI) of the two occurring in one room is >= ``MIN_PMI``, a
   room-object edge when the PMI of the class and the room type is >= ``MIN_PMI``, and the
   room-object facts of the Matterport3D region notes ("bathroom: should have a toilet and a
   sink"). Every edge says where it came from and its counts.
-- ``data/knowledge/sentences.json``: short knowledge sentences for retrieval (VALIDATION.md 3.6):
+- ``data/knowledge/sentences.json``: short knowledge sentences for retrieval (docs/validation.md 3.6):
   "a toilet in a bathroom" for each (object, room type) and "a sink near a mirror" for each pair
   of objects with positive PMI in at least ``MIN_ROOMS`` rooms, the region-note facts, each with
   its source.
@@ -43,7 +43,7 @@ MIN_PMI = 0.5
 MIN_ROOMS = 3
 NOT_OBJECTS = {"void", "wall", "floor", "ceiling", "door", "window", "stairs", "column", "beam", "railing",
                "misc", "objects", "unlabeled"}
-"""mpcat40 classes that are not objects (VALIDATION.md section 4); ``furniture`` and the rest are."""
+"""mpcat40 classes that are not objects (docs/validation.md section 4); ``furniture`` and the rest are."""
 REGION_ROOMS = {"bathroom": "bathroom", "bedroom": "bedroom", "closet": "closet", "dining room": "dining room",
                 "entryway/foyer/lobby": "entryway", "familyroom": "family room", "hallway": "hallway",
                 "laundryroom/mudroom": "laundry room", "kitchen": "kitchen", "living room": "living room",

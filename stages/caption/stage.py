@@ -18,17 +18,16 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.r2r import load_r2r
 from stages.clip.model import load_clip
-from stages.sample.stage import trajectories_path
-from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.decoding import Decoding
 from stages.speaker.model import load_speaker
-from stages.speaker.train import CHECKPOINT as SPEAKER_CHECKPOINT
 
-MERGED = "annotations/R2R_generated.json"
+MERGED = LAYOUT.generated_r2r_path
+CLIP_CHECKPOINT = LAYOUT.checkpoint_path("clip")
+SPEAKER_CHECKPOINT = LAYOUT.checkpoint_path("speaker")
 
 
 class CaptionConfig(BaseModel):
@@ -40,10 +39,6 @@ class CaptionConfig(BaseModel):
     more: Decoding = Field(default_factory=lambda: Decoding(method="sample", temperature=1.0, top_p=0.9),
                            description="Decoding of its further instructions (sampled: greedy and beam have one answer).")
     batch_size: int = Field(1024, description="Trajectories decoded together.")
-
-
-def house_annotations(scan: str) -> str:
-    return f"annotations/generated/{scan}.json"
 
 
 @torch.inference_mode()
@@ -58,11 +53,19 @@ def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p
     for k in range(p.instructions_per_path):
         decoding = p.first if k == 0 else p.more
         for i in range(0, len(records), p.batch_size):
-            pano, view_ix, angles, steps = traj.batch(slice(i, i + p.batch_size))
-            ids = speaker.generate(pano, view_ix, angles, steps, generator=gen, **decoding.kwargs())
-            for j, text in enumerate(speaker.decode_texts(ids)):
+            for j, text in enumerate(caption_batch(speaker, traj, slice(i, i + p.batch_size), gen, decoding.kwargs())):
                 texts[i + j].append(text)
     return [{**r, "instructions": t} for r, t in zip(records, texts)]
+
+
+def caption_batch(speaker, traj, rows: slice, gen: torch.Generator, decoding: dict,
+                  mask: torch.Tensor | None = None) -> list[str]:
+    """The speaker's instructions for trajectories ``rows`` of ``traj``; ``mask`` (1, D) is an
+    environmental-dropout mask on the view features (back-translation, ``stages.nav.data``)."""
+    pano, view_ix, angles, steps = traj.batch(rows)
+    if mask is not None:
+        pano = pano * mask.to(pano.device)
+    return speaker.decode_texts(speaker.generate(pano, view_ix, angles, steps, generator=gen, **decoding))
 
 
 class CaptionStage(Stage):
@@ -71,7 +74,7 @@ class CaptionStage(Stage):
     config_key = "caption"
     uses_gpu = True
     reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, {CLIP_CHECKPOINT}, panos/"
-    writes = f"annotations/generated/<scan>.json, {MERGED}"
+    writes = f"{LAYOUT.generated_dir}/<scan>.json, {MERGED}"
     reads_config = ("sample.splits",)
 
     def tasks(self, root: Path) -> list[str]:
@@ -81,28 +84,28 @@ class CaptionStage(Stage):
         ds = Dataset(root)
         panos = [ds.pano_path(task, v.id) for v in ds.house(task).viewpoints]
         # Connectivity decides each step's view towards the next viewpoint.
-        return [ds.root / trajectories_path(task), ds.root / SPEAKER_CHECKPOINT, ds.root / CLIP_CHECKPOINT,
+        return [ds.trajectories_path(task), ds.checkpoint_path("speaker"), ds.checkpoint_path("clip"),
                 ds.connectivity_path(task), *panos]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
-        root = Path(ctx.root)
-        path = root / trajectories_path(ctx.task)
+        root, ds = Path(ctx.root), ctx.data
+        path = ds.trajectories_path(ctx.task)
         records = [e.model_dump(mode="json", exclude_none=True) for e in load_r2r(path)]
         for i, r in enumerate(records):
             if r["scan"] != ctx.task:
                 raise DataError(path, i, "scan", f"{r['scan']!r} in the trajectories of {ctx.task!r}")
-        speaker = load_speaker(root / SPEAKER_CHECKPOINT, ctx.device)
-        clip = load_clip(root / CLIP_CHECKPOINT, ctx.device)
+        speaker = load_speaker(ds.checkpoint_path("speaker"), ctx.device)
+        clip = load_clip(ds.checkpoint_path("clip"), ctx.device)
         out = caption_records(speaker, clip, root, ctx.task, records, self.params, ctx.seed, ctx.device)
-        ctx.write_json(house_annotations(ctx.task), out)
+        ctx.write_json(ctx.out.generated_episodes_path(ctx.task), out)
         return {"paths": len(out), "instructions": sum(len(r["instructions"]) for r in out)}
 
     def finish(self, ctx: TaskContext) -> dict[str, float]:
-        root = Path(ctx.root)
+        root, ds = Path(ctx.root), ctx.data
         episodes = []
         for scan in self.tasks(root):
-            episodes += [e.model_dump(mode="json", exclude_none=True) for e in load_r2r(root / house_annotations(scan))]
+            episodes += [e.model_dump(mode="json", exclude_none=True) for e in load_r2r(ds.generated_episodes_path(scan))]
         episodes.sort(key=lambda r: r["path_id"])
-        ctx.write_json(MERGED, episodes)
+        ctx.write_json(ctx.out.generated_r2r_path, episodes)
         # Named apart from the per-house counts: the runner adds finish's stats to the tasks'.
         return {"merged_paths": len(episodes), "merged_instructions": sum(len(r["instructions"]) for r in episodes)}

@@ -35,7 +35,7 @@ class HouseTruth:
 
     def __init__(self, house: HouseFile, root: Path | None = None):
         self.root = root
-        self.path = Dataset(root).house_path(house.scan) if root is not None else f"houses/{house.scan}.json"
+        self.path = Dataset(root if root is not None else "").house_path(house.scan)  # relative without a root
         self.scan = house.scan
         self.room_type = {r.id: r.type for r in house.rooms}
         self.category = {o.id: o.category for o in house.objects}

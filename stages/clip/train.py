@@ -23,11 +23,6 @@ from stages.clip.model import ClipLike, ClipModelConfig
 from stages.lib.text import Tokenizer, pad_batch
 from stages.lib.training import TrainerConfig, fit, step_rng
 
-CHECKPOINT = "checkpoints/clip.pt"
-CURVE = "checkpoints/clip_loss.png"
-METRICS = "checkpoints/clip_metrics.json"
-
-
 class ClipConfig(TrainerConfig):
     steps: int = Field(3000, ge=0, description="Training steps (batches).")
     batch_size: int = Field(128, ge=2, description="Pairs per batch; the other pairs are each pair's negatives.")
@@ -70,7 +65,7 @@ def gather_pairs(root: Path, scans: list[str], per_house: int, size: tuple[int, 
             variants.append(description_variants(room, objs))
             canon.append(canonical_description(room, objs))
     if not images:
-        raise DataError(Dataset(root).root / "houses", "-", "split", f"no views in houses {scans}")
+        raise DataError(Dataset(root).houses_dir, "-", "split", f"no views in houses {scans}")
     return torch.stack(images), variants, canon
 
 

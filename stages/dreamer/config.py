@@ -5,16 +5,16 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
+from schemas.layout import LAYOUT
 from stages.dreamer.losses import HORIZON_VIEWS, LossSettings
 from stages.dreamer.model import DreamerNetConfig
-from stages.speaker.train import CHECKPOINT as SPEAKER_CHECKPOINT
 
-CHECKPOINT = "checkpoints/dreamer.pt"
-ABLATION_CHECKPOINT = "checkpoints/dreamer_noreg.pt"
-FULL_AT_ABLATION = "checkpoints/dreamer/full_at_ablation.pt"
-FIGURES = "checkpoints/dreamer"
-SOURCE_EPISODES = "annotations/R2R_source.json"
+# Relative to the dataset root, as strings: config defaults and ctx.output names.
+CHECKPOINT = str(LAYOUT.checkpoint_path("dreamer"))
+ABLATION_CHECKPOINT = str(LAYOUT.checkpoint_path("dreamer_noreg"))
+FULL_AT_ABLATION = str(LAYOUT.dreamer_at_ablation_path)
+FIGURES = str(LAYOUT.dreamer_figures_dir)
+SOURCE_EPISODES = str(LAYOUT.source_r2r_path)
 
 
 class DreamerConfig(BaseModel):
@@ -54,8 +54,8 @@ class DreamerConfig(BaseModel):
     colour_stats: bool = Field(True, description="f^T also carries each elevation band's RGB mean and spread, and a modulating G matches its output's to them.")
     class_stats: bool = Field(True, description="Match colour per semantic class, not per elevation band: f^T carries B's per-class RGB statistics, f^S A's class map (needs the panoramas' .sem.png).")
     gan_loss: Literal["bce", "lsgan"] = Field("lsgan", description="Adversarial terms: KED's log losses, or least squares (keeps eq. 7's alpha in [0, 1]).")
-    clip_checkpoint: str = Field(CLIP_CHECKPOINT, description="The frozen CLIP-like encoder, relative to the dataset.")
-    speaker_checkpoint: str = Field(SPEAKER_CHECKPOINT, description="The frozen speaker, relative to the dataset.")
+    clip_checkpoint: str = Field(str(LAYOUT.checkpoint_path("clip")), description="The frozen CLIP-like encoder, relative to the dataset.")
+    speaker_checkpoint: str = Field(str(LAYOUT.checkpoint_path("speaker")), description="The frozen speaker, relative to the dataset.")
 
     def net(self) -> DreamerNetConfig:
         return DreamerNetConfig(

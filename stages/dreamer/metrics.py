@@ -346,7 +346,7 @@ def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "
                         "ground_truth": "rendered" if why is None else f"absent: {why}", **values}
     if m.models:
         frozen = Frozen()
-        clip_path = root / "checkpoints" / "clip.pt"
+        clip_path = ds.checkpoint_path("clip")
         if clip_path.is_file():
             from stages.clip.model import load_clip
 

@@ -10,7 +10,6 @@ import torch
 from schemas.errors import DataError
 from schemas.layout import Dataset
 from schemas.r2r import load_r2r
-from stages.dreamer.config import SOURCE_EPISODES
 from stages.dreamer.data import load_house, load_panos
 from stages.dreamer.losses import Trajectory
 
@@ -27,12 +26,12 @@ class PanoSampler:
         self.ds = Dataset(root)
         self.scans = self.ds.houses(["train"])
         if len(self.scans) < 2:
-            raise DataError(self.ds.root / "houses", "-", "split", f"the dreamer needs 2 or more train houses, found {len(self.scans)}")
+            raise DataError(self.ds.houses_dir, "-", "split", f"the dreamer needs 2 or more train houses, found {len(self.scans)}")
         self.houses = {s: load_house(root, s, with_rooms=False) for s in self.scans}
         self.viewpoints = {s: h.viewpoints for s, h in self.houses.items()}
         self.episodes = []
         if episodes:
-            path = root / SOURCE_EPISODES
+            path = self.ds.source_r2r_path
             train = set(self.scans)
             # One entry per instruction, so that every instruction is equally likely.
             episodes = [(i, ep) for i, ep in enumerate(load_r2r(path)) if ep.scan in train]

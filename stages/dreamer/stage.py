@@ -17,11 +17,11 @@ from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import dump_connectivity
 from schemas.errors import DataError
 from schemas.house import DreamMetadata, HouseFile
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.rooms import RoomsFile, dump_rooms
 from stages.dreamer.data import load_house
-from stages.dreamer.config import (ABLATION_CHECKPOINT, CHECKPOINT, FIGURES, FULL_AT_ABLATION, SCHEDULE_ONLY,
-                                   SOURCE_EPISODES, DreamerConfig)
+from stages.dreamer.config import (ABLATION_CHECKPOINT, CHECKPOINT, FULL_AT_ABLATION, SCHEDULE_ONLY,
+                                   DreamerConfig)
 from stages.dreamer.dream import (
     COPIED, DreamConfig, dream_panoramas, generated_house_record, generated_rooms_record, house_pairs, new_image_ids,
     plan_dream, transfer_panoramas,
@@ -77,7 +77,7 @@ class TrainDreamerStage(Stage):
         if p.use_sec or p.use_ins:
             files.append(root / p.clip_checkpoint)
         if p.use_ins:
-            files += [root / p.speaker_checkpoint, root / SOURCE_EPISODES]
+            files += [root / p.speaker_checkpoint, ds.source_r2r_path]
         return files
 
     def runs(self) -> list[Run]:
@@ -113,7 +113,7 @@ class TrainDreamerStage(Stage):
                 stats[f"{run.tag}_{k}_last"] = round(float(np.mean(tail)), 4)
             for k in ("rec", "alpha"):
                 stats[f"{run.tag}_{k}_first"] = round(float(np.mean(hist[k][: max(1, run.steps // 10)])), 4)
-        ctx.write_json(f"{FIGURES}/history.json", {"note": "per-step losses are inside the checkpoints"} | stats)
+        ctx.write_json(ctx.out.dreamer_history_path, {"note": "per-step losses are inside the checkpoints"} | stats)
         return stats
 
 
@@ -140,13 +140,13 @@ class DreamStage(Stage):
         scans = Dataset(root).houses(["train"])
         pairs = house_pairs(scans, self.params.num_houses, self.config.seed)
         if not pairs:
-            raise DataError(Dataset(root).root / "houses", "-", "split",
+            raise DataError(Dataset(root).houses_dir, "-", "split",
                             f"dreaming needs 2 or more train houses, found {len(scans)}")
         return pairs[index]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         ds = Dataset(root)
-        if not (ds.root / "houses").is_dir():
+        if not ds.houses_dir.is_dir():
             return []
         a, b = self.pair(root, task)
         ked = self.params.method == "ked"
@@ -191,10 +191,10 @@ class DreamStage(Stage):
         # Through the schemas both ways: A's files are checked on read, C's before they are written.
         house_a = ds.house(a_scan).model_dump(mode="json")
         house_c = generated_house_record(house_a, scan, meta.vp_mapping, meta)
-        ctx.write_text(out.house_path(scan), HouseFile.model_validate(house_c).check(f"houses/{scan}.json").dumps())
+        ctx.write_text(out.house_path(scan), HouseFile.model_validate(house_c).check(LAYOUT.house_path(scan)).dumps())
         rooms_a = ds.rooms(a_scan).model_dump(mode="json")
         rooms_c = RoomsFile.model_validate(generated_rooms_record(rooms_a, scan, new_of),
-                                           context={"file": f"rooms/{scan}.json"})
+                                           context={"file": str(LAYOUT.rooms_path(scan))})
         ctx.write_text(out.rooms_path(scan), dump_rooms(rooms_c))
         return {"houses": 1, "panoramas": len(images), "rooms": len(plan.rooms),
                 "key_nodes": len(a.key_nodes), "uncovered": len(plan.uncovered)}

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
+from schemas.layout import Dataset
 from stages.export.mcap_shards import read_shard
 
 
@@ -25,8 +26,9 @@ def shard_files(source: str | Path | list) -> list[Path]:
     if isinstance(source, (list, tuple)):
         return [Path(p) for p in source]
     source = Path(source)
-    shards = source / "shards" if (source / "shards").is_dir() else source
-    index = shards / "index.json"
+    ds = Dataset(source)
+    shards = ds.shards_dir if ds.shards_dir.is_dir() else source
+    index = shards / ds.shard_index_path.name  # index.json, in a dataset's shards/ or the folder given
     if index.is_file():
         return [shards / s["file"] for s in json.loads(index.read_text())["shards"]]
     return sorted(shards.glob("episodes-*.mcap"))

@@ -14,7 +14,6 @@ from __future__ import annotations
 import base64
 import io
 import json
-import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -168,7 +167,9 @@ def decode_jpeg(data: bytes) -> np.ndarray:
 
 
 def shard_name(k: int) -> str:
-    return f"shards/episodes-{k:05d}.mcap"
+    from schemas.layout import LAYOUT
+
+    return str(LAYOUT.shard_path(k))
 
 
 class EpisodeBuilder:
@@ -227,29 +228,24 @@ class EpisodeBuilder:
 
     def build(self, index: int, split: str, ep, instruction_index: int, source: str = "annotations") -> Episode:
         from schemas.errors import DataError
-        from stages.export.trainer_files import path_problem
-        from stages.world.views import view_angles
+        from schemas.r2r import path_problem
+        from schemas.views import VIEW_ELEVATION, VIEW_HEADING, view_index, wrap_2pi
 
         if ep.scan != self.scan:
             self._enter(ep.scan)
         problem = path_problem(ep, self.graph)
         if problem is not None:
             raise DataError(source, f"path_id {ep.path_id}", *problem)
-        headings, elevations = view_angles()
+        headings, elevations = VIEW_HEADING, VIEW_ELEVATION
         heading = float(ep.heading)
         steps = []
         for s, vp in enumerate(ep.path):
             if s + 1 < len(ep.path):
                 ix, _, rel_h, _ = self.cands[vp][ep.path[s + 1]]
                 ix = int(ix)
-                heading = float(wrap_heading(headings[ix] + rel_h))
+                heading = float(wrap_2pi(headings[ix] + rel_h))
             else:
-                ix = 12 + int(round(wrap_heading(heading) / (math.pi / 6))) % 12
+                ix = int(view_index(heading))  # level, ahead
             steps.append(Step(vp, self.poses[vp], heading, float(elevations[ix]), ix, self._view(vp, ix)))
         return Episode(index, split, ep.scan, ep.path_id, instruction_index, ep.instructions[instruction_index],
                        list(ep.path), float(ep.heading), float(ep.distance if ep.distance is not None else 0.0), steps)
-
-
-def wrap_heading(a: float) -> float:
-    """A heading in [0, 2 pi)."""
-    return a % (2 * math.pi)

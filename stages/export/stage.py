@@ -25,10 +25,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import PROBE_SCAN, SUFFIX
+from schemas.connectivity import PROBE_SCAN
 from schemas.errors import DataError, read_json
 from schemas.house import HouseFile
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.r2r import R2REpisode, dump_r2r, load_r2r
 from schemas.rooms import load_rooms
 from stages.export.trainer_files import (
@@ -36,11 +36,11 @@ from stages.export.trainer_files import (
     build_vocab, candidates, check_paths, check_unique_path_ids, enc_file, encoded_record, load_bert_tokenizer,
     probe_graph,
 )
+from stages.lib.graphlib import dataset_graph
 
 TRAINER = "trainer"
-SIM_DIR = "sim"  # the folder a user passes to Matterport3DSimulator's setDatasetPath
-SHARD_INDEX = "shards/index.json"
-GENERATED_DIR = "annotations/generated"
+SHARD_INDEX = str(LAYOUT.shard_index_path)
+GENERATED_DIR = str(LAYOUT.generated_dir)
 SOURCE_ORDER = ("train", "heldout")
 
 
@@ -83,7 +83,7 @@ def _signature(root: Path, rels: list[str]) -> tuple:
 
 
 def generated_files(root: Path) -> list[str]:
-    per_house = sorted((Path(root) / GENERATED_DIR).glob("*.json"))
+    per_house = sorted(Dataset(root).generated_dir.glob("*.json"))
     if per_house:
         return [f"{GENERATED_DIR}/{p.name}" for p in per_house]
     return [GENERATED_ANNOTATIONS] if (Path(root) / GENERATED_ANNOTATIONS).is_file() else []
@@ -91,7 +91,7 @@ def generated_files(root: Path) -> list[str]:
 
 def source_house_splits(root: Path) -> dict[str, str]:
     """Scan -> split of the houses in R2R_source.json."""
-    path = Path(root) / SOURCE_ANNOTATIONS
+    path = Dataset(root).source_r2r_path
     if not path.is_file():
         return {}
     out = {}
@@ -121,8 +121,9 @@ def episode_files(root: Path) -> list[EpisodeFile]:
     """The annotation files in episode order with their pair counts (cached on their sizes and times)."""
     root = Path(root)
     gen = generated_files(root)
-    houses = sorted(p.name for p in (root / "houses").glob("*.json")) if (root / "houses").is_dir() else []
-    key = _signature(root, [SOURCE_ANNOTATIONS, *gen, *(f"houses/{h}" for h in houses)])
+    houses_dir = Dataset(root).houses_dir
+    houses = sorted(p.name for p in houses_dir.glob("*.json")) if houses_dir.is_dir() else []
+    key = _signature(root, [SOURCE_ANNOTATIONS, *gen, *(str(LAYOUT.houses_dir / h) for h in houses)])
     if key not in _ORDER_CACHE:
         files = []
         splits = source_house_splits(root)
@@ -176,8 +177,9 @@ class ExportStage(Stage):
     needs = ("world", "partition", "dream", "caption")
     config_key = "export"
     reads = "connectivity/, houses/, rooms/, panos/, meshes/, annotations/"
-    writes = (f"{SCANS_TXT}, {PROBE_GRAPH}, annotations/R2R_<split>[_enc].json, annotations/*_vocab.txt, "
-              f"{CANDIDATES}, scenes/<scan>.usdc, {SIM_DIR}/<scan>/matterport_skybox_images/, shards/*.mcap")
+    writes = (f"{SCANS_TXT}, {PROBE_GRAPH}, {LAYOUT.annotations_dir}/R2R_<split>[_enc].json, "
+              f"{LAYOUT.vocab_path('*')}, {CANDIDATES}, {LAYOUT.scene_path('<scan>')}, "
+              f"{LAYOUT.sim_dir}/<scan>/matterport_skybox_images/, {LAYOUT.shards_dir}/*.mcap")
     params: ExportConfig
 
     def tasks(self, root: Path) -> list[str]:
@@ -193,9 +195,10 @@ class ExportStage(Stage):
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         root = Path(root)
-        conn = lambda s: [root / "connectivity" / f"{s}{SUFFIX}", root / "houses" / f"{s}.json"]  # noqa: E731
+        ds = Dataset(root)
+        conn = lambda s: [ds.connectivity_path(s), ds.house_path(s)]  # noqa: E731
         if task == TRAINER:
-            files = [root / SOURCE_ANNOTATIONS, root / GENERATED_ANNOTATIONS]
+            files = [ds.source_r2r_path, ds.generated_r2r_path]
             if self.params.bert_tokenizer:  # its files decide the encodings
                 files += sorted(p for p in Path(self.params.bert_tokenizer).glob("*") if p.is_file())
             for s in Dataset(root).scans():
@@ -203,11 +206,11 @@ class ExportStage(Stage):
             return files
         kind, arg = task.split(".", 1)
         if kind == "skybox":
-            return [root / "connectivity" / f"{arg}{SUFFIX}", *sorted((root / "panos" / arg).glob("*.rgb.jpg")),
-                    *sorted((root / "panos" / arg).glob("*.depth.png"))]
+            return [ds.connectivity_path(arg), *sorted(ds.panos_dir(arg).glob("*.rgb.jpg")),
+                    *sorted(ds.panos_dir(arg).glob("*.depth.png"))]
         if kind == "scene":
-            files = conn(arg) + [root / "rooms" / f"{arg}.json", root / "meshes" / f"{arg}.glb"]
-            files += sorted((root / "panos" / arg).glob("*.rgb.jpg")) + sorted((root / "panos" / arg).glob("*.depth.png"))
+            files = conn(arg) + [ds.rooms_path(arg), ds.mesh_path(arg)]
+            files += sorted(ds.panos_dir(arg).glob("*.rgb.jpg")) + sorted(ds.panos_dir(arg).glob("*.depth.png"))
             return files
         start, stop = shard_ranges(root, self.params.shard_episodes)[int(arg)]
         rels, offset = set(), 0
@@ -233,9 +236,9 @@ class ExportStage(Stage):
     # ------------------------------------------------------------ trainer files
 
     def _trainer_files(self, ctx: TaskContext) -> dict:
-        root = ctx.root
-        scans = Dataset(root).scans()
-        graphs = {s: Dataset(root).graph(s) for s in scans}
+        root, ds = ctx.root, ctx.data
+        scans = ds.scans()
+        graphs = {s: dataset_graph(ds, s) for s in scans}
         listed = scans
         stats = {"scans": len(scans)}
         if PROBE_SCAN not in scans:  # a real Matterport3D ZMojNkEp431 already holds the probe
@@ -246,18 +249,18 @@ class ExportStage(Stage):
         by_split: dict[str, list[R2REpisode]] = {}
         splits = source_house_splits(root)
         if splits:
-            source = load_r2r(root / SOURCE_ANNOTATIONS)
-            check_paths(source, graphs, root / SOURCE_ANNOTATIONS)
+            source = load_r2r(ds.source_r2r_path)
+            check_paths(source, graphs, ds.source_r2r_path)
             for split in SOURCE_ORDER:
                 by_split[split] = [e for e in source if splits[e.scan] == split]
                 ctx.write_text(annotation_file(split), dump_r2r(by_split[split]))
                 stats[f"{split}_paths"] = len(by_split[split])
-        gen_path = root / GENERATED_ANNOTATIONS
+        gen_path = ds.generated_r2r_path
         if gen_path.is_file():
             by_split["generated"] = load_r2r(gen_path)
             check_paths(by_split["generated"], graphs, gen_path)
             stats["generated_paths"] = len(by_split["generated"])
-        check_unique_path_ids([(root / (GENERATED_ANNOTATIONS if sp == "generated" else SOURCE_ANNOTATIONS), eps)
+        check_unique_path_ids([(gen_path if sp == "generated" else ds.source_r2r_path, eps)
                                for sp, eps in by_split.items()])
         for rel, vocab_splits in VOCABS.items():
             words = build_vocab([t for sp in vocab_splits for e in by_split.get(sp, []) for t in e.instructions])
@@ -278,7 +281,7 @@ class ExportStage(Stage):
         ranges = shard_ranges(root, self.params.shard_episodes)
         ctx.write_json(SHARD_INDEX, {
             "episodes": ranges[-1][1] if ranges else 0, "shard_episodes": self.params.shard_episodes,
-            "shards": [{"file": f"episodes-{k:05d}.mcap", "first": a, "episodes": b - a} for k, (a, b) in enumerate(ranges)],
+            "shards": [{"file": LAYOUT.shard_path(k).name, "first": a, "episodes": b - a} for k, (a, b) in enumerate(ranges)],
         }, indent=1)
         return stats
 
@@ -288,18 +291,18 @@ class ExportStage(Stage):
         from schemas.connectivity import load_connectivity
         from stages.export.usd import SceneInputs, write_scene
 
-        root = ctx.root
-        _, entries = load_connectivity(root / "connectivity" / f"{scan}{SUFFIX}")
-        house, rooms = root / "houses" / f"{scan}.json", root / "rooms" / f"{scan}.json"
+        ds = ctx.data
+        _, entries = load_connectivity(ds.connectivity_path(scan))
+        house, rooms = ds.house_path(scan), ds.rooms_path(scan)
         inp = SceneInputs(  # both optional (real connectivity has neither), validated when there
             scan=scan, entries=entries,
             house=HouseFile.load(house).model_dump(mode="json") if house.is_file() else None,
             rooms=load_rooms(rooms).model_dump(mode="json") if rooms.is_file() else None,
-            mesh=root / "meshes" / f"{scan}.glb",
-            panos_dir=root / "panos" / scan,
+            mesh=ds.mesh_path(scan),
+            panos_dir=ds.panos_dir(scan),
         )
-        stats = write_scene(ctx.output(f"scenes/{scan}.usdc"), inp,
-                            texture_dir=ctx.staging / "scenes" / "textures" / scan, texture_rel=f"./textures/{scan}")
+        stats = write_scene(ctx.output(ctx.out.scene_path(scan)), inp,
+                            texture_dir=ctx.out.scene_textures_dir(scan), texture_rel=f"./textures/{scan}")
         return {"scenes": 1, "scene_triangles": stats["triangles"]}
 
     # ------------------------------------------------------------ simulator skyboxes
@@ -310,11 +313,11 @@ class ExportStage(Stage):
         from stages.features.stage import read_pano
         from stages.world import skybox
 
-        _, entries = load_connectivity(ctx.root / "connectivity" / f"{scan}{SUFFIX}")
-        folder = ctx.staging / SIM_DIR / scan / skybox.SKYBOX_DIR  # write_skybox makes it
+        _, entries = load_connectivity(ctx.data.connectivity_path(scan))
+        folder = ctx.out.sim_dir / scan / skybox.SKYBOX_DIR  # write_skybox makes it
         written = 0
         for e in entries:
-            rgb_path = ctx.root / "panos" / scan / f"{e.image_id}.rgb.jpg"
+            rgb_path = ctx.data.pano_path(scan, e.image_id, "rgb")
             if not rgb_path.is_file() and not e.included:
                 continue  # an excluded viewpoint without a panorama is never visited
             rgb = read_pano(rgb_path)
@@ -322,7 +325,7 @@ class ExportStage(Stage):
             rot = skybox.pose_rotation(e.pose)
             faces = skybox.pano_to_faces(rgb, rot, size)
             depth = None
-            depth_path = ctx.root / "panos" / scan / f"{e.image_id}.depth.png"
+            depth_path = ctx.data.pano_path(scan, e.image_id, "depth")
             if depth_path.is_file():
                 depth = skybox.pano_to_faces(skybox.depth_mm_to_skybox(read_depth(depth_path)), rot, size, nearest=True)
             skybox.write_skybox(folder, e.image_id, faces, depth, self.params.skybox_jpeg_quality)

@@ -15,7 +15,6 @@ What each trainer needs beyond the R2R files (their loaders, at their public hea
 """
 from __future__ import annotations
 
-import math
 import re
 import string
 from collections import Counter
@@ -23,51 +22,27 @@ from pathlib import Path
 
 import numpy as np
 
-from schemas.connectivity import PROBE_SCAN, PROBE_VIEWPOINT, SUFFIX
+from schemas.connectivity import PROBE_SCAN, PROBE_VIEWPOINT
 from schemas.errors import DataError
-from schemas.r2r import R2REpisode
-from stages.world.views import view_angles
+from schemas.layout import LAYOUT
+from schemas.r2r import R2REpisode, path_problem
+from schemas.views import VIEW_ELEVATION, VIEW_HEADING, wrap
 
-SOURCE_ANNOTATIONS = "annotations/R2R_source.json"
-GENERATED_ANNOTATIONS = "annotations/R2R_generated.json"
-CANDIDATES = "annotations/scanvp_candview_relangles.json"
-SCANS_TXT = "connectivity/scans.txt"
-DISTANCE_TOL = 0.01  # metres; R2R's own distances match their paths to 0.005 m
-PROBE_GRAPH = f"connectivity/{PROBE_SCAN}{SUFFIX}"
-VOCABS = {"annotations/train_vocab.txt": ("train",), "annotations/trainval_vocab.txt": ("train", "heldout")}
+# Relative to the dataset root, as strings: the export's episode order and ctx.output use them.
+SOURCE_ANNOTATIONS = str(LAYOUT.source_r2r_path)
+GENERATED_ANNOTATIONS = str(LAYOUT.generated_r2r_path)
+CANDIDATES = str(LAYOUT.candidates_path)
+SCANS_TXT = str(LAYOUT.scans_txt)
+PROBE_GRAPH = str(LAYOUT.connectivity_path(PROBE_SCAN))
+VOCABS = {str(LAYOUT.vocab_path("train")): ("train",), str(LAYOUT.vocab_path("trainval")): ("train", "heldout")}
 BASE_VOCAB = ("<PAD>", "<UNK>", "<EOS>")  # EnvDrop's base_vocab, in its order
 VOCAB_MIN_COUNT = 5  # EnvDrop's build_vocab default
 VLNBERT_MAX_LEN = 80  # Recurrent-VLN-BERT's --maxInput default
 
 
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Angles into [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
 def edge_index(graph) -> np.ndarray:
     """(E, 2) node indices of every undirected edge, i < j, in graphlib's edge order."""
     return np.array([(graph.index[a], graph.index[b]) for a, b, _ in graph.edges()], dtype=np.int64).reshape(-1, 2)
-
-
-def path_problem(ep: R2REpisode, graph) -> tuple[str, str] | None:
-    """(field, message) of the first way ``ep`` is not a valid trainer path, or None."""
-    for k, vp in enumerate(ep.path):
-        if vp not in graph.index:
-            return f"path[{k}]", f"viewpoint {vp!r} is not an included viewpoint of {ep.scan}"
-    try:
-        length = graph.path_length(ep.path)
-    except KeyError:
-        for k, (a, b) in enumerate(zip(ep.path[:-1], ep.path[1:])):
-            if b not in graph.neighbors(a):
-                return f"path[{k + 1}]", f"{a!r} -> {b!r} is not an edge"
-        raise
-    if ep.distance is not None and abs(ep.distance - length) > DISTANCE_TOL:
-        return "distance", f"distance {ep.distance:.3f} but the path is {length:.3f} m long"
-    shortest = graph.distances()[graph.index[ep.path[0]], graph.index[ep.path[-1]]]
-    if length > shortest + 1e-3:
-        return "path", f"the path is {length:.3f} m, the shortest is {shortest:.3f} m"
-    return None
 
 
 def check_paths(episodes: list[R2REpisode], graphs: dict, file: str | Path) -> None:
@@ -87,7 +62,7 @@ def candidates(graph) -> dict[str, dict[str, list[float]]]:
     direction of the neighbour's camera; the relative angles are measured from that view's
     centre, as MatterSim reports navigable locations.
     """
-    vh, ve = view_angles()
+    vh, ve = VIEW_HEADING, VIEW_ELEVATION
     out: dict[str, dict[str, list[float]]] = {}
     w = graph.weights
     for i in range(graph.n):
@@ -95,7 +70,7 @@ def candidates(graph) -> dict[str, dict[str, list[float]]]:
         d = graph.positions[nbrs] - graph.positions[i]
         heading = np.arctan2(d[:, 0], d[:, 1])
         elevation = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
-        rel_h = wrap_angle(heading[:, None] - vh[None, :])  # (n, 36)
+        rel_h = wrap(heading[:, None] - vh[None, :])  # (n, 36)
         rel_e = elevation[:, None] - ve[None, :]
         dist = np.hypot(rel_h, rel_e)
         best = dist.argmin(axis=1)
@@ -108,7 +83,7 @@ def candidates(graph) -> dict[str, dict[str, list[float]]]:
 
 
 def annotation_file(split: str) -> str:
-    return f"annotations/R2R_{split}.json"
+    return str(LAYOUT.r2r_path(split))
 
 
 def viewpoint_rooms(house: dict | None) -> dict[str, int]:
@@ -117,7 +92,7 @@ def viewpoint_rooms(house: dict | None) -> dict[str, int]:
 
 
 def enc_file(split: str) -> str:
-    return f"annotations/R2R_{split}_enc.json"
+    return str(LAYOUT.r2r_enc_path(split))
 
 
 def probe_graph() -> list[dict]:

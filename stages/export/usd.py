@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.connectivity import ConnectivityEntry
+from schemas.layout import LAYOUT
 from stages.export.trainer_files import edge_index, viewpoint_rooms
 
 VFOV_DEG = 60.0
@@ -79,7 +80,7 @@ def write_scene(usd_path: Path, inp: SceneInputs, texture_dir: Path | None = Non
     UsdGeom.Scope.Define(stage, "/World/Geometry")
     from stages.lib.graphlib import Graph
 
-    graph = Graph.from_connectivity(inp.entries, file=f"{inp.scan}_connectivity.json")
+    graph = Graph.from_connectivity(inp.entries, file=LAYOUT.connectivity_path(inp.scan).name)
     stats = {"meshes": 0, "triangles": 0}
     if inp.mesh is not None and inp.mesh.is_file():
         stats.update(_glb_geometry(stage, inp.mesh, texture_dir, texture_rel))

@@ -26,8 +26,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError, read_json
-from schemas.layout import Dataset
-from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
+from schemas.layout import LAYOUT, Dataset
+from schemas.views import N_VIEWS
 
 TSV_FIELDS = ["scanId", "viewpointId", "image_w", "image_h", "vfov", "features"]
 VFOV_DEG = 60  # docs/design.md: every view keeps the 60 degree vertical field of view
@@ -38,7 +38,7 @@ class FeaturesConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     encoder: Literal["clip", "resnet152", "clip-vit-b16"] = Field("clip", description="Image encoder: our CLIP-like one, torchvision's ImageNet ResNet-152 or CLIP ViT-B/16 (module docstring).")
-    checkpoint: str = Field(CLIP_CHECKPOINT, description="Our CLIP-like encoder's checkpoint, relative to the dataset root (encoder clip).")
+    checkpoint: str = Field(str(LAYOUT.checkpoint_path("clip")), description="Our CLIP-like encoder's checkpoint, relative to the dataset root (encoder clip).")
     weights: str | None = Field(None, description="resnet152: a torchvision ImageNet weights file (.pth); clip-vit-b16: a local transformers model directory.")
     resnet_view_size: list[int] = Field([240, 320], min_length=2, max_length=2, description="View size (h, w) fed to ResNet-152 (4:3; R2R's own were 480x640).")
     batch_viewpoints: int = Field(32, ge=1, description="Viewpoints per encoder batch (36 views each).")
@@ -125,21 +125,17 @@ def encode_viewpoints(model, paths: list[Path], batch_viewpoints: int, device: s
             feats = torch.cat([model.encode_image(chunk) for chunk in flat.split(VIEW_CHUNK)])
             out.append(feats.reshape(b, v, -1).float().cpu().numpy())
     if not out:
-        return np.zeros((0, 36, 0), dtype=np.float32)
+        return np.zeros((0, N_VIEWS, 0), dtype=np.float32)
     return np.concatenate(out)
 
 
-def shard_paths(encoder: str, scan: str) -> tuple[str, str]:
-    return f"features/{encoder}/{scan}.npy", f"features/{encoder}/{scan}.json"
-
-
 def read_shard(root: Path, encoder: str, scan: str) -> tuple[dict, np.ndarray]:
-    npy, index = shard_paths(encoder, scan)
-    meta = read_json(Path(root) / index)
-    feats = np.load(Path(root) / npy, allow_pickle=False)
-    if feats.shape[:2] != (len(meta["viewpoints"]), 36):
-        raise DataError(Path(root) / npy, scan, "shape",
-                        f"{feats.shape} does not match {len(meta['viewpoints'])} viewpoints x 36 views")
+    npy, index = Dataset(root).feature_shard_paths(encoder, scan)
+    meta = read_json(index)
+    feats = np.load(npy, allow_pickle=False)
+    if feats.shape[:2] != (len(meta["viewpoints"]), N_VIEWS):
+        raise DataError(npy, scan, "shape",
+                        f"{feats.shape} does not match {len(meta['viewpoints'])} viewpoints x {N_VIEWS} views")
     return meta, feats
 
 
@@ -174,7 +170,7 @@ class FeaturesStage(Stage):
         feats = encode_viewpoints(model, [ctx.data.pano_path(ctx.task, vp) for vp in vps],
                                   self.params.batch_viewpoints, ctx.device)
         image_h, image_w = model.image_size
-        npy, index = shard_paths(feature_name(self.params.encoder), ctx.task)
+        npy, index = ctx.out.feature_shard_paths(feature_name(self.params.encoder), ctx.task)
         np.save(ctx.output(npy), feats)
         ctx.write_json(index, {"scan": ctx.task, "viewpoints": vps, "image_w": int(image_w),
                                "image_h": int(image_h), "vfov": VFOV_DEG, "dim": int(feats.shape[-1])})
@@ -187,8 +183,8 @@ class FeaturesStage(Stage):
         enc = feature_name(self.params.encoder)
         rows = 0
         # Stream house by house so that memory holds one house's features, never the whole set.
-        with h5py.File(ctx.output(f"features/{enc}.hdf5"), "w", libver="v110") as h5, \
-                open(ctx.output(f"features/{enc}.tsv"), "w", encoding="ascii", newline="") as tsv:
+        with h5py.File(ctx.output(ctx.out.features_path(enc)), "w", libver="v110") as h5, \
+                open(ctx.output(ctx.out.features_path(enc, "tsv")), "w", encoding="ascii", newline="") as tsv:
             for scan in self.tasks(ctx.root):
                 meta, feats = read_shard(ctx.root, enc, scan)
                 for vp, f in zip(meta["viewpoints"], feats):
@@ -200,7 +196,7 @@ class FeaturesStage(Stage):
                     ds.attrs["vfov"] = meta["vfov"]
                     tsv.write(tsv_line(scan, vp, meta["image_w"], meta["image_h"], meta["vfov"], f))
                     rows += 1
-        ctx.write_json(f"features/{enc}.json", {"encoder": self.params.encoder, "rows": rows, "views": 36,
+        ctx.write_json(ctx.out.features_meta_path(enc), {"encoder": self.params.encoder, "rows": rows, "views": N_VIEWS,
                                                 "dtype": self.params.dtype, "view_order": "ix = 12*e + h"})
         return {"rows": rows}
 
@@ -215,4 +211,4 @@ def read_tsv(path: Path) -> Iterator[dict]:
         for item in csv.DictReader(f, delimiter="\t", fieldnames=TSV_FIELDS):
             feats = np.frombuffer(base64.b64decode(item["features"]), dtype=np.float32)
             yield {**item, "image_w": int(item["image_w"]), "image_h": int(item["image_h"]),
-                   "vfov": int(item["vfov"]), "features": feats.reshape(36, -1)}
+                   "vfov": int(item["vfov"]), "features": feats.reshape(N_VIEWS, -1)}

@@ -26,12 +26,9 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.r2r import R2REpisode
 
-FILTERED = "annotations/R2R_generated_filtered.json"
-SCORES = "annotations/flywheel_scores.json"
-SPEAKER_FLYWHEEL = "checkpoints/speaker_flywheel.pt"
 
 
 class FilterConfig(BaseModel):
@@ -89,12 +86,15 @@ def keep_mask(ndtw: np.ndarray, p: FilterConfig) -> np.ndarray:
     return ndtw >= p.min_ndtw
 
 
-def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FilterConfig, seed: int, device: str):
-    """The dataset's speaker, fine-tuned on ``kept`` (teacher forcing, AdamW)."""
+def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FilterConfig, seed: int, device: str,
+                     resume_path: Path | None = None):
+    """The dataset's speaker, fine-tuned on ``kept`` by teacher forcing through the trainers'
+    loop (``stages.lib.training.fit``: AdamW, cosine decay, resumable from ``resume_path``)."""
     from stages.clip.model import load_clip
+    from stages.lib.text import pad_batch
+    from stages.lib.training import TrainerConfig, fit
     from stages.speaker.data import TrajectoryFeatures, house_trajectory_features
     from stages.speaker.model import load_speaker
-    from stages.lib.text import pad_batch
 
     speaker = load_speaker(ds.checkpoint_path("speaker"), device)
     clip = load_clip(ds.checkpoint_path("clip"), device)
@@ -111,21 +111,18 @@ def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FilterConfig, seed:
     speaker.requires_grad_(True)  # loaded frozen, for decoding
     # Features computed under inference mode cannot enter a graph that is differentiated.
     traj = TrajectoryFeatures(*(x.clone() for x in (traj.views, traj.vp, traj.view_ix, traj.angles, traj.steps)))
-    opt = torch.optim.AdamW(speaker.parameters(), lr=p.speaker_lr)
-    rng = np.random.default_rng(seed)
-    speaker.train()
+    trainer = TrainerConfig(steps=p.speaker_steps, batch_size=32, lr=p.speaker_lr, weight_decay=0.01, warmup=0,
+                            grad_clip=5.0, save_every=100)
+
+    def step_loss(step: int, rng: np.random.Generator) -> torch.Tensor:
+        pick = np.sort(rng.choice(len(pairs), min(trainer.batch_size, len(pairs)), replace=False))
+        rows = torch.tensor([pairs[k][0] for k in pick])
+        ids, lengths = pad_batch([pairs[k][1] for k in pick])
+        pano, view_ix, angles, steps = traj.batch(rows)
+        return speaker.nll(pano, view_ix, angles, torch.tensor(ids), lengths, steps).mean()
+
     with torch.enable_grad():
-        for _ in range(p.speaker_steps):
-            pick = np.sort(rng.choice(len(pairs), min(32, len(pairs)), replace=False))
-            rows = torch.tensor([pairs[k][0] for k in pick])
-            ids, lengths = pad_batch([pairs[k][1] for k in pick])
-            pano, view_ix, angles, steps = traj.batch(rows)
-            loss = speaker.nll(pano, view_ix, angles, torch.tensor(ids), lengths, steps).mean()
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(speaker.parameters(), 5.0)
-            opt.step()
-    speaker.eval()
+        fit(speaker, trainer, step_loss, seed, "filter: speaker", resume_path)
     return speaker, clip
 
 
@@ -134,7 +131,8 @@ class FilterStage(Stage):
     needs = ("caption", "features", "train-speaker")
     config_key = "filter"
     reads = "annotations/R2R_generated.json, annotations/R2R_source.json, features/clip.hdf5, checkpoints/speaker.pt"
-    writes = f"{FILTERED}, {SCORES}, {SPEAKER_FLYWHEEL} (rounds > 1)"
+    writes = (f"{LAYOUT.r2r_path('generated_filtered')}, {LAYOUT.flywheel_scores_path}, "
+              f"{LAYOUT.checkpoint_path('speaker_flywheel')} (rounds > 1)")
     parallel = False  # trains a follower with all cores
     uses_gpu = True
     reads_config = ("caption.instructions_per_path",)
@@ -150,21 +148,23 @@ class FilterStage(Stage):
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         from stages.caption.stage import caption_records
-        from stages.nav.env import GraphNavEnv, r2r_episodes
+        from stages.nav.env import r2r_episodes
+        from stages.nav.spaces import make_env
         from stages.nav.envdata import EnvData, speaker_tokenizer
 
         p = self.params
         ds = ctx.data
         generated = ds.episodes("generated")
         if p.rounds == 0:
-            ctx.write_json(FILTERED, [e.model_dump(mode="json", exclude_none=True) for e in generated])
-            ctx.write_json(SCORES, {"rounds": []})
+            ctx.write_json(ctx.out.r2r_path("generated_filtered"),
+                           [e.model_dump(mode="json", exclude_none=True) for e in generated])
+            ctx.write_json(ctx.out.flywheel_scores_path, {"rounds": []})
             return {"rounds": 0, "kept": sum(len(e.instructions) for e in generated)}
         source = r2r_episodes(train_episodes(ds))
         scans = sorted({e.scan for e in source} | {e.scan for e in generated})
         data = EnvData.from_dataset(ds, scans)
         tok = speaker_tokenizer(ds)
-        env = GraphNavEnv(data, "panoramic", tokenizer=tok, device=ctx.device)
+        env = make_env(data, "panoramic", tokenizer=tok, device=ctx.device)
         rounds, kept_pool, seconds = [], [], {}
         current = generated
         speaker = None
@@ -191,7 +191,8 @@ class FilterStage(Stage):
             ctx.log.info("flywheel round %d: kept %d of %d pairs", r + 1, int(keep.sum()), len(eps))
             if r + 1 < p.rounds and kept_records:
                 # The next round's captions: the speaker fine-tuned on what this round kept.
-                speaker, clip = finetune_speaker(ds, kept_records, p, ctx.seed + r, ctx.device)
+                resume = ctx.scratch / f"speaker_round{r + 1}.pt" if ctx.scratch is not None else None
+                speaker, clip = finetune_speaker(ds, kept_records, p, ctx.seed + r, ctx.device, resume)
                 n = self.setting("caption.instructions_per_path")
                 from stages.caption.stage import CaptionConfig
                 cap = CaptionConfig(instructions_per_path=n)
@@ -206,10 +207,12 @@ class FilterStage(Stage):
             # Seconds go to the stats (the marker and manifest), not the scores file: outputs
             # must not depend on how fast the machine was.
             seconds[f"round{r + 1}_s"] = round(time.perf_counter() - t0, 2)
-        ctx.write_json(FILTERED, [e.model_dump(mode="json", exclude_none=True) for e in kept_records])
-        ctx.write_json(SCORES, {"min_ndtw": p.min_ndtw, "keep_fraction": p.keep_fraction, "rounds": rounds})
+        ctx.write_json(ctx.out.r2r_path("generated_filtered"),
+                       [e.model_dump(mode="json", exclude_none=True) for e in kept_records])
+        ctx.write_json(ctx.out.flywheel_scores_path, {"min_ndtw": p.min_ndtw, "keep_fraction": p.keep_fraction,
+                                                      "rounds": rounds})
         if speaker is not None:
             from stages.speaker.model import checkpoint_dict
             from stages.lib.training import save_checkpoint
-            save_checkpoint(checkpoint_dict(speaker, p.speaker_steps), ctx.output(SPEAKER_FLYWHEEL))
+            save_checkpoint(checkpoint_dict(speaker, p.speaker_steps), ctx.output(ctx.out.checkpoint_path("speaker_flywheel")))
         return {"rounds": p.rounds, "pairs": rounds[-1]["pairs"], "kept": rounds[-1]["kept"], **seconds}

@@ -4,7 +4,7 @@
   reads them; ``source="mcap"``) or from ``annotations/R2R_<split>.json`` (``source="r2r"``);
   both give the same ``NavEpisode`` lists (a test checks it).
 * ``val_seen`` is ``per_house`` paths of every train house held out of training by a fixed
-  seed (VALIDATION.md section 0), ``val_unseen`` all of ``R2R_heldout.json``.
+  seed (docs/validation.md section 0), ``val_unseen`` all of ``R2R_heldout.json``.
 * The S+B pool (EnvDrop's back-translation): new shortest paths in the train houses, by the
   sample stage's rules, that share no (start, goal) with a source path, captioned by the
   dataset's speaker under one environmental-dropout mask per chunk; the follower trains on a
@@ -23,37 +23,39 @@ from schemas.layout import Dataset
 from schemas.r2r import R2REpisode
 from stages.nav.env import NavEpisode, r2r_episodes
 
-REQUIRED = {
-    "annotations/R2R_train.json": "export",
-    "annotations/R2R_heldout.json": "export",
-    "annotations/scanvp_candview_relangles.json": "export",
-    "features/clip.hdf5": "features",
-}
-"""What every validation run reads, and the stage that writes it."""
-FOR_CONDITION = {
-    "S+G": {"annotations/R2R_generated.json": "caption", "shards/index.json": "export"},
-    "S+B": {"checkpoints/speaker.pt": "train-speaker", "checkpoints/clip.pt": "train-clip"},
-    "S+Gf": {"annotations/R2R_generated_filtered.json": "filter"},
-}
 VAL_SEEN_SEED = 20190601
 """Fixed: every condition and seed holds out the same val_seen paths."""
+
+
+def run_inputs(ds: Dataset, condition: str) -> dict[Path, str]:
+    """What a validation run on ``condition`` reads (besides the graphs), and the stage that
+    writes each file."""
+    need = {ds.r2r_path("train"): "export", ds.r2r_path("heldout"): "export", ds.candidates_path: "export",
+            ds.features_path("clip"): "features"}
+    if condition == "S+G":
+        need.update({ds.generated_r2r_path: "caption", ds.shard_index_path: "export"})
+    elif condition == "S+B":
+        need.update({ds.checkpoint_path("speaker"): "train-speaker", ds.checkpoint_path("clip"): "train-clip"})
+    elif condition == "S+Gf":
+        need[ds.r2r_path("generated_filtered")] = "filter"
+    return need
 
 
 def check_dataset(root: Path, conditions: Sequence[str], source: str, views: bool = False) -> None:
     """One clear error naming the stage to run when a file validation needs is missing
     (``views``: an agent reads the per-view depth and detections)."""
-    need = dict(REQUIRED)
+    ds = Dataset(root)
+    need = run_inputs(ds, "S")
     if views:
-        need["features/views"] = "views"
+        need[ds.views_dir] = "views"
     for c in conditions:
-        need.update(FOR_CONDITION.get(c, {}))
+        need.update(run_inputs(ds, c))
     if source == "mcap":
-        need["shards/index.json"] = "export"
-    for rel, stage in need.items():
-        if not (Path(root) / rel).exists():
-            raise DataError(Path(root) / rel, "-", None,
-                            f"missing: validation needs it; run the {stage!r} stage first "
-                            f"(envdream run --stages ...,{stage},... or make augment)")
+        need[ds.shard_index_path] = "export"
+    for path, stage in need.items():
+        if not path.exists():
+            raise DataError(path, "-", None, f"missing: validation needs it; run the {stage!r} stage first "
+                                             f"(envdream run --stages ...,{stage},... or make augment)")
 
 
 def split_val_seen(train: Sequence[R2REpisode], per_house: int) -> tuple[list[R2REpisode], list[R2REpisode]]:
@@ -79,7 +81,7 @@ def mcap_episodes(root: Path, splits: set[str]) -> list[NavEpisode]:
 
     out = [NavEpisode(f"{ep['path_id']}_{ep['instruction_index']}", ep["scan"], tuple(ep["path"]),
                       float(ep["heading"]), ep["instruction"])
-           for path in shard_files(Path(root) / "shards") for ep in read_headers(path) if ep["split"] in splits]
+           for path in shard_files(Dataset(root).shards_dir) for ep in read_headers(path) if ep["split"] in splits]
     return sorted(out, key=_order)
 
 
@@ -104,13 +106,14 @@ def backtranslation_paths(ds: Dataset, houses: Sequence[str], exclude: Sequence[
                           seed: int) -> list[dict]:
     """New shortest paths in ``houses`` (the sample stage's limits), none sharing a (start, goal)
     with ``exclude``; R2R records without instructions, spread evenly over the houses."""
+    from stages.lib.graphlib import dataset_graph
     from stages.sample.stage import SampleConfig, candidate_paths
 
     rng = np.random.default_rng(seed)
     taken = {(e.scan, e.path[0], e.path[-1]) for e in exclude}
     per_house = {}
     for scan in houses:
-        graph = ds.graph(scan)
+        graph = dataset_graph(ds, scan)
         cands = [(p, d) for p, d in candidate_paths(graph, SampleConfig()) if (scan, p[0], p[-1]) not in taken]
         per_house[scan] = [cands[i] for i in rng.permutation(len(cands))]
     records, k = [], 0
@@ -128,7 +131,9 @@ def backtranslation_paths(ds: Dataset, houses: Sequence[str], exclude: Sequence[
 def backtranslate(ds: Dataset, records: list[dict], chunk: int, drop: float, seed: int, device: str = "cpu"):
     """The speaker's instructions for ``records``, one environmental-dropout mask per chunk of
     ``chunk`` paths: [(NavEpisodes, mask (1, D) or None)]."""
+    from stages.caption.stage import caption_batch
     from stages.clip.model import load_clip
+    from stages.nav.agents.common import feature_mask
     from stages.speaker.data import house_trajectory_features
     from stages.speaker.model import load_speaker
 
@@ -142,13 +147,10 @@ def backtranslate(ds: Dataset, records: list[dict], chunk: int, drop: float, see
     for scan, recs in by_house.items():
         traj = house_trajectory_features(clip, ds.root, scan, [(r["path"], r["heading"]) for r in recs], device)
         for lo in range(0, len(recs), chunk):
-            pano, view_ix, angles, steps = traj.batch(slice(lo, lo + chunk))
-            mask = None
-            if drop > 0:
-                mask = (torch.rand((1, pano.shape[-1]), generator=gen) >= drop).float() / (1 - drop)
-                pano = pano * mask
-            ids = speaker.generate(pano, view_ix, angles, steps, generator=gen)
+            # The mask is drawn before the words, from the same generator.
+            mask = feature_mask("environment", drop, 1, traj.views.shape[-1], gen)
+            texts = caption_batch(speaker, traj, slice(lo, lo + chunk), gen, {}, mask)
             eps = [NavEpisode(f"{r['path_id']}_0", scan, tuple(r["path"]), r["heading"], text)
-                   for r, text in zip(recs[lo:lo + chunk], speaker.decode_texts(ids))]
+                   for r, text in zip(recs[lo:lo + chunk], texts)]
             chunks.append((eps, mask))
     return chunks

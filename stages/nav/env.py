@@ -1,71 +1,42 @@
-"""``GraphNavEnv``: batched navigation over the graphs of a dataset, with no simulator process.
+"""The navigation environment's core: batched episodes over the graphs of a dataset, with no
+simulator process. The three action spaces are its subclasses (``stages.nav.spaces``).
 
-State per episode: (house, viewpoint, view), the view ``12 * e + h`` being one of DESIGN.md's 36
-(heading ``h * 30 deg``, elevation ``(e - 1) * 30 deg``). The start heading is the episode's,
-snapped to the nearest 30 deg, elevation level, as MatterSim's discretised mode does.
-
-Three action spaces (VALIDATION.md section 2):
-
-* ``panoramic`` (EnvDrop, VLN-BERT, KIM-Net): slot 0 of the candidates is STOP, slots 1..K the
-  graph neighbours (view feature of the candidate file's ``view_index``); moving makes the agent
-  face that view, as EnvDrop's ``make_equiv_action`` does. 15 decisions at most.
-* ``lowlevel`` (seeds 000 and 002): ``Low.LEFT/RIGHT`` turn 30 deg, ``UP/DOWN`` look 30 deg
-  (clamped), ``FORWARD`` moves to the navigable neighbour nearest the view centre (no-op when
-  none is in the field of view), ``BACKWARD`` (only with ``backward=True``) the same behind the
-  agent, heading kept; ``STOP``. 40 actions at most.
-* ``topo`` (seed 003): slot 0 is STOP, slots 1.. the nodes of the agent's topological map
-  (visited viewpoints and the neighbours seen from them, in order of discovery); choosing one
-  walks the shortest path over the map's edges to it, every edge counting in TL (DUET / ETP).
-  15 decisions at most.
+State per episode: (house, viewpoint, view), the view ``12 * e + h`` being one of the 36 of
+``schemas.views`` (heading ``h * 30 deg``, elevation ``(e - 1) * 30 deg``). The start heading is
+the episode's, snapped to the nearest 30 deg, elevation level, as MatterSim's discretised mode
+does.
 
 Every observation is a batch of torch tensors over the episodes still running: an episode
 that stops (or runs out of steps) leaves the batch, and ``Observation.keep`` says which rows of
 the previous observation remain, so that an agent drops the same rows of its hidden state
-(``h = h[obs.keep]``). ``Observation.teacher`` is the shortest-path teacher's action for each
-row, in the row's action space; following it reproduces the gold path (see ``teacher``).
+(``h = h[obs.keep]``). An agent sees observations and ``EnvInfo`` only. What training may read
+besides (the shortest-path teacher's action, the distance to the goal, the gold path) is the
+environment's ``Supervision``, which ``rollout`` hands to the policy only when it trains.
 ``stop_on_success`` ends an episode as soon as it stands at a goal facing a goal view (the
 "without DONE" diagnostic of SSR's Table 2). ``stopped`` says which episodes called STOP (or
 were stopped so) rather than running out of steps. Trajectories are recorded as viewpoint
-lists without repeats and come out in the R2R
-leaderboard format (``predictions``) or as arrays for ``metrics.score_paths`` (``paths``).
+lists without repeats and come out in the R2R leaderboard format (``predictions``) or as
+arrays for ``metrics.score_paths`` (``paths``).
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import IntEnum
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import torch
 
 from schemas.r2r import R2REpisode
+from schemas.views import N_VIEWS, VIEW_ELEVATION, VIEW_HEADING, STEP, angle_feature, view_index
 from stages.lib.text import PAD_ID, Tokenizer
-from stages.nav.envdata import N_VIEWS, STEP, VIEW_ELEVATION, VIEW_HEADING, EnvData, angle_feature
-from stages.nav.topomap import TopoMap
+from stages.nav.envdata import EnvData
 
 Space = Literal["panoramic", "lowlevel", "topo"]
 STOP = 0
-"""Slot 0 of the panoramic candidates and of the topological map is STOP."""
-MAX_STEPS = {"panoramic": 15, "lowlevel": 40, "topo": 15}
-"""VLN-BERT's ``maxAction`` 15 (EnvDrop uses 35), 40 low-level actions, DUET's 15 decisions."""
-
-
-class Low(IntEnum):
-    """Low-level actions (MatterSim semantics on the 36 discrete views)."""
-
-    STOP = 0
-    LEFT = 1
-    RIGHT = 2
-    UP = 3
-    DOWN = 4
-    FORWARD = 5
-    BACKWARD = 6
-
-
-# Plain ints of the actions for the array code (IntEnum attribute lookups are slow in loops).
-_STOP, _LEFT, _RIGHT, _UP, _DOWN, _FORWARD, _BACKWARD = (int(a) for a in Low)
+"""Slot 0 of the panoramic candidates and of the topological map, and ``Low.STOP``, is STOP."""
+ALL_VIEWS = (1 << N_VIEWS) - 1
+"""Bit mask over the 36 views: all of them (a goal without goal views)."""
 
 
 @dataclass(frozen=True)
@@ -95,98 +66,126 @@ def r2r_episodes(episodes: Sequence[R2REpisode]) -> list[NavEpisode]:
 
 
 @dataclass
-class Observation:
-    """The episodes still running, one row each (tensors on the environment's device).
+class Candidates:
+    """The panoramic choices of each row (panoramic and topo spaces): slot 0 is STOP (zero
+    feature, zero angle, node -1), slots 1..K the graph neighbours."""
 
-    Panoramic and topo spaces fill the ``cand_*`` fields (slot 0 STOP: zero feature, zero
-    angle, ``cand_node`` -1); topo fills the ``map_*`` fields; ``depth`` and the ``obj_*``
-    fields are there when the environment was built with them.
-    """
+    angles: torch.Tensor                 # (A, 1 + K, 4 * tile) relative to the current heading
+    mask: torch.Tensor                   # (A, 1 + K) bool
+    node: torch.Tensor                   # (A, 1 + K) global viewpoint, -1 for STOP / padding
+    view: torch.Tensor                   # (A, 1 + K) view index of the candidate, 0 for STOP
+    feats: torch.Tensor | None = None    # (A, 1 + K, D), when features were loaded
+
+
+@dataclass
+class MapView:
+    """The topological map of each row (topo space): slot 0 is STOP, slots 1.. its nodes."""
+
+    node: torch.Tensor                   # (A, 1 + M) global viewpoint, -1 for STOP / padding
+    mask: torch.Tensor                   # (A, 1 + M) bool, STOP included
+    visited: torch.Tensor                # (A, 1 + M) bool
+    step: torch.Tensor                   # (A, 1 + M) decision at which a node was visited, -1 if not
+    angles: torch.Tensor                 # (A, 1 + M, 4 * tile) direction from the current node
+    dist: torch.Tensor                   # (A, 1 + M, 1 + M) shortest distances over the map's edges
+    current: torch.Tensor                # (A,) slot of the current viewpoint
+    feats: torch.Tensor | None = None    # (A, 1 + M, D) visited: mean of its 36 views; seen: mean of the views that saw it
+
+
+@dataclass
+class Detections:
+    """The object detections of each row's 36 views (``stages.nav.viewstats``), 8 slots a view."""
+
+    cls: torch.Tensor                    # (A, 36, 8) mpcat40 index, -1 = empty slot
+    category: torch.Tensor               # (A, 36, 8) fine category index, -1 = empty
+    instance: torch.Tensor               # (A, 36, 8) instance id (houses/<scan>.json), 0 = empty
+    geom: torch.Tensor                   # (A, 36, 8, 6) area, cx, cy, w, h (view coords), distance (m)
+
+
+@dataclass
+class Observation:
+    """The episodes still running, one row each (tensors on the environment's device). The
+    optional parts are there when the environment gives them: ``instr`` with a tokenizer,
+    ``view_feats`` with features, ``depth`` and ``objects`` when built with them, ``cand`` in the
+    panoramic and topo spaces, ``map`` in the topo space."""
 
     rows: torch.Tensor                  # (A,) index of each row's episode in the reset batch
     keep: torch.Tensor | None           # (A_prev,) bool: rows of the previous observation kept
     step: torch.Tensor                  # (A,) decisions / actions taken so far
     node: torch.Tensor                  # (A,) global viewpoint index
     view: torch.Tensor                  # (A,) current view 12 * e + h
-    dist_to_goal: torch.Tensor          # (A,) shortest-path distance to the nearest goal (m)
-    teacher: torch.Tensor               # (A,) the teacher's action in this space
     goal_class: torch.Tensor            # (A,) mpcat40 index of an object goal, -1 for instructions
+    view_angles: torch.Tensor           # (A, 36, 4 * tile) relative to the current heading
     instr: torch.Tensor | None = None   # (A, L) token ids (speaker vocabulary), PAD_ID-padded
     instr_len: torch.Tensor | None = None
     view_feats: torch.Tensor | None = None   # (A, 36, D)
-    view_angles: torch.Tensor | None = None  # (A, 36, 4 * tile) relative to the current heading
     depth: torch.Tensor | None = None        # (A, 36, 12)
-    obj_class: torch.Tensor | None = None    # (A, 36, 8) mpcat40 index, -1 = empty slot
-    obj_category: torch.Tensor | None = None  # (A, 36, 8) fine category index, -1 = empty
-    obj_instance: torch.Tensor | None = None  # (A, 36, 8) instance id (houses/<scan>.json), 0 = empty
-    obj_geom: torch.Tensor | None = None     # (A, 36, 8, 6) area, cx, cy, w, h (view coords), distance (m)
-    cand_feats: torch.Tensor | None = None   # (A, 1 + K, D)
-    cand_angles: torch.Tensor | None = None  # (A, 1 + K, 4 * tile)
-    cand_mask: torch.Tensor | None = None    # (A, 1 + K) bool
-    cand_node: torch.Tensor | None = None    # (A, 1 + K) global viewpoint, -1 for STOP / padding
-    cand_view: torch.Tensor | None = None    # (A, 1 + K) view index of the candidate, 0 for STOP
-    map_node: torch.Tensor | None = None     # (A, 1 + M) global viewpoint, -1 for STOP / padding
-    map_mask: torch.Tensor | None = None     # (A, 1 + M) bool, STOP included
-    map_visited: torch.Tensor | None = None  # (A, 1 + M) bool
-    map_step: torch.Tensor | None = None     # (A, 1 + M) decision at which a node was visited, -1 if not
-    map_feats: torch.Tensor | None = None    # (A, 1 + M, D) visited: mean of its 36 views; seen: mean of the views that saw it
-    map_angles: torch.Tensor | None = None   # (A, 1 + M, 4 * tile) direction from the current node
-    map_dist: torch.Tensor | None = None     # (A, 1 + M, 1 + M) shortest distances over the map's edges
-    map_current: torch.Tensor | None = None  # (A,) slot of the current viewpoint
+    objects: Detections | None = None
+    cand: Candidates | None = None
+    map: MapView | None = None
 
     def __len__(self) -> int:
         return len(self.rows)
 
 
-def view_block(view, radius: int = 1) -> np.ndarray:
-    """(..., (2r+1)^2) view indices of the block around ``view``: headings h-r..h+r (wrapping),
-    elevations e-r..e+r clamped to the three rows, row-major from the lowest elevation. With
-    r = 1 it is the 90 x 90 deg neighbourhood seed 000 attends over (VALIDATION.md 3.3)."""
-    view = np.asarray(view, dtype=np.int64)
-    off = np.arange(-radius, radius + 1)
-    h = (view[..., None, None] % 12 + off[None, :]) % 12
-    e = np.clip(view[..., None, None] // 12 + off[:, None], 0, 2)
-    return (12 * e + h).reshape(*view.shape, -1)
+@dataclass(frozen=True)
+class EnvInfo:
+    """What an agent may know of its environment besides the observations, fixed for a run."""
+
+    space: Space
+    max_steps: int
+    kmax: int                           # the most neighbours a viewpoint has
+    tokenizer: Tokenizer | None
+    positions: np.ndarray               # (N, 3) viewpoint positions: odometry (KIM-Net's path memory)
 
 
-def _turn_tables() -> tuple[np.ndarray, np.ndarray]:
-    """(cost, first action) of getting from view a to view b by turning and looking: elevation
-    first, then the shorter way round (right on a tie, as MatterSim's teacher)."""
-    a = np.arange(N_VIEWS)[:, None]
-    b = np.arange(N_VIEWS)[None, :]
-    ha, ea, hb, eb = a % 12, a // 12, b % 12, b // 12
-    right = (hb - ha) % 12
-    left = (ha - hb) % 12
-    cost = np.minimum(right, left) + np.abs(eb - ea)
-    first = np.where(eb > ea, Low.UP, np.where(eb < ea, Low.DOWN,
-                     np.where(right == 0, Low.STOP, np.where(right <= left, Low.RIGHT, Low.LEFT))))
-    return cost.astype(np.float64), first.astype(np.int64)
+class Supervision:
+    """What training may read about the running episodes and an agent must not see at test time:
+    the shortest-path teacher's action, the distance to the nearest goal and the gold path, for
+    the rows of the environment's last observation."""
+
+    def __init__(self, env: "NavEnv"):
+        self._env = env
+
+    @property
+    def data(self) -> EnvData:
+        """The houses' tables (labels such as KIM-Net's landmarks are read from them)."""
+        return self._env.data
+
+    def teacher(self) -> torch.Tensor:
+        """(A,) the teacher's action in the environment's space (see ``NavEnv.teacher``)."""
+        return self._env._t(self._env.teacher())
+
+    def dist_to_goal(self) -> torch.Tensor:
+        """(A,) float64 shortest-path distance (m) to the nearest goal."""
+        env = self._env
+        return env._t(env.goal_distance(env._rows))
+
+    def gold_paths(self) -> list[np.ndarray]:
+        """Per row, the global viewpoints of its episode's reference path."""
+        env = self._env
+        g = env.graphs
+        return [np.array([g.node(env.episodes[b].scan, v) for v in env.episodes[b].path])
+                for b in env._rows.tolist()]
 
 
-TURN_COST, TURN_FIRST = _turn_tables()
-ALL_VIEWS = (1 << N_VIEWS) - 1
-LEVEL_VIEWS = ((1 << 12) - 1) << 12
-"""Bit masks over the 36 views: all of them, and the 12 level ones (12-23)."""
+class NavEnv:
+    """A batch of episodes navigating ``data``'s houses; a subclass is one action space: it
+    moves (``_move``), teaches (``teacher``) and adds its part of the observation
+    (``_observe_space``)."""
 
+    space: ClassVar[Space]
+    default_max_steps: ClassVar[int]
 
-class GraphNavEnv:
-    """A batch of episodes navigating ``data``'s houses in one action space."""
-
-    def __init__(self, data: EnvData, space: Space = "panoramic", max_steps: int | None = None,
-                 backward: bool = False, angle_tile: int = 8, tokenizer: Tokenizer | None = None,
-                 max_instr_len: int = 80, depth: bool = False, objects: bool = False, device: str = "cpu",
-                 stop_on_success: bool = False):
-        if space not in MAX_STEPS:
-            raise ValueError(f"unknown action space {space!r}; one of {', '.join(MAX_STEPS)}")
+    def __init__(self, data: EnvData, max_steps: int | None = None, angle_tile: int = 8,
+                 tokenizer: Tokenizer | None = None, max_instr_len: int = 80, depth: bool = False,
+                 objects: bool = False, device: str = "cpu", stop_on_success: bool = False):
         if depth and data.depth is None:
             raise ValueError("depth statistics were not loaded (EnvData.from_dataset(..., views=...))")
         if objects and data.objects is None:
             raise ValueError("object detections were not loaded (EnvData.from_dataset(..., views=...))")
         self.data = data
         self.graphs = data.graphs
-        self.space = space
-        self.max_steps = MAX_STEPS[space] if max_steps is None else int(max_steps)
-        self.backward = bool(backward)
+        self.max_steps = self.default_max_steps if max_steps is None else int(max_steps)
         self.tile = int(angle_tile)
         self.tokenizer = tokenizer
         self.max_instr_len = max_instr_len
@@ -197,9 +196,15 @@ class GraphNavEnv:
         # Angles of the 36 views relative to each of the 12 headings: (12, 36, 4 * tile).
         rel = VIEW_HEADING[None, :] - np.arange(12)[:, None] * STEP
         self._view_angles = angle_feature(rel, np.broadcast_to(VIEW_ELEVATION, rel.shape), self.tile)
-        self._move_dist = data.move_distances(self.backward) if space == "lowlevel" else None
         self._token_cache: dict[str, list[int]] = {}
         self.episodes: list[NavEpisode] = []
+
+    @property
+    def info(self) -> EnvInfo:
+        return EnvInfo(self.space, self.max_steps, self.data.kmax, self.tokenizer, self.graphs.positions)
+
+    def supervision(self) -> Supervision:
+        return Supervision(self)
 
     # -- episodes ------------------------------------------------------------------------------
 
@@ -222,7 +227,7 @@ class GraphNavEnv:
             else:
                 self.goal_bits[b, :len(goals[b])] = ALL_VIEWS
         heading = np.array([e.heading for e in self.episodes], dtype=np.float64)
-        self.view = 12 + np.rint((heading % (2 * math.pi)) / STEP).astype(np.int64) % 12
+        self.view = view_index(heading)
         self.goal_class = np.array([e.goal_class for e in self.episodes], dtype=np.int64)
         self.steps = np.zeros(B, dtype=np.int64)
         self.active = np.ones(B, dtype=bool)
@@ -234,12 +239,11 @@ class GraphNavEnv:
         self._tl = np.ones(B, dtype=np.int64)
         self._rows = np.arange(B)
         self._tokens = self._tokenize() if self.tokenizer is not None else None
-        if self.space == "topo":
-            feat_dim = self.data.features.shape[-1] if self.data.features is not None else 0
-            self._maps = [TopoMap(feat_dim) for _ in range(B)]
-            for b in range(B):
-                self._visit(b)
+        self._start(B)
         return self._observe(keep=None)
+
+    def _start(self, batch: int) -> None:
+        """A space's own state for a freshly reset batch (the topo space's maps)."""
 
     def _tokenize(self) -> tuple[np.ndarray, np.ndarray]:
         seqs = []
@@ -266,12 +270,7 @@ class GraphNavEnv:
         a = np.asarray(actions.detach().cpu() if isinstance(actions, torch.Tensor) else actions, dtype=np.int64)
         if a.shape != rows.shape:
             raise ValueError(f"{a.shape[0] if a.ndim else 'a scalar'} actions for {len(rows)} rows")
-        if self.space == "panoramic":
-            stop = self._step_panoramic(rows, a)
-        elif self.space == "lowlevel":
-            stop = self._step_lowlevel(rows, a)
-        else:
-            stop = self._step_topo(rows, a)
+        stop = self._move(rows, a)
         self.steps[rows] += 1
         if self.stop_on_success:
             stop = stop | self.success(rows)
@@ -281,6 +280,10 @@ class GraphNavEnv:
         keep = ~ended
         self._rows = rows[keep]
         return self._observe(keep=keep)
+
+    def _move(self, rows: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Apply actions ``a`` of episodes ``rows``; returns which of them chose STOP."""
+        raise NotImplementedError
 
     def _record(self, rows: np.ndarray) -> None:
         """Append each row's viewpoint (and view) to its trajectory where it changed."""
@@ -294,33 +297,6 @@ class GraphNavEnv:
         self._tv[rows, self._tl[rows]] = self.view[rows]
         self._tl[rows] += 1
 
-    def walk(self, targets) -> Observation:
-        """Panoramic space: move each running episode along a shortest path to ``targets``
-        (global viewpoints, one per row), every edge recorded (it counts in TL), no decision
-        used: KIM-Net's backtracking to its last landmark. Faces the last edge's view."""
-        if self.space != "panoramic":
-            raise ValueError("walk() is for the panoramic action space")
-        rows = self._rows
-        targets = np.asarray(targets, dtype=np.int64)
-        if targets.shape != rows.shape:
-            raise ValueError(f"{targets.shape} targets for {len(rows)} rows")
-        if (self.graphs.node_scan[targets] != self.graphs.node_scan[self.node[rows]]).any():
-            raise ValueError("a target is in another house")
-        while True:
-            here = self.node[rows]
-            going = rows[here != targets]
-            if not len(going):
-                break
-            goal = targets[here != targets]
-            nxt = self.graphs.next_hop(self.node[going], goal)
-            if (nxt == self.node[going]).any():
-                raise ValueError("a target cannot be reached from its episode's viewpoint")
-            for b, n in zip(going.tolist(), nxt.tolist()):
-                self.view[b] = self._view_towards(int(self.node[b]), n, self.view[b])
-            self.node[going] = nxt
-            self._record(going)
-        return self._observe(keep=np.ones(len(rows), dtype=bool))
-
     def _append(self, b: int) -> None:
         """Append one episode's viewpoint to its trajectory (the topo walk, node by node)."""
         k = int(self._tl[b])
@@ -330,89 +306,12 @@ class GraphNavEnv:
         self._tn[b, k], self._tv[b, k] = self.node[b], self.view[b]
         self._tl[b] = k + 1
 
-    def _step_panoramic(self, rows, a) -> np.ndarray:
-        d = self.data
-        node = self.node[rows]
-        count = d.cand_count[node]
-        if ((a < 0) | (a > count)).any():
-            bad = int(np.flatnonzero((a < 0) | (a > count))[0])
-            raise ValueError(f"row {bad}: action {a[bad]} but only {count[bad]} candidates (slot 0 is STOP)")
-        stop = a == STOP
-        move = rows[~stop]
-        k = a[~stop] - 1
-        src = self.node[move]
-        self.node[move] = d.cand_node[src, k]
-        self.view[move] = d.cand_view[src, k]
-        self._record(move)
-        return stop
-
-    def _step_lowlevel(self, rows, a) -> np.ndarray:
-        invalid = (a < 0) | (a > _BACKWARD) | ((a == _BACKWARD) & (not self.backward))
-        if invalid.any():
-            bad = int(np.flatnonzero(invalid)[0])
-            raise ValueError(f"row {bad}: action {a[bad]} is not a low-level action of this environment")
-        v = self.view[rows]
-        h, e = v % 12, v // 12
-        h = np.where(a == _LEFT, (h - 1) % 12, np.where(a == _RIGHT, (h + 1) % 12, h))
-        e = np.where(a == _UP, np.minimum(e + 1, 2), np.where(a == _DOWN, np.maximum(e - 1, 0), e))
-        self.view[rows] = 12 * e + h
-        node = self.node[rows]
-        target = np.where(a == _FORWARD, self.data.forward[node, v],
-                          np.where(a == _BACKWARD, self.data.backward[node, v], -1))
-        moved = target >= 0
-        self.node[rows[moved]] = target[moved]
-        self._record(rows[moved])
-        return a == _STOP
-
-    def _step_topo(self, rows, a) -> np.ndarray:
-        stop = a == STOP
-        for r, b in enumerate(rows.tolist()):
-            if stop[r]:
-                continue
-            m = self._maps[b]
-            j = int(a[r]) - 1
-            if not 0 <= j < len(m):
-                raise ValueError(f"row {r}: action {a[r]} but the map has {len(m)} nodes (slot 0 is STOP)")
-            cur = m.slot[int(self.node[b])]
-            if j == cur:
-                continue
-            walk = m.path(cur, j)
-            for s in walk[1:]:
-                prev = int(self.node[b])
-                self.node[b] = m.nodes[s]
-                self.view[b] = self._view_towards(prev, m.nodes[s], self.view[b])
-                self._append(b)
-            self._visit(b, step=int(self.steps[b]) + 1)
-        return stop
-
     def _view_towards(self, src: int, dst: int, default: int) -> int:
         """The candidate view of ``dst`` from ``src`` (the view the agent faces on arriving)."""
         row = self.data.cand_node[src].tolist()
         return int(self.data.cand_view[src, row.index(dst)]) if dst in row else int(default)
 
-    def _visit(self, b: int, step: int = 0) -> None:
-        """Mark episode b's current viewpoint visited and add its neighbours to the map."""
-        d = self.data
-        m = self._maps[b]
-        node = int(self.node[b])
-        s = m.add(node)
-        if m.visited[s]:
-            return
-        m.visited[s] = True
-        m.visit_step[s] = step
-        k = int(d.cand_count[node])
-        nbrs = d.cand_node[node, :k]
-        slots = [m.add(int(n)) for n in nbrs.tolist()]
-        m.connect_star(s, slots, self.graphs.dist(np.full(k, node), nbrs))
-        if d.features is not None:
-            m.feats[s] = d.features[node].astype(np.float32).mean(axis=0)
-            for t, f in zip(slots, d.features[node, d.cand_view[node, :k]].astype(np.float32)):
-                if not m.visited[t]:
-                    # A seen node's feature: the mean of the views it was seen in.
-                    m.seen_count[t] += 1
-                    m.feats[t] += (f - m.feats[t]) / m.seen_count[t]
-
-    # -- teachers ------------------------------------------------------------------------------
+    # -- goals and teachers --------------------------------------------------------------------
 
     def goal_distance(self, rows: np.ndarray) -> np.ndarray:
         """Shortest-path distance (m) from where episodes ``rows`` stand now to their nearest goal."""
@@ -458,66 +357,15 @@ class GraphNavEnv:
         return k, finite
 
     def teacher(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """The shortest-path teacher's action for each running episode (or ``rows``).
-
-        panoramic: STOP at a goal, else the candidate slot of the next viewpoint on a shortest
-        path (so following it walks the gold path, a shortest path).
-        lowlevel: next viewpoint on a shortest path over the edges low-level moves can take
-        (every edge on grid-like houses; on Matterport3D 4% of edges are never the nearest
-        neighbour of any view, and the teacher walks round them); FORWARD (BACKWARD) when
-        the current view reaches it, else turn (elevation first, then the shorter way) to the
-        nearest view that does; at a goal, turn to a goal view (object goals) and STOP.
-        topo: DUET's demonstrator: STOP at a goal, else the unvisited map node minimising
-        d(current, n) + d(n, goal).
-        """
+        """The shortest-path teacher's action for each running episode (or ``rows``); following
+        it walks a shortest path to the nearest goal (the gold path, where that is one)."""
         rows = self._rows if rows is None else rows
         if not len(rows):
             return np.zeros(0, dtype=np.int64)
-        if self.space == "panoramic":
-            at_goal, _ = self._at_goal(rows)
-            k, finite = self._next_slot(rows)
-            return np.where(at_goal | ~finite, STOP, k + 1)
-        if self.space == "lowlevel":
-            return self._teacher_lowlevel(rows)
-        return self._teacher_topo(rows)
+        return self._teach(rows)
 
-    def _teacher_lowlevel(self, rows: np.ndarray) -> np.ndarray:
-        d = self.data
-        node, view = self.node[rows], self.view[rows]
-        A = np.arange(len(rows))
-        bits = d.forward_bits[node] | (d.backward_bits[node] if self.backward else 0)
-        k, finite = self._next_slot(rows, self._move_dist, usable=(d.cand_node[node] >= 0) & (bits != 0))
-        fwd = d.forward_bits[node, k] if d.kmax else np.zeros(len(rows), dtype=np.int64)
-        bwd = d.backward_bits[node, k] if (self.backward and d.kmax) else np.zeros(len(rows), dtype=np.int64)
-        at_goal, goal_bits = self._at_goal(rows)
-        # Move now if the current view reaches the next viewpoint; else turn to the nearest view
-        # that does, levelling the camera first (as Matterport3DSimulator's R2R teacher).
-        reach = fwd | bwd
-        level = reach & LEVEL_VIEWS
-        reach = np.where((((reach >> view) & 1) == 1) | (level == 0), reach, level)
-        target = np.where(at_goal, goal_bits, reach)
-        mask = ((target[:, None] >> np.arange(N_VIEWS)) & 1).astype(bool)
-        cost = np.where(mask, TURN_COST[view], np.inf)
-        best = cost.argmin(axis=1)
-        turn = TURN_FIRST[view, best]
-        here = cost[A, best] == 0
-        move = np.where((fwd >> view) & 1 == 1, _FORWARD, _BACKWARD)
-        act = np.where(here, np.where(at_goal, _STOP, move), turn)
-        return np.where(at_goal | finite, act, _STOP).astype(np.int64)
-
-    def _teacher_topo(self, rows: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(rows), dtype=np.int64)
-        at_goal, _ = self._at_goal(rows)
-        for r, b in enumerate(rows.tolist()):
-            if at_goal[r]:
-                continue
-            m = self._maps[b]
-            cand = np.array([n for n, v in zip(m.nodes, m.visited) if not v], dtype=np.int64)
-            if not len(cand):
-                continue
-            cost = self.graphs.dist(self.node[b], cand) + self._goal_dist(cand[None, :], np.array([b]))[0]
-            out[r] = m.slot[int(cand[int(cost.argmin())])] + 1
-        return out
+    def _teach(self, rows: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
     # -- observations --------------------------------------------------------------------------
 
@@ -531,75 +379,37 @@ class GraphNavEnv:
         heading = view % 12
         obs = Observation(rows=self._t(rows), keep=None if keep is None else self._t(keep),
                           step=self._t(self.steps[rows]), node=self._t(node), view=self._t(view),
-                          dist_to_goal=self._t(self._goal_dist(node, rows)), teacher=self._t(self.teacher(rows)),
-                          goal_class=self._t(self.goal_class[rows]))
+                          goal_class=self._t(self.goal_class[rows]), view_angles=self._t(self._view_angles[heading]))
         if self._tokens is not None:
             tokens, lengths = self._tokens
             obs.instr = self._t(tokens[rows])
             obs.instr_len = self._t(lengths[rows])
         if d.features is not None:
             obs.view_feats = self._t(d.features[node])
-        obs.view_angles = self._t(self._view_angles[heading])
         if self.use_depth:
             obs.depth = self._t(d.depth[node])
         if self.use_objects:
-            obs.obj_class = self._t(d.objects["class"][node].astype(np.int64))
-            obs.obj_category = self._t(d.objects["category"][node].astype(np.int64))
-            obs.obj_instance = self._t(d.objects["instance"][node].astype(np.int64))
-            obs.obj_geom = self._t(d.objects["geom"][node])
-        if self.space in ("panoramic", "topo"):
-            self._observe_candidates(obs, node, heading)
-        if self.space == "topo":
-            self._observe_map(obs, rows)
+            o = d.objects
+            obs.objects = Detections(cls=self._t(o["class"][node].astype(np.int64)),
+                                     category=self._t(o["category"][node].astype(np.int64)),
+                                     instance=self._t(o["instance"][node].astype(np.int64)),
+                                     geom=self._t(o["geom"][node]))
+        self._observe_space(obs, rows, node, heading)
         return obs
 
-    def _observe_candidates(self, obs: Observation, node: np.ndarray, heading: np.ndarray) -> None:
+    def _observe_space(self, obs: Observation, rows: np.ndarray, node: np.ndarray, heading: np.ndarray) -> None:
+        """A space's own part of the observation (candidates, the map); none by default."""
+
+    def _candidates(self, node: np.ndarray, heading: np.ndarray) -> Candidates:
         d = self.data
         K1 = 1 + int(d.cand_count[node].max(initial=0))
         valid = d.slot_valid[node, :K1]
         rel = d.slot_heading[node, :K1] - heading[:, None] * STEP
-        obs.cand_angles = self._t(angle_feature(rel, d.slot_elevation[node, :K1], self.tile) * valid[..., None])
-        obs.cand_mask = self._t(d.slot_mask[node, :K1])
-        obs.cand_node = self._t(d.slot_node[node, :K1])
-        obs.cand_view = self._t(d.slot_view[node, :K1])
-        if d.feature_rows is not None:
-            obs.cand_feats = self._t(d.feature_rows[d.slot_row[node, :K1]])
-
-    def _observe_map(self, obs: Observation, rows: np.ndarray) -> None:
-        d = self.data
-        g = self.graphs
-        A = len(rows)
-        M = max((len(self._maps[b]) for b in rows.tolist()), default=0)
-        node = np.full((A, 1 + M), -1, dtype=np.int64)
-        visited = np.zeros((A, 1 + M), dtype=bool)
-        step = np.full((A, 1 + M), -1, dtype=np.int64)
-        dist = np.zeros((A, 1 + M, 1 + M))
-        current = np.zeros(A, dtype=np.int64)
-        D = d.features.shape[-1] if d.features is not None else 0
-        feats = np.zeros((A, 1 + M, D), dtype=np.float32)
-        for r, b in enumerate(rows.tolist()):
-            m = self._maps[b]
-            n = len(m)
-            node[r, 1:1 + n] = m.nodes
-            visited[r, 1:1 + n] = m.visited
-            step[r, 1:1 + n] = m.visit_step
-            current[r] = m.slot[int(self.node[b])] + 1
-            dist[r, 1:1 + n, 1:1 + n] = m.dist[:n, :n]
-            if D:
-                feats[r, 1:1 + n] = m.feats[:n]
-        mask = node >= 0
-        mask[:, 0] = True
-        cur = self.node[rows]
-        safe = np.where(node >= 0, node, cur[:, None])
-        delta = g.positions[safe] - g.positions[cur][:, None, :]
-        rel_h = np.arctan2(delta[..., 0], delta[..., 1]) - (self.view[rows] % 12)[:, None] * STEP
-        rel_e = np.arctan2(delta[..., 2], np.hypot(delta[..., 0], delta[..., 1]))
-        ang = angle_feature(rel_h, rel_e, self.tile) * (node >= 0)[..., None]
-        obs.map_node, obs.map_mask, obs.map_visited = self._t(node), self._t(mask), self._t(visited)
-        obs.map_step, obs.map_dist, obs.map_current = self._t(step), self._t(dist), self._t(current)
-        obs.map_angles = self._t(ang.astype(np.float32))
-        if D:
-            obs.map_feats = self._t(feats)
+        return Candidates(
+            angles=self._t(angle_feature(rel, d.slot_elevation[node, :K1], self.tile) * valid[..., None]),
+            mask=self._t(d.slot_mask[node, :K1]), node=self._t(d.slot_node[node, :K1]),
+            view=self._t(d.slot_view[node, :K1]),
+            feats=self._t(d.feature_rows[d.slot_row[node, :K1]]) if d.feature_rows is not None else None)
 
     # -- results -------------------------------------------------------------------------------
 
@@ -629,11 +439,3 @@ class GraphNavEnv:
                         "trajectory": [[ids[n], float(VIEW_HEADING[v]), float(VIEW_ELEVATION[v])]
                                        for n, v in zip(nodes, views)]})
         return out
-
-
-def rollout_teacher(env: GraphNavEnv, episodes: Sequence[NavEpisode]) -> list[dict]:
-    """Run the teacher to the end on ``episodes``; returns the predictions (a gold-path check)."""
-    obs = env.reset(episodes)
-    while len(obs):
-        obs = env.step(obs.teacher)
-    return env.predictions()

@@ -30,34 +30,13 @@ import numpy as np
 
 from schemas.errors import DataError, read_json
 from schemas.layout import Dataset
+# VIEW_HEADING is the np.radians form (bit for bit as the export's candidate file: a neighbour
+# exactly between two views, common on grid-aligned houses, must fall into the same view).
+from schemas.views import N_VIEWS, VIEW_ELEVATION, VIEW_HEADING, wrap
 from stages.nav.graphs import NavGraphs
 
-N_VIEWS = 36
-STEP = math.radians(30)
 HALF_HFOV = math.radians(60.0) * 640 / 480 / 2
 """MatterSim's half horizontal field of view, vfov * width / height / 2 = 40 deg."""
-# As stages.world.views.view_angles computes them (bit for bit: a neighbour exactly between two
-# views, common on grid-aligned houses, must fall into the same view as in the candidate file).
-VIEW_HEADING = np.radians((np.arange(N_VIEWS) % 12) * 30.0)
-VIEW_ELEVATION = np.radians((np.arange(N_VIEWS) // 12 - 1) * 30.0)
-
-
-def wrap(a):
-    """Angles into [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
-def angle_feature(heading, elevation, tile: int) -> np.ndarray:
-    """(..., 4 * tile) float32: (sin h, cos h, sin e, cos e) repeated ``tile`` times (EnvDrop's
-    ``angle_feature`` with 128 = 4 x 32; 4 x 8 = 32 here)."""
-    h = np.asarray(heading, dtype=np.float64)
-    e = np.asarray(elevation, dtype=np.float64)
-    shape = np.broadcast_shapes(h.shape, e.shape)
-    out = np.empty(shape + (tile, 4), dtype=np.float32)
-    out[..., 0, 0], out[..., 0, 1] = np.sin(h), np.cos(h)
-    out[..., 0, 2], out[..., 0, 3] = np.sin(e), np.cos(e)
-    out[..., 1:, :] = out[..., :1, :]
-    return out.reshape(shape + (4 * tile,))
 
 
 def load_features(path: Path, graphs: NavGraphs) -> np.ndarray:

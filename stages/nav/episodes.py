@@ -1,4 +1,4 @@
-"""Object-goal episodes for seed 002 (SSR), VALIDATION.md section 4, and their SR / SPL.
+"""Object-goal episodes for seed 002 (SSR), docs/validation.md section 4, and their SR / SPL.
 
 Goal classes: mpcat40 classes that are objects (not structure, not "misc"/"objects") present in
 at least ``min_train_houses`` train houses and ``min_heldout_houses`` held-out houses of the
@@ -25,12 +25,13 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.layout import Dataset
 from schemas.objectgoal import GoalViewpoint, ObjectGoalEpisode, ObjectGoalFile
+from schemas.views import HEADINGS, N_VIEWS, STEP, turn
 from stages.nav.env import NavEpisode
-from stages.nav.envdata import N_VIEWS, STEP, EnvData
+from stages.nav.envdata import EnvData
 
 NOT_GOALS = frozenset({"void", "wall", "floor", "ceiling", "door", "window", "stairs", "column", "beam",
                        "railing", "misc", "objects", "unlabeled"})
-"""mpcat40 classes that are structure or catch-alls, never goals (VALIDATION.md section 4)."""
+"""mpcat40 classes that are structure or catch-alls, never goals (docs/validation.md section 4)."""
 
 
 class ObjectGoalConfig(BaseModel):
@@ -83,8 +84,7 @@ def action_distances(data: EnvData, nodes: np.ndarray, success: np.ndarray) -> n
     fwd = data.forward[nodes]  # (n, 36) global target or -1
     fwd_local = np.array([[local.get(int(t), -1) for t in row] for row in fwd], dtype=np.int64).reshape(n, N_VIEWS)
     v = np.arange(N_VIEWS)
-    h, e = v % 12, v // 12
-    turns = [12 * e + (h - 1) % 12, 12 * e + (h + 1) % 12, 12 * np.minimum(e + 1, 2) + h, 12 * np.maximum(e - 1, 0) + h]
+    turns = [turn(v, -1, 0), turn(v, 1, 0), turn(v, 0, 1), turn(v, 0, -1)]  # left, right, up, down
     dist = np.where(success, 0.0, np.inf)
     for _ in range(n * N_VIEWS):
         best = np.min([dist[:, t] for t in turns], axis=0)
@@ -128,7 +128,7 @@ def house_episodes(dataset: Dataset, data: EnvData, scan: str, categories: Seque
         acts = action_distances(data, nodes, success)
         for _ in range(per):
             s = int(rng.choice(starts))
-            h = int(rng.integers(12))
+            h = int(rng.integers(HEADINGS))
             k = int(to_goal[s].argmin())
             optimal = acts[s, 12 + h]
             if not np.isfinite(optimal):
@@ -169,7 +169,7 @@ def write_episodes(dataset: Dataset, out_dir, cfg: ObjectGoalConfig = ObjectGoal
 
 
 def nav_episodes(episodes: Sequence[ObjectGoalEpisode], secondary: bool = False) -> list[NavEpisode]:
-    """The episodes as ``GraphNavEnv`` episodes: goals and the views to face there."""
+    """The episodes as ``NavEnv`` episodes: goals and the views to face there."""
     out = []
     for e in episodes:
         goals = e.goals_secondary if secondary else e.goals

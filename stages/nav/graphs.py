@@ -18,7 +18,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 
 from schemas.layout import Dataset
-from stages.lib.graphlib import Graph
+from stages.lib.graphlib import Graph, dataset_graph
 
 
 class NavGraphs:
@@ -65,7 +65,7 @@ class NavGraphs:
     def from_dataset(cls, dataset: Dataset, scans: Iterable[str] | None = None) -> "NavGraphs":
         """The graphs of ``scans`` (default: every scan with a connectivity file)."""
         wanted = sorted(set(dataset.scans() if scans is None else scans))
-        return cls({s: dataset.graph(s) for s in wanted})
+        return cls({s: dataset_graph(dataset, s) for s in wanted})
 
     # -- lookups -------------------------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""Navigation metrics (VALIDATION.md section 1) for many episodes at once, and their intervals.
+"""Navigation metrics (docs/validation.md section 1) for many episodes at once, and their intervals.
 
 Per episode, with d the shortest-path distance of the navigation graph, P = p_1..p_T the
 predicted viewpoints, R = r_1..r_M the reference and g = r_M:
@@ -21,7 +21,7 @@ their last viewpoint, which adds zero-length steps and changes no metric, so eac
 a few array operations instead of a Python loop per episode.
 
 Aggregates are means over episodes (one per instruction). Intervals: a hierarchical bootstrap
-that resamples training seeds, then houses as clusters (VALIDATION.md section 5), and a paired
+that resamples training seeds, then houses as clusters (docs/validation.md section 5), and a paired
 version for the difference between two conditions evaluated on the same episodes.
 """
 from __future__ import annotations

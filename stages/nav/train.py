@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from stages.nav.agents.common import Policy, feature_mask, rollout
-from stages.nav.env import GraphNavEnv, NavEpisode
+from stages.nav.env import NavEnv, NavEpisode
 
 Batch = tuple[list[NavEpisode], "torch.Tensor | None"]
 
@@ -90,7 +90,7 @@ def optimizer(policy: Policy, name: str, lr: float) -> torch.optim.Optimizer:
     raise ValueError(f"unknown optimizer {name!r} (rmsprop, adam or adamw)")
 
 
-def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], pool: Pool | None,
+def train(policy: Policy, cfg, env: NavEnv, source: Sequence[NavEpisode], pool: Pool | None,
           updates: int, batch_size: int, seed: int, rl: bool = True, curve_every: int = 0,
           evaluate: Callable[[Policy], dict] | None = None,
           progress: Callable[[int], None] | None = None) -> Curves:
@@ -167,7 +167,7 @@ def train(policy: Policy, cfg, env: GraphNavEnv, source: Sequence[NavEpisode], p
 
 def seconds_per_update(policy_factory: Callable[[], Policy], cfg, env, source, batch_size: int,
                        n: int = 20, seed: int = 0) -> float:
-    """Wall seconds of one update of the agent's recipe (the first ``n`` timed): VALIDATION.md 3.7's
+    """Wall seconds of one update of the agent's recipe (the first ``n`` timed): docs/validation.md 3.7's
     calibration, used by ``bench_validate`` to choose each agent's update count."""
     policy = policy_factory()
     t = time.perf_counter()

@@ -23,9 +23,9 @@ import numpy as np
 
 from schemas.errors import DataError
 from schemas.layout import Dataset
+from schemas.views import N_VIEWS
 from stages.nav.graphs import NavGraphs
 
-N_VIEWS = 36
 DEPTH_STATS = ("mean", "median", "min", "p10", "p90", "frac_lt_1m", "frac_gt_5m", "frac_no_hit",
                "quad_tl", "quad_tr", "quad_bl", "quad_br")
 MAX_OBJECTS = 8
@@ -181,6 +181,17 @@ class ViewTables:
         with np.load(path) as z:
             return cls([str(k) for k in z["keys"]], z["depth"], z["obj_class"], z["obj_category"],
                        z["obj_instance"], z["obj_geom"])
+
+    @classmethod
+    def from_dataset(cls, dataset: Dataset, scans: Iterable[str]) -> "ViewTables":
+        """The views stage's tables of ``scans`` as one; a missing file names the stage."""
+        parts = []
+        for scan in sorted(set(scans)):
+            path = dataset.view_table_path(scan)
+            if not path.is_file():
+                raise DataError(path, scan, None, "missing: run the 'views' stage first (make validate runs it)")
+            parts.append(cls.load(path))
+        return cls.concat(parts)
 
     @classmethod
     def concat(cls, parts: Sequence["ViewTables"]) -> "ViewTables":

@@ -18,7 +18,7 @@ from pipeline.files import atomic_write_bytes
 from pipeline.stage import Stage, TaskContext
 from schemas.connectivity import SUFFIX, dataset_scans
 from schemas.errors import DataError
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.rooms import RoomsFile, dump_rooms, key_node_count
 from stages.lib.graphlib import Graph, betweenness_centrality, read_graph
 
@@ -73,7 +73,7 @@ def region_purity(rooms: RoomsFile, house_path: Path) -> dict:
     """Purity and adjusted Rand index of a partition against the ``.house`` regions of its
     viewpoints (those whose panorama has a region)."""
     from schemas.mp3d_house import load_house
-    from stages.qa.metrics import adjusted_rand_index, purity
+    from stages.lib.clustering import adjusted_rand_index, purity
 
     region = load_house(house_path).panorama_regions()
     label = {vp: k for k, room in enumerate(rooms.rooms) for vp in room}
@@ -148,7 +148,7 @@ def partition_folder(connectivity_dir: Path, out: Path, key_node_fraction: float
     for rooms in results:
         atomic_write_bytes(Dataset(out).rooms_path(rooms.scan), dump_rooms(rooms).encode(), durable=False)
     if regions is not None:
-        atomic_write_bytes(Path(out) / "partition_purity.json", json.dumps(rows, indent=1).encode(), durable=False)
+        atomic_write_bytes(Dataset(out).partition_purity_path, json.dumps(rows, indent=1).encode(), durable=False)
     return rows
 
 
@@ -156,8 +156,8 @@ class PartitionStage(Stage):
     name = "partition"
     needs = ("world",)
     config_key = "partition"
-    reads = f"connectivity/<scan>{SUFFIX}"
-    writes = "rooms/<scan>.json"
+    reads = f"{LAYOUT.connectivity_path('<scan>')}"
+    writes = f"{LAYOUT.rooms_path('<scan>')}"
 
     def tasks(self, root: Path) -> list[str]:
         data = Dataset(root)
@@ -172,6 +172,6 @@ class PartitionStage(Stage):
     def run(self, ctx: TaskContext) -> dict[str, float]:
         scan, graph = read_graph(self.inputs(ctx.root, ctx.task)[0])
         rooms = partition_graph(scan, graph, self.params.key_node_fraction, self.params.weighted)
-        ctx.write_text(f"rooms/{scan}.json", dump_rooms(rooms))
+        ctx.write_text(ctx.out.rooms_path(scan), dump_rooms(rooms))
         row = summary(rooms)
         return {k: float(v) for k, v in row.items() if k != "scan"}

@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from schemas.errors import read_json
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from schemas.r2r import R2REpisode
+from stages.lib.graphlib import dataset_graph
 from stages.qa import report as html
 
 GROUPS = ("source", "generated")
@@ -81,15 +82,15 @@ class ReportData:
         scans = ds.scans()
         houses = {s: ds.house(s).model_dump(mode="json") for s in scans if ds.house_path(s).is_file()}
         rooms = {s: ds.rooms(s).model_dump(mode="json") for s in scans if ds.rooms_path(s).is_file()}
-        exported = {f"annotations/R2R_{split}.json": ds.episodes(split) for split in EXPORTED_SPLITS
+        exported = {str(LAYOUT.r2r_path(split)): ds.episodes(split) for split in EXPORTED_SPLITS
                     if ds.r2r_path(split).is_file()}
         manifest = read_json(ds.manifest_path) if ds.manifest_path.is_file() else {}
         return cls(
             ds=ds, scans=scans, houses=houses, rooms=rooms,
             split={s: houses.get(s, {}).get("split", "unknown") for s in scans},
-            graphs={s: ds.graph(s) for s in scans}, exported=exported,
-            source_eps=ds.episodes("source") if ds.r2r_path("source").is_file() else [],
-            generated_eps=ds.episodes("generated") if ds.r2r_path("generated").is_file() else [],
+            graphs={s: dataset_graph(ds, s) for s in scans}, exported=exported,
+            source_eps=ds.episodes("source") if ds.source_r2r_path.is_file() else [],
+            generated_eps=ds.episodes("generated") if ds.generated_r2r_path.is_file() else [],
             manifest=manifest if isinstance(manifest, dict) else {},
         )
 

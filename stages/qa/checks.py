@@ -8,7 +8,9 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from schemas.connectivity import PROBE_SCAN, SUFFIX, is_probe_graph
+from schemas.connectivity import PROBE_SCAN, is_probe_graph
+from schemas.layout import LAYOUT, Dataset
+from schemas.views import N_VIEWS
 
 PASSED, FAILED, ABSENT = "passed", "failed", "absent"
 
@@ -30,9 +32,9 @@ def _status(bad: int) -> str:
 def path_checks(episodes_by_file: dict[str, list], graphs: dict) -> list[Check]:
     """Every path node included, consecutive nodes adjacent, paths shortest, distance matches."""
     if not episodes_by_file:
-        return [Check(n, ABSENT, "no annotations/R2R_<split>.json") for n in
+        return [Check(n, ABSENT, f"no {LAYOUT.r2r_path('<split>')}") for n in
                 ("every path node included", "consecutive nodes adjacent", "paths shortest", "distance matches")]
-    from stages.export.trainer_files import DISTANCE_TOL
+    from schemas.r2r import DISTANCE_TOL
 
     counts = {"node": [], "edge": [], "shortest": [], "distance": []}
     total = 0
@@ -64,17 +66,17 @@ def path_checks(episodes_by_file: dict[str, list], graphs: dict) -> list[Check]:
 
 def feature_check(root: Path, graphs: dict, encoder: str) -> Check:
     """Every included viewpoint has a (36, D) row in the HDF5 file and a row in the TSV."""
-    h5_path = root / "features" / f"{encoder}.hdf5"
-    tsv_path = root / "features" / f"{encoder}.tsv"
+    h5_path = Dataset(root).features_path(encoder)
+    tsv_path = Dataset(root).features_path(encoder, "tsv")
     name = "every node has a feature row"
     if not h5_path.is_file():
-        return Check(name, ABSENT, f"no features/{encoder}.hdf5")
+        return Check(name, ABSENT, f"no {LAYOUT.features_path(encoder)}")
     import h5py
 
     wanted = {f"{s}_{vp}" for s, g in graphs.items() for vp in g.ids}
     with h5py.File(h5_path, "r") as h5:
         keys = set(h5.keys())
-        bad_shape = [k for k in sorted(wanted & keys) if h5[k].shape[0] != 36]
+        bad_shape = [k for k in sorted(wanted & keys) if h5[k].shape[0] != N_VIEWS]
     tsv_keys = set()
     if tsv_path.is_file():
         with open(tsv_path, "r", encoding="ascii") as f:
@@ -85,19 +87,19 @@ def feature_check(root: Path, graphs: dict, encoder: str) -> Check:
     missing_tsv = sorted(wanted - tsv_keys) if tsv_path.is_file() else ["(no TSV file)"]
     bad = len(missing) + len(missing_tsv) + len(bad_shape)
     detail = f"{len(wanted)} viewpoints; HDF5 misses {len(missing)}, TSV misses {len(missing_tsv)}, " \
-             f"{len(bad_shape)} rows not 36 views"
+             f"{len(bad_shape)} rows not {N_VIEWS} views"
     if missing or missing_tsv:
         detail += f"; first missing: {(missing or missing_tsv)[0]}"
     return Check(name, _status(bad), detail)
 
 
 def scans_check(root: Path, scans: list[str], annotated: set[str]) -> Check:
-    path = root / "connectivity" / "scans.txt"
+    path = Dataset(root).scans_txt
     name = "every scan in scans.txt"
     if not path.is_file():
-        return Check(name, ABSENT, "no connectivity/scans.txt")
+        return Check(name, ABSENT, f"no {LAYOUT.scans_txt}")
     # The export lists its probe graph too (the simulator loads every listed scan); not a house.
-    probe = root / "connectivity" / f"{PROBE_SCAN}{SUFFIX}"
+    probe = Dataset(root).connectivity_path(PROBE_SCAN)
     listed = [s for s in path.read_text().split() if s and not (s == PROBE_SCAN and is_probe_graph(probe))]
     missing = sorted((set(scans) | annotated) - set(listed))
     extra = sorted(set(listed) - set(scans))
@@ -113,13 +115,14 @@ def usd_check(root: Path, scans: list[str], limit: int) -> Check:
     from stages.export.usd import validate_scene
 
     name = "USD valid"
-    present = [s for s in scans if (root / "scenes" / f"{s}.usdc").is_file()]
+    ds = Dataset(root)
+    present = [s for s in scans if ds.scene_path(s).is_file()]
     if not present:
-        return Check(name, ABSENT, "no scenes/*.usdc")
+        return Check(name, ABSENT, f"no {LAYOUT.scene_path('*')}")
     chosen = present if limit <= 0 else present[:limit]
     errors = {}
     for s in chosen:
-        errs = validate_scene(root / "scenes" / f"{s}.usdc")
+        errs = validate_scene(ds.scene_path(s))
         if errs:
             errors[s] = errs
     missing = len(scans) - len(present)
@@ -139,13 +142,13 @@ def mcap_check(root: Path, full_reads: int) -> Check:
     from stages.export.mcap_shards import EPISODE_TOPIC, read_shard
 
     name = "MCAP readable"
-    index_path = root / "shards" / "index.json"
+    index_path = Dataset(root).shard_index_path
     if not index_path.is_file():
-        return Check(name, ABSENT, "no shards/index.json")
+        return Check(name, ABSENT, f"no {LAYOUT.shard_index_path}")
     index = json.loads(index_path.read_text())
     problems = []
     for k, shard in enumerate(index["shards"]):
-        path = root / "shards" / shard["file"]
+        path = Dataset(root).shards_dir / shard["file"]
         try:
             with open(path, "rb") as f:
                 summary = make_reader(f).get_summary()
@@ -169,16 +172,16 @@ def mcap_check(root: Path, full_reads: int) -> Check:
 
 def candidates_check(root: Path, graphs: dict) -> Check:
     """The candidate file lists, for every included viewpoint, exactly its graph neighbours."""
-    path = root / "annotations" / "scanvp_candview_relangles.json"
+    path = Dataset(root).candidates_path
     name = "candidate views match the graph"
     if not path.is_file():
-        return Check(name, ABSENT, "no annotations/scanvp_candview_relangles.json")
+        return Check(name, ABSENT, f"no {LAYOUT.candidates_path}")
     cands = json.loads(path.read_text())
     bad = []
     for s, g in graphs.items():
         for vp in g.ids:
             got = cands.get(f"{s}_{vp}")
-            if got is None or set(got) != set(g.neighbors(vp)) or any(not 0 <= v[0] < 36 for v in got.values()):
+            if got is None or set(got) != set(g.neighbors(vp)) or any(not 0 <= v[0] < N_VIEWS for v in got.values()):
                 bad.append(f"{s}_{vp}")
     n = sum(g.n for g in graphs.values())
     return Check(name, _status(len(bad)), f"{n - len(bad)} of {n} viewpoints" + (f"; first: {bad[0]}" if bad else ""))

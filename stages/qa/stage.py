@@ -15,14 +15,12 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.errors import read_json
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from stages import REGISTRY
 from stages.features.stage import feature_name
 from stages.qa import checks as qa_checks
 from stages.qa.builder import build_report, finite
 
-REPORT = "qa/report.html"
-METRICS = "qa/metrics.json"
 
 
 class QAConfig(BaseModel):
@@ -42,7 +40,7 @@ class QAStage(Stage):
     needs = tuple(row[0] for row in REGISTRY if row[0] != "qa")  # it reports on everything
     config_key = "qa"
     reads = "everything the other stages wrote"
-    writes = f"{REPORT}, {METRICS}, qa/*.png"
+    writes = f"{LAYOUT.qa_report_path}, {LAYOUT.qa_metrics_path}, {LAYOUT.qa_figure_path('*')}"
     reads_config = ("features.encoder",)
     parallel = False
     params: QAConfig
@@ -51,28 +49,29 @@ class QAStage(Stage):
         return ["report"]
 
     def inputs(self, root: Path, task: str) -> list[Path]:
-        root = Path(root)
-        files = sorted(p for p in (root / ".state" / "done").glob("*/*.json") if p.parent.name != self.name)
+        ds = Dataset(root)
+        files = sorted(p for p in (ds.state_dir / "done").glob("*/*.json") if p.parent.name != self.name)
         # The small files the checks read, so that a hand-edited dataset is re-checked too; the
         # big ones (shards, features, scenes) are covered by the markers of the stages that wrote them.
-        for pattern in ("connectivity/*", "annotations/*.json", "shards/index.json", "rooms/*.json", "houses/*.json",
-                        "checkpoints/*_metrics.json"):
-            files += sorted(root.glob(pattern))
+        for folder, pattern in ((ds.connectivity_dir, "*"), (ds.annotations_dir, "*.json"),
+                                (ds.shards_dir, ds.shard_index_path.name), (ds.rooms_dir, "*.json"),
+                                (ds.houses_dir, "*.json"), (ds.checkpoints_dir, ds.train_metrics_path("*").name)):
+            files += sorted(folder.glob(pattern))
         return files
 
     def run(self, ctx: TaskContext) -> dict:
         encoder = feature_name(self.setting("features.encoder"))
         html, metrics, pngs = build_report(ctx.root, self.params, encoder, ctx.seed, ctx.device)
         for name, png in pngs.items():
-            ctx.write_bytes(f"qa/{name}.png", png)
-        ctx.write_text(METRICS, json.dumps(finite(metrics), indent=1, sort_keys=True))
-        ctx.write_text(REPORT, html)
+            ctx.write_bytes(ctx.out.qa_figure_path(name), png)
+        ctx.write_text(ctx.out.qa_metrics_path, json.dumps(finite(metrics), indent=1, sort_keys=True))
+        ctx.write_text(ctx.out.qa_report_path, html)
         failed = sum(c["status"] == qa_checks.FAILED for c in metrics["checks"])
         return {"checks_failed": failed, "plots": len(pngs)}
 
     def verify(self, root: Path) -> None:
-        path = Dataset(root).root / METRICS
+        path = Dataset(root).qa_metrics_path
         failed = [c for c in read_json(path)["checks"] if c["status"] == qa_checks.FAILED]
         if failed:
             names = "; ".join(f"{c['name']} ({c['detail']})" for c in failed)
-            raise CheckFailed(f"{len(failed)} QA check(s) failed: {names}; see {Dataset(root).root / REPORT}")
+            raise CheckFailed(f"{len(failed)} QA check(s) failed: {names}; see {Dataset(root).qa_report_path}")

@@ -19,7 +19,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
+from stages.lib.graphlib import dataset_graph
 
 PATH_ID_STRIDE = 100_000
 """path_id = (house index + 1) * stride + k: unique over the dataset without coordination, and
@@ -36,9 +37,6 @@ class SampleConfig(BaseModel):
     min_distance: float = Field(5.0, description="Shortest path length kept, metres.")
     max_distance: float = Field(20.0, description="Longest path length kept, metres.")
 
-
-def trajectories_path(scan: str) -> str:
-    return f"trajectories/{scan}.json"
 
 
 def candidate_paths(graph, p: SampleConfig) -> list[tuple[list[str], float]]:
@@ -93,7 +91,7 @@ class SampleStage(Stage):
     needs = ("world", "dream")
     config_key = "sample"
     reads = "connectivity/<scan>_connectivity.json of the houses in the sampled splits"
-    writes = "trajectories/<scan>.json"
+    writes = f"{LAYOUT.trajectories_path('<scan>')}"
     reads_config = ("caption.instructions_per_path",)
 
     def _houses(self, root: Path) -> list[str]:
@@ -110,12 +108,12 @@ class SampleStage(Stage):
         p: SampleConfig = self.params
         houses = self._houses(ctx.root)
         target = math.ceil(p.target_pairs / max(1, self.setting("caption.instructions_per_path")))
-        cands = [candidate_paths(Dataset(ctx.root).graph(scan), p) for scan in houses]
+        cands = [candidate_paths(dataset_graph(Dataset(ctx.root), scan), p) for scan in houses]
         quotas = water_fill([len(c) for c in cands], target)
         total = 0
         for k, (scan, cand, n) in enumerate(zip(houses, cands, quotas)):
             records = sample_house(cand, scan, k, n, np.random.default_rng([ctx.seed, k]))
-            ctx.write_json(trajectories_path(scan), records)
+            ctx.write_json(ctx.out.trajectories_path(scan), records)
             total += len(records)
         if total < target:
             ctx.log.warning("sample: %d paths fit in %d houses, fewer than the %d wanted", total, len(houses), target)

@@ -20,17 +20,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from schemas.views import N_VIEWS, angle_feature, view_elevation, view_heading, view_index
 from stages.speaker.model import ANGLE_DIM
-
-STEP = math.radians(30)
-
-
-def view_heading(ix: np.ndarray | int) -> np.ndarray:
-    return (np.asarray(ix) % 12) * STEP
-
-
-def view_elevation(ix: np.ndarray | int) -> np.ndarray:
-    return (np.asarray(ix) // 12 - 1) * STEP
 
 
 def _positions(where) -> Mapping[str, Sequence[float]]:
@@ -50,11 +41,7 @@ def _positions(where) -> Mapping[str, Sequence[float]]:
 def view_towards(src: Sequence[float], dst: Sequence[float]) -> int:
     """The discrete view index (0..35) of ``src``'s panorama that best sees ``dst``."""
     dx, dy, dz = (float(b) - float(a) for a, b in zip(src, dst))
-    heading = math.atan2(dx, dy) % (2 * math.pi)
-    elevation = math.atan2(dz, math.hypot(dx, dy))
-    h = int(round(heading / STEP)) % 12
-    e = min(2, max(0, int(round(elevation / STEP)) + 1))
-    return 12 * e + h
+    return int(view_index(math.atan2(dx, dy), math.atan2(dz, math.hypot(dx, dy))))
 
 
 def trajectory_view_indices(positions, path: Sequence[str], heading: float) -> np.ndarray:
@@ -62,7 +49,7 @@ def trajectory_view_indices(positions, path: Sequence[str], heading: float) -> n
     pos = _positions(positions)
     views = [view_towards(pos[a], pos[b]) for a, b in zip(path[:-1], path[1:])]
     last_heading = heading if not views else float(view_heading(views[-1]))
-    views.append(12 + int(round((last_heading % (2 * math.pi)) / STEP)) % 12)
+    views.append(int(view_index(last_heading)))  # level, ahead
     return np.asarray(views, dtype=np.int64)
 
 
@@ -71,10 +58,9 @@ def trajectory_angle_features(view_ix: Sequence[int], heading: float) -> np.ndar
     view_ix = np.asarray(view_ix, dtype=np.int64)
     arrive = np.concatenate([[heading], view_heading(view_ix[:-1])]) if len(view_ix) else np.zeros(0)
     rel_h = view_heading(view_ix) - arrive
-    elev = view_elevation(view_ix)
-    feats = np.stack([np.sin(rel_h), np.cos(rel_h), np.sin(elev), np.cos(elev)], axis=-1)
+    feats = angle_feature(rel_h, view_elevation(view_ix))
     assert feats.shape[-1] == ANGLE_DIM
-    return feats.astype(np.float32)
+    return feats
 
 
 def trajectory_inputs(positions, path: Sequence[str], heading: float) -> tuple[np.ndarray, np.ndarray]:
@@ -155,9 +141,9 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
     inputs = [trajectory_inputs(pos, path, heading) for path, heading in episodes]
     visited = sorted({vp for path, _ in episodes for vp in path})
     index = {vp: i for i, vp in enumerate(visited)}
-    feats = encode_views(clip, root, scan, {vp: set(range(36)) for vp in visited}, device)
+    feats = encode_views(clip, root, scan, {vp: set(range(N_VIEWS)) for vp in visited}, device)
     dim = next(iter(feats.values())).shape[0] if feats else 0
-    views = np.zeros((len(visited), 36, dim), dtype=np.float32)
+    views = np.zeros((len(visited), N_VIEWS, dim), dtype=np.float32)
     for (vp, k), f in feats.items():
         views[index[vp], k] = f
     steps = max((len(p) for p, _ in episodes), default=0)

@@ -16,7 +16,6 @@ that would repeat an n-gram the instruction already holds is not written, which 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -24,12 +23,11 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from schemas.views import N_VIEWS, angle_feature_torch, view_elevation_torch, view_heading_torch
 from stages.lib.layers import Dropout
 from stages.lib.text import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Tokenizer
 
 ANGLE_DIM = 4
-VIEWS = 36
-STEP = math.pi / 6  # 30 degrees between the 12 headings, and between the 3 elevations
 
 
 def pano_angle_features(view_ix: torch.Tensor, angle_feats: torch.Tensor) -> torch.Tensor:
@@ -39,13 +37,12 @@ def pano_angle_features(view_ix: torch.Tensor, angle_feats: torch.Tensor) -> tor
     relative heading (``angle_feats``); view ``k`` looks at world heading ``(k % 12) * 30°`` and
     elevation ``(k // 12 - 1) * 30°`` (DESIGN.md).
     """
-    k = torch.arange(VIEWS, device=angle_feats.device)
-    world_h = (k % 12).to(angle_feats.dtype) * STEP
-    elev = (k // 12 - 1).to(angle_feats.dtype) * STEP
-    arrive = (view_ix % 12).to(angle_feats.dtype) * STEP - torch.atan2(angle_feats[..., 0], angle_feats[..., 1])
+    k = torch.arange(N_VIEWS, device=angle_feats.device)
+    world_h = view_heading_torch(k, angle_feats.dtype)
+    elev = view_elevation_torch(k, angle_feats.dtype)
+    arrive = view_heading_torch(view_ix, angle_feats.dtype) - torch.atan2(angle_feats[..., 0], angle_feats[..., 1])
     rel = world_h[None, None, :] - arrive[..., None]
-    e = elev.expand_as(rel)
-    return torch.stack([torch.sin(rel), torch.cos(rel), torch.sin(e), torch.cos(e)], -1)
+    return angle_feature_torch(rel, elev)
 
 
 @dataclass

@@ -1,10 +1,6 @@
-"""Stage ``train-speaker``: the speaker, trained with teacher forcing on the seed pairs.
-
-Reads top to bottom: the seed episodes of the train and held-out houses, their view features
-from the frozen CLIP-like encoder, the vocabulary of the train instructions, the training
-loop (resuming from the last saved step after a kill), caption metrics (BLEU, ROUGE-L, CIDEr,
-METEOR where Java is) and diversity on the held-out houses against always writing the most
-common training instruction, then the checkpoint, its loss curve and its metrics.
+"""Stage ``train-speaker``: the speaker, trained with teacher forcing on the seed pairs
+(``train.py``), then measured on the held-out houses; writes the checkpoint, its loss curve and
+its metrics.
 """
 from __future__ import annotations
 
@@ -14,23 +10,21 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.stage import Stage, TaskContext
-from schemas.layout import Dataset
+from schemas.layout import LAYOUT, Dataset
 from stages.clip.model import load_clip
-from stages.clip.train import CHECKPOINT as CLIP_CHECKPOINT
 from stages.speaker.model import checkpoint_dict
 from stages.lib.text import Tokenizer
 from stages.lib.training import loss_curve_png, save_checkpoint
-from stages.speaker.train import (
-    CHECKPOINT, CURVE, METRICS, SpeakerConfig, evaluate, load_episodes, train_speaker,
-)
+from stages.speaker.train import SpeakerConfig, evaluate, load_episodes, train_speaker
 
 
 class TrainSpeakerStage(Stage):
     name = "train-speaker"
     needs = ("world", "train-clip")
     config_key = "speaker"
-    reads = f"annotations/R2R_source.json, {CLIP_CHECKPOINT}, panos/, connectivity/ (train and held-out houses)"
-    writes = f"{CHECKPOINT}, {CURVE}, {METRICS}"
+    reads = (f"{LAYOUT.source_r2r_path}, {LAYOUT.checkpoint_path('clip')}, panos/, connectivity/ "
+             "(train and held-out houses)")
+    writes = f"{LAYOUT.checkpoint_path('speaker')}, {LAYOUT.curve_path('speaker')}, {LAYOUT.train_metrics_path('speaker')}"
     parallel = False
 
     def tasks(self, root: Path) -> list[str]:
@@ -40,7 +34,7 @@ class TrainSpeakerStage(Stage):
         ds = Dataset(root)
         scans = ds.houses(self.params.train_splits + self.params.eval_splits)
         # The seed paths' views come from the panoramas, their view indices from connectivity.
-        files = [ds.r2r_path("source"), ds.root / CLIP_CHECKPOINT]
+        files = [ds.source_r2r_path, ds.checkpoint_path("clip")]
         for s in scans:
             files += [ds.house_path(s), ds.connectivity_path(s)]
             files += [ds.pano_path(s, vp) for vp in ds.included_viewpoints(s)]
@@ -49,7 +43,7 @@ class TrainSpeakerStage(Stage):
     def run(self, ctx: TaskContext) -> dict[str, float]:
         p: SpeakerConfig = self.params
         root, ds = Path(ctx.root), Dataset(ctx.root)
-        clip = load_clip(root / CLIP_CHECKPOINT, ctx.device)
+        clip = load_clip(ds.checkpoint_path("clip"), ctx.device)
         train = load_episodes(root, ds.houses(p.train_splits), clip, ctx.device)
         held = load_episodes(root, ds.houses(p.eval_splits), clip, ctx.device)
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
@@ -58,9 +52,9 @@ class TrainSpeakerStage(Stage):
         metrics = evaluate(model, held, train.instructions, p.eval_decoding, ctx.seed, p.java_metrics)
         metrics.update(train_paths=len(train.trajectories), steps=len(losses), first_loss=float(np.mean(losses[:20])) if losses else None,
                        last_loss=float(np.mean(losses[-20:])) if losses else None, vocab=len(tok))
-        save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(CHECKPOINT))
-        ctx.write_bytes(CURVE, loss_curve_png(losses, "speaker: teacher-forced cross-entropy"))
-        ctx.write_text(METRICS, json.dumps(metrics, indent=2, sort_keys=True))
+        save_checkpoint(checkpoint_dict(model, len(losses)), ctx.output(ctx.out.checkpoint_path("speaker")))
+        ctx.write_bytes(ctx.out.curve_path("speaker"), loss_curve_png(losses, "speaker: teacher-forced cross-entropy"))
+        ctx.write_text(ctx.out.train_metrics_path("speaker"), json.dumps(metrics, indent=2, sort_keys=True))
         stats = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
         for who in ("speaker", "most_common_instruction"):
             stats.update({f"{who}_{m}": float(metrics[who][m]) for m in ("bleu4", "cider")})

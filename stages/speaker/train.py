@@ -26,10 +26,6 @@ from stages.lib.precision import autocast
 from stages.lib.text import Tokenizer, pad_batch
 from stages.lib.training import TrainerConfig, fit
 
-CHECKPOINT = "checkpoints/speaker.pt"
-CURVE = "checkpoints/speaker_loss.png"
-METRICS = "checkpoints/speaker_metrics.json"
-
 
 class SpeakerConfig(TrainerConfig):
     steps: int = Field(4000, ge=0, description="Training steps (batches of instructions).")

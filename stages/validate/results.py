@@ -6,7 +6,7 @@ the paired differences S+G - S and S+G - S+B (houses resampled jointly for both 
 with bootstrap p. An ablation (``<agent>@<setting>=<value>``, trained, or scored at inference
 on the full agent's weights) is a row of its own and is compared with the full agent on the
 same condition ("ablated - full"). The verdict sentence says whether S+G beat S on val_unseen
-by intervals that exclude 0 (VALIDATION.md section 5).
+by intervals that exclude 0 (docs/validation.md section 5).
 """
 from __future__ import annotations
 

@@ -14,30 +14,11 @@ from pydantic import BaseModel, ConfigDict
 
 from pipeline.stage import CheckFailed, Stage, TaskContext
 from schemas.errors import DataError
-from schemas.layout import Dataset
-
-DIR = "features/views"
-
-
-def table_path(scan: str) -> str:
-    return f"{DIR}/{scan}.npz"
+from schemas.layout import LAYOUT, Dataset
 
 
 class ViewsConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
-
-
-def load_view_tables(root: Path, scans):
-    """One ``ViewTables`` over ``scans`` from their stage files; a missing one names the stage."""
-    from stages.nav.viewstats import ViewTables
-
-    parts = []
-    for scan in sorted(set(scans)):
-        path = Path(root) / table_path(scan)
-        if not path.is_file():
-            raise DataError(path, scan, None, "missing: run the 'views' stage first (make validate runs it)")
-        parts.append(ViewTables.load(path))
-    return ViewTables.concat(parts)
 
 
 class ViewsStage(Stage):
@@ -45,7 +26,7 @@ class ViewsStage(Stage):
     needs = ("world", "dream")
     config_key = "views"
     reads = "houses/<scan>.json, connectivity/*, panos/<scan>/<vp>.depth.png|.inst.png (house A's for a dream)"
-    writes = f"{DIR}/<scan>.npz"
+    writes = f"{LAYOUT.view_table_path('<scan>')}"
 
     def tasks(self, root: Path) -> list[str]:
         return Dataset(root).scans()
@@ -69,10 +50,10 @@ class ViewsStage(Stage):
         from stages.nav.viewstats import ViewTables
 
         tables = ViewTables.build(ctx.data, [ctx.task])
-        tables.save(ctx.output(table_path(ctx.task)))
+        tables.save(ctx.output(ctx.out.view_table_path(ctx.task)))
         return {"viewpoints": len(tables.keys)}
 
     def verify(self, root: Path) -> None:
-        missing = [s for s in self.tasks(root) if not (Path(root) / table_path(s)).is_file()]
+        missing = [s for s in self.tasks(root) if not Dataset(root).view_table_path(s).is_file()]
         if missing:
-            raise CheckFailed(f"{table_path(missing[0])} missing after the views stage ({len(missing)} houses)")
+            raise CheckFailed(f"{LAYOUT.view_table_path(missing[0])} missing after the views stage ({len(missing)} houses)")

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from schemas.views import wrap
 from stages.lib.graphlib import Graph
 
 from stages.world import lexicon as lx
@@ -37,10 +38,6 @@ TURN_ANGLE = np.radians(40)
 def heading_of(a: np.ndarray, b: np.ndarray) -> float:
     """World heading from a to b: atan2(dx, dy), 0 along +y, clockwise from above."""
     return float(np.arctan2(b[0] - a[0], b[1] - a[1]))
-
-
-def wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
 def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[list[int]]:
@@ -195,7 +192,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     named = {goal.id} if goal is not None else set()
     ev: list[Event] = []
 
-    start = _turn_word(wrap(headings[0] - heading), np.radians(30))
+    start = _turn_word(float(wrap(headings[0] - heading)), np.radians(30))
     if start == "around":
         ev.append(Event("around", {("room", "in"): rtype(rooms[0])}))
     elif start != "straight":
@@ -205,7 +202,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     for s in range(len(path) - 1):
         here, move = pos[path[s]], moves[s]
         if s > 0:
-            word = _turn_word(wrap(headings[s] - headings[s - 1]), TURN_ANGLE)
+            word = _turn_word(float(wrap(headings[s] - headings[s - 1])), TURN_ANGLE)
             if word in ("left", "right"):
                 if run >= 2 * lx.STEP_M:
                     ev.append(_straight(run, rtype(current), None))

@@ -88,9 +88,9 @@ class WorldStage(Stage):
         scans = sorted(self._splits.items(), key=lambda item: (item[1] != "train", item[0]))
         merged = []
         for scan, _split in scans:
-            episodes = read_json(ctx.root / "annotations" / "source" / f"{scan}.json")
+            episodes = read_json(ctx.data.source_episodes_path(scan))
             merged.extend(sorted(episodes, key=lambda e: e["path_id"]))
         for next_id, e in enumerate(merged):
             e["path_id"] = next_id
-        ctx.write_text("annotations/R2R_source.json", json.dumps(merged))
+        ctx.write_text(ctx.out.source_r2r_path, json.dumps(merged))
         return {"source_episodes": len(merged)}

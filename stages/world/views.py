@@ -16,14 +16,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-N_VIEWS = 36
+from schemas.views import N_VIEWS, VIEW_ELEVATION, VIEW_HEADING
+
 VFOV_DEG = 60.0
-
-
-def view_angles() -> tuple[np.ndarray, np.ndarray]:
-    """(headings, elevations) of the 36 views in radians."""
-    ix = np.arange(N_VIEWS)
-    return np.radians((ix % 12) * 30.0), np.radians((ix // 12 - 1) * 30.0)
 
 
 def view_rays(size: tuple[int, int], vfov_deg: float = VFOV_DEG) -> np.ndarray:
@@ -36,7 +31,7 @@ def view_rays(size: tuple[int, int], vfov_deg: float = VFOV_DEG) -> np.ndarray:
     xs = (np.arange(w) + 0.5 - w / 2) / f
     ys = (np.arange(h) + 0.5 - h / 2) / f
     x, y = np.meshgrid(xs, ys)  # (h, w)
-    heading, elev = view_angles()
+    heading, elev = VIEW_HEADING, VIEW_ELEVATION
     ch, sh, ce, se = np.cos(heading), np.sin(heading), np.cos(elev), np.sin(elev)
     forward = np.stack([sh * ce, ch * ce, se], -1)  # (36, 3)
     right = np.stack([ch, -sh, np.zeros_like(ch)], -1)

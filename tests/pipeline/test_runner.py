@@ -90,7 +90,7 @@ def test_reading_an_undeclared_field_of_another_section_is_a_bug():
 @pytest.mark.parametrize("stage_ref,override", [
     ("stages.sample.stage:SampleStage", "caption.instructions_per_path=1"),
     ("stages.caption.stage:CaptionStage", "sample.splits=[train]"),
-    ("stages.qa:QAStage", "features.encoder=resnet152"),
+    ("stages.qa.stage:QAStage", "features.encoder=resnet152"),
 ])
 def test_pipeline_stages_fingerprint_the_fields_they_read_from_other_sections(stage_ref, override):
     from pipeline.config import load_config

@@ -15,7 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from schemas.connectivity import ConnectivityEntry, check_unobstructed, load_connectivity_arrays, validate_entries
+from schemas.connectivity import (ConnectivityEntry, check_unobstructed, load_connectivity, load_connectivity_arrays,
+                                  validate_entries)
 from schemas.errors import DataError
 
 RTOL = 1e-9
@@ -276,3 +277,10 @@ def read_graph(path: str | Path) -> tuple[str, Graph]:
     """(scan id, graph) of a ``<scan>_connectivity.json`` file, validated on read."""
     scan, a = load_connectivity_arrays(path)
     return scan, Graph.from_arrays(a.ids, a.positions, a.included, a.unobstructed, file=path)
+
+
+def dataset_graph(ds, scan: str) -> Graph:
+    """The navigation graph of house ``scan`` of dataset ``ds`` (a ``schemas.layout.Dataset``):
+    edges where unobstructed and both ends included. Here, not on ``Dataset``: schemas import no stages."""
+    path = ds.connectivity_path(scan)
+    return Graph.from_connectivity(load_connectivity(path)[1], file=path)

@@ -1,4 +1,4 @@
-"""The agents ``make validate`` trains (VALIDATION.md section 3), by name.
+"""The agents ``make validate`` trains (docs/validation.md section 3), by name.
 
 Each is a config dataclass and a ``Policy`` (``common``): ``envdrop`` (EnvDrop's follower,
 KED's "RCM*" backbone), ``vlnbert`` (a recurrent VLN-BERT trained from scratch), ``cnngru``
@@ -24,7 +24,7 @@ ABLATIONS = {"envdrop": ["envdrop=none"], "vlnbert": ["recurrent_state=false"],
              "cnngru": ["attention=false", "objects=false", "rnn=lstm"],
              "kimnet": ["lam=0.0"], "ssr": ["gcn=false"], "khvr": ["knowledge=false", "history=false"]}
 """Each agent's ablation switches (``setting=value``), the first removing its key idea
-(VALIDATION.md section 3); cnngru's are its paper's AE2, AE3 and AE1, kimnet's the vision
+(docs/validation.md section 3); cnngru's are its paper's AE2, AE3 and AE1, kimnet's the vision
 match's weight lambda at 0 (its Table 2 sweeps 0.4-0.9; self-correction is an inference switch)."""
 INFERENCE_SWITCHES = {"kimnet": ["self_correction=false"]}
 """Switches that change only inference: every run of the agent is scored with them too."""

@@ -1,4 +1,4 @@
-"""Seed 000: CNN + GRU multimodal fusion for a sweeping robot (VALIDATION.md 3.3).
+"""Seed 000: CNN + GRU multimodal fusion for a sweeping robot (docs/validation.md 3.3).
 
 The paper's modules, sized as it gives them where it does:
 
@@ -27,10 +27,11 @@ from typing import Literal
 import torch
 from torch import nn
 
+from schemas.views import N_VIEWS
 from stages.lib.text import PAD_ID
 from stages.nav.agents.common import DropMode, Policy, masked
-from stages.nav.env import GraphNavEnv, Low, Observation, view_block
-from stages.nav.envdata import N_VIEWS
+from stages.nav.env import EnvInfo, Observation, Supervision
+from stages.nav.spaces import Low, view_block
 from stages.nav.viewstats import DEPTH_STATS, OBJECT_GEOM
 from stages.world.catalog import MPCAT40
 
@@ -110,20 +111,22 @@ class CNNGRUPolicy(Policy):
         self.register_buffer("actions", torch.tensor([int(a) for a in ACTIONS]), persistent=False)
         self.register_buffer("block", _BLOCK.clone(), persistent=False)
 
-    def start(self, obs: Observation, env: GraphNavEnv):
+    def start(self, obs: Observation, info: EnvInfo, sup: Supervision | None = None):
         tokens, lengths = obs.instr, obs.instr_len
         packed = nn.utils.rnn.pack_padded_sequence(self.drop(self.embed(tokens)), lengths.cpu(), batch_first=True,
                                                    enforce_sorted=False)
         _, last = self.encoder(packed)
         S = (last[0] if isinstance(last, tuple) else last)[-1]
         A, H = len(tokens), self.cfg.hidden
-        state = {"S": S, "h": torch.zeros(A, H, device=S.device), "d0": obs.dist_to_goal.clamp(min=1e-3).float(),
+        state = {"S": S, "h": torch.zeros(A, H, device=S.device),
                  "prev": torch.full((A,), START, dtype=torch.long, device=S.device)}
+        if sup is not None:  # the progress monitor's label: the start's distance to the goal
+            state["d0"] = sup.dist_to_goal().clamp(min=1e-3).float()
         if self.cfg.rnn == "lstm":
             state["c"] = torch.zeros(A, H, device=S.device)
         return state
 
-    def act(self, state, obs: Observation, mask):
+    def act(self, state, obs: Observation, mask, sup: Supervision | None = None):
         S = state["S"]
         A = len(S)
         ar = torch.arange(A, device=S.device)
@@ -134,8 +137,8 @@ class CNNGRUPolicy(Policy):
         V_r = self.att_rgb(S, rgb, all_cells)
         V_d = self.att_depth(S, depth, all_cells)
         if self.cfg.objects:
-            cls = obs.obj_class[ar, obs.view]                             # (A, 8), -1 empty
-            geom = obs.obj_geom[ar, obs.view].clone()
+            cls = obs.objects.cls[ar, obs.view]                             # (A, 8), -1 empty
+            geom = obs.objects.geom[ar, obs.view].clone()
             geom[..., -1] = geom[..., -1] / DEPTH_SCALE
             items = self.object(torch.cat([self.class_embed(cls + 1), geom], dim=2))
             V_b = self.att_objects(S, items, cls >= 0)
@@ -150,10 +153,11 @@ class CNNGRUPolicy(Policy):
             new["h"] = self.cell(x, state["h"])
         logits = torch.full((A, N_LOW), float("-inf"), device=S.device)
         logits[:, self.actions] = self.logits(self.drop(new["h"]))
-        # The progress monitor: the fraction of the start's distance to the goal covered so far.
-        done = (1.0 - obs.dist_to_goal.float() / state["d0"]).clamp(0.0, 1.0)
-        pred = torch.sigmoid(self.progress(new["h"])).squeeze(1)
-        new["aux"] = self.cfg.progress_weight * ((pred - done) ** 2).sum()
+        if sup is not None:
+            # The progress monitor: the fraction of the start's distance to the goal covered so far.
+            done = (1.0 - sup.dist_to_goal().float() / state["d0"]).clamp(0.0, 1.0)
+            pred = torch.sigmoid(self.progress(new["h"])).squeeze(1)
+            new["aux"] = self.cfg.progress_weight * ((pred - done) ** 2).sum()
         return logits, torch.zeros(A, device=S.device), new
 
     def remember(self, state, obs: Observation, action: torch.Tensor):

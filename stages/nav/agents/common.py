@@ -1,12 +1,15 @@
 """What every agent shares: feature dropout, rollouts and the losses.
 
-An agent is a ``Policy``: ``start`` reads the instructions of a freshly reset batch and returns
-its recurrent state, ``act`` scores the actions of one observation (panoramic: slot 0 is STOP,
+An agent is a ``Policy``. It sees the observations and the environment's ``EnvInfo``; while it
+trains, ``rollout`` also hands it the environment's ``Supervision`` (the teacher, the distance
+to the goal, the gold path), from which agents with auxiliary losses draw their labels; in
+greedy evaluation (``argmax``) it gets none. ``start`` reads the instructions of a freshly
+reset batch and returns its recurrent state, ``act`` scores the actions of one observation (panoramic: slot 0 is STOP,
 then the candidates; low-level: one logit per ``Low`` action, -inf for those the agent lacks)
 and returns the critic's value and the next state, ``select`` keeps the rows of the state that
 are still navigating (``Observation.keep``). A state may carry ``"aux"``, the step's auxiliary
 loss summed over rows (a progress monitor, matching modules), and ``correct`` may move episodes
-before a decision (KIM-Net's backtracking). ``rollout`` drives a ``GraphNavEnv`` with one of
+before a decision through the ``walk`` it is given (KIM-Net's backtracking). ``rollout`` drives a ``NavEnv`` with one of
 five feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
 
 * ``teacher``: the shortest-path teacher's action is taken and the cross-entropy to it is the
@@ -21,7 +24,7 @@ five feedbacks, as EnvDrop's ``rollout(feedback=...)`` does:
   ``gamma``, the critic's value as the baseline;
 * ``argmax``: greedy evaluation.
 
-Feature dropout is drawn once per batch (VALIDATION.md 3.7: a per-step ``bernoulli_`` was a
+Feature dropout is drawn once per batch (docs/validation.md 3.7: a per-step ``bernoulli_`` was a
 quarter of a step): ``feature`` draws a channel mask per episode, ``environment`` one mask for
 the whole batch (EnvDrop's environmental dropout: the batch sees one "new" environment).
 """
@@ -35,7 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from stages.nav.env import STOP, GraphNavEnv, NavEpisode, Observation, Space
+from stages.nav.env import STOP, EnvInfo, NavEnv, NavEpisode, Observation, Space, Supervision
 from stages.nav.metrics import MetricOptions
 
 Feedback = Literal["teacher", "student", "scheduled", "sample", "argmax"]
@@ -69,21 +72,22 @@ class Policy(nn.Module):
     """The interface ``rollout`` drives (see the module docstring)."""
 
     space: ClassVar[Space] = "panoramic"
-    """The action space of the agent's environment (``GraphNavEnv``)."""
+    """The action space of the agent's environment (``NavEnv``)."""
     backward: ClassVar[bool] = False
     """Low-level space: whether BACKWARD is an action."""
     views: ClassVar[bool] = False
     """Whether the agent reads per-view depth and object detections (``stages.nav.viewstats``)."""
     objectgoal: ClassVar[bool] = False
-    """Whether the agent finds objects (object-goal episodes, VALIDATION.md 4) rather than
+    """Whether the agent finds objects (object-goal episodes, docs/validation.md 4) rather than
     following instructions."""
     text: ClassVar[bool] = False
     """Whether the constructor takes ``text_encoder`` (texts -> embeddings: the dataset's CLIP)."""
 
-    def start(self, obs: Observation, env: GraphNavEnv):
+    def start(self, obs: Observation, info: EnvInfo, sup: Supervision | None = None):
+        """The state of a freshly reset batch (``sup``: training only, see the module docstring)."""
         raise NotImplementedError
 
-    def act(self, state, obs: Observation, mask: torch.Tensor | None):
+    def act(self, state, obs: Observation, mask: torch.Tensor | None, sup: Supervision | None = None):
         """(logits before the candidate mask, value (A,), next state)."""
         raise NotImplementedError
 
@@ -98,9 +102,10 @@ class Policy(nn.Module):
         """The rows of the state still navigating (this step's candidate angles are dropped)."""
         return {k: v[keep] for k, v in state.items() if k != "cand_angles"}
 
-    def correct(self, state, obs: Observation, env: GraphNavEnv):
-        """(state, observation) before the next decision; agents that never move on their own
-        return them as they are."""
+    def correct(self, state, obs: Observation, walk):
+        """(state, observation) before the next decision; ``walk(targets)`` moves the running
+        episodes to viewpoints along shortest paths (the panoramic space's ``walk``). Agents
+        that never move on their own return them as they are."""
         return state, obs
 
 
@@ -128,49 +133,54 @@ def _ssr_rewards(success: torch.Tensor, stop: torch.Tensor) -> torch.Tensor:
     return torch.where(stop & success, 10.0, 0.0) - 0.01
 
 
-def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
+def rollout(policy: Policy, env: NavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
             mask: torch.Tensor | None = None, gamma: float = 0.9, entropy_weight: float = 0.01,
             critic_weight: float = 0.5, generator: torch.Generator | None = None,
             teacher_prob: float = 1.0, reward: Reward = "envdrop") -> Rollout:
     """Run one batch of episodes to the end (see the module docstring)."""
     obs = env.reset(episodes)
     B = len(episodes)
-    state = policy.start(obs, env)
+    # What training may read: the teacher and distances for the losses, and for the policy's
+    # auxiliary labels; greedy evaluation sees observations only.
+    sup = None if feedback == "argmax" else env.supervision()
+    state = policy.start(obs, env.info, sup)
+    walk = getattr(env, "walk", None)
     device = obs.node.device
     il = torch.zeros((), device=device)
     aux = torch.zeros((), device=device)
     steps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = []
     decisions = 0
     while len(obs):
-        state, obs = policy.correct(state, obs, env)
-        logits, value, state = policy.act(state, obs, mask)
+        state, obs = policy.correct(state, obs, walk)
+        logits, value, state = policy.act(state, obs, mask, sup)
         if "aux" in state:
             aux = aux + state.pop("aux")
         # The actions that exist: the map's nodes (topo), the candidates (panoramic), or what
         # the agent's logits leave finite (low-level).
-        valid = obs.map_mask if obs.map_mask is not None else obs.cand_mask
+        valid = obs.map.mask if obs.map is not None else obs.cand.mask if obs.cand is not None else None
         if valid is not None:
             logits = logits.masked_fill(~valid, float("-inf"))
         rows = obs.rows
+        teacher = sup.teacher() if feedback in IMITATION else None
         if feedback in IMITATION:
             # A teacher action the agent cannot take (a low-level agent without UP / DOWN on
             # stairs) is followed where the teacher drives, but not learnt.
-            target = logits.gather(1, obs.teacher[:, None]).squeeze(1)
+            target = logits.gather(1, teacher[:, None]).squeeze(1)
             learnable = torch.isfinite(target)
             if learnable.any():
-                il = il + F.cross_entropy(logits[learnable], obs.teacher[learnable], reduction="sum")
+                il = il + F.cross_entropy(logits[learnable], teacher[learnable], reduction="sum")
         if feedback == "argmax":
             action = logits.argmax(dim=1)
         elif feedback == "teacher":
-            action = obs.teacher
+            action = teacher
         else:
             dist = torch.distributions.Categorical(logits=logits)
             # Sampled on the CPU from the generator, so that a seed draws the same actions anywhere.
             action = torch.multinomial(dist.probs.detach().cpu(), 1, generator=generator).squeeze(1).to(device)
             if feedback == "scheduled":
                 take = torch.rand(len(action), generator=generator) < teacher_prob
-                action = torch.where(take.to(device) | ~learnable, obs.teacher, action)
-        before = obs.dist_to_goal
+                action = torch.where(take.to(device) | ~learnable, teacher, action)
+        before = sup.dist_to_goal() if feedback == "sample" else None
         state = policy.remember(state, obs, action)
         decisions += len(rows)
         obs = env.step(action)
@@ -202,28 +212,30 @@ def rollout(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], fe
 
 
 @torch.no_grad()
-def predict(policy: Policy, env: GraphNavEnv, episodes: Sequence[NavEpisode], batch_size: int = 256,
-            desc: str | None = None):
+def predict(policy: Policy, env: NavEnv, episodes: Sequence[NavEpisode], batch_size: int = 256,
+            desc: str | None = None, outcomes: bool = False):
     """Greedy trajectories of ``episodes``: (flat global nodes, lengths) in their order; with
-    ``desc``, a bar over the batches (when step bars are on: the flywheel scores 500K pairs)."""
+    ``outcomes``, ((flat, lengths), final views, stopped, actions taken): what object-goal
+    scoring reads. With ``desc``, a bar over the batches (when step bars are on: the flywheel
+    scores 500K pairs)."""
     import numpy as np
 
     from pipeline.progress import step_range
 
     was = policy.training
     policy.eval()
-    flats, lens = [], []
+    parts = []
     batches = range(0, len(episodes), batch_size)
     for b in (step_range(0, len(batches), desc, unit="batch") if desc else range(len(batches))):
         lo = batches[b]
         rollout(policy, env, episodes[lo:lo + batch_size], "argmax")
-        f, n = env.paths()
-        flats.append(f)
-        lens.append(n)
+        parts.append((*env.paths(), env.final_views(), env.stopped.copy(), env.steps.copy()))
     policy.train(was)
-    if not flats:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.concatenate(flats), np.concatenate(lens)
+    if not parts:
+        empty = np.zeros(0, dtype=np.int64)
+        parts = [(empty, empty, empty, np.zeros(0, dtype=bool), empty)]
+    flat, lens, views, stopped, steps = (np.concatenate([q[i] for q in parts]) for i in range(5))
+    return ((flat, lens), views, stopped, steps) if outcomes else (flat, lens)
 
 
 class SoftDotAttention(nn.Module):

@@ -5,7 +5,7 @@ starts from tanh(W max-pool ctx)), ``AttnDecoderLSTM`` (the previous action's an
 the panorama attended by the last hidden state, an LSTM cell, attention over the words giving
 h~, candidate logits from ``SoftDotAttention`` of h~ over the candidates) and a ``Critic``. Each
 view / candidate feature is the CLIP-like embedding with the angle feature appended; STOP is a
-zero feature plus a learned embedding. VALIDATION.md 3.1 gives the sizes (paper -> small).
+zero feature plus a learned embedding. docs/validation.md 3.1 gives the sizes (paper -> small).
 
 Its key idea is environmental dropout (``envdrop``): ``environment`` drops the same feature
 channels for a whole batch, ``feature`` drops channels per episode, ``none`` switches it off.
@@ -37,46 +37,75 @@ class EnvDropConfig:
     recipe: str = "il+a2c"       # stages.nav.train
 
 
+class InstructionEncoder(nn.Module):
+    """EnvDrop's ``EncoderLSTM``: word embeddings, a bidirectional LSTM, and the decoder's first
+    state, tanh(W max-pool ctx). KIM-Net reads its anonymised words with it."""
+
+    def __init__(self, vocab_size: int, word_dim: int, enc_hidden: int, hidden: int):
+        super().__init__()
+        self.embed = nn.Embedding(vocab_size, word_dim, padding_idx=PAD_ID)
+        self.lstm = nn.LSTM(word_dim, enc_hidden, batch_first=True, bidirectional=True)
+        self.init_h = nn.Linear(2 * enc_hidden, hidden)
+        self.init_c = nn.Linear(2 * enc_hidden, hidden)
+
+    def forward(self, tokens: torch.Tensor, lengths: torch.Tensor, drop: nn.Module):
+        """(ctx (A, L, 2 enc_hidden), ctx_mask (A, L), h, c) of PAD-padded ``tokens``; ``drop`` is
+        the policy's dropout on the word embeddings (the caller drops ctx where it keeps it)."""
+        words = drop(self.embed(tokens))
+        packed = nn.utils.rnn.pack_padded_sequence(words, lengths.cpu(), batch_first=True, enforce_sorted=False)
+        out, _ = self.lstm(packed)
+        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
+        ctx_mask = tokens != PAD_ID
+        pooled = ctx.masked_fill(~ctx_mask[..., None], float("-inf")).max(dim=1).values
+        return ctx, ctx_mask, torch.tanh(self.init_h(pooled)), torch.tanh(self.init_c(pooled))
+
+
+class PanoramicDecoder(nn.Module):
+    """EnvDrop's ``AttnDecoderLSTM`` step up to h~: the panorama attended by the last hidden state,
+    an LSTM cell on (the previous action's embedded angle, that view), attention over the words.
+    KIM-Net's follower is this step, its candidate query gated by the matchers."""
+
+    def __init__(self, view_dim: int, angle_dim: int, action_dim: int, hidden: int, ctx_dim: int):
+        super().__init__()
+        self.action_embed = nn.Sequential(nn.Linear(angle_dim, action_dim), nn.Tanh())
+        self.feat_att_layer = SoftDotAttention(hidden, view_dim, output=False)
+        self.lstm = nn.LSTMCell(action_dim + view_dim, hidden)
+        self.attention_layer = SoftDotAttention(hidden, ctx_dim)
+
+    def forward(self, state: dict, pano: torch.Tensor, drop: nn.Module):
+        """(h, c, h~, the attended view) from ``state``'s h, c, prev, ctx and ctx_mask."""
+        attended = self.feat_att_layer(drop(state["h"]), pano)
+        x = torch.cat([self.action_embed(state["prev"]), attended], dim=1)
+        h, c = self.lstm(drop(x), (state["h"], state["c"]))
+        h_tilde, _ = self.attention_layer(drop(h), state["ctx"], state["ctx_mask"])
+        return h, c, h_tilde, attended
+
+
 class EnvDropPolicy(Policy):
     def __init__(self, cfg: EnvDropConfig, vocab_size: int, feat_dim: int, angle_dim: int):
         super().__init__()
         self.cfg = cfg
         d = feat_dim + angle_dim
-        self.embed = nn.Embedding(vocab_size, cfg.word_dim, padding_idx=PAD_ID)
-        self.encoder = nn.LSTM(cfg.word_dim, cfg.enc_hidden, batch_first=True, bidirectional=True)
-        ctx = 2 * cfg.enc_hidden
-        self.init_h = nn.Linear(ctx, cfg.hidden)
-        self.init_c = nn.Linear(ctx, cfg.hidden)
+        # Built in EnvDrop's order (encoder, dropout, decoder), which fixes the initial weights.
+        self.encoder = InstructionEncoder(vocab_size, cfg.word_dim, cfg.enc_hidden, cfg.hidden)
         self.drop = nn.Dropout(cfg.dropout)
-        self.action_embed = nn.Sequential(nn.Linear(angle_dim, cfg.action_dim), nn.Tanh())
-        self.feat_att_layer = SoftDotAttention(cfg.hidden, d, output=False)
-        self.lstm = nn.LSTMCell(cfg.action_dim + d, cfg.hidden)
-        self.attention_layer = SoftDotAttention(cfg.hidden, ctx)
+        self.decoder = PanoramicDecoder(d, angle_dim, cfg.action_dim, cfg.hidden, 2 * cfg.enc_hidden)
         self.candidate_att_layer = SoftDotAttention(cfg.hidden, d, output=False)
         self.stop_embedding = nn.Parameter(torch.zeros(d))
         self.critic = nn.Sequential(nn.Linear(cfg.hidden, cfg.hidden), nn.ReLU(), nn.Dropout(cfg.dropout),
                                     nn.Linear(cfg.hidden, 1))
 
-    def start(self, obs: Observation, env):
-        tokens, lengths = obs.instr, obs.instr_len
-        words = self.drop(self.embed(tokens))
-        packed = nn.utils.rnn.pack_padded_sequence(words, lengths.cpu(), batch_first=True, enforce_sorted=False)
-        out, _ = self.encoder(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
-        ctx_mask = tokens != PAD_ID
-        pooled = ctx.masked_fill(~ctx_mask[..., None], float("-inf")).max(dim=1).values
-        h, c = torch.tanh(self.init_h(pooled)), torch.tanh(self.init_c(pooled))
-        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1], device=tokens.device)
+    def start(self, obs: Observation, info, sup=None):
+        tokens = obs.instr
+        ctx, ctx_mask, h, c = self.encoder(tokens, obs.instr_len, self.drop)
+        prev = torch.zeros(len(tokens), obs.cand.angles.shape[-1], device=tokens.device)
         return {"h": h, "c": c, "ctx": self.drop(ctx), "ctx_mask": ctx_mask, "prev": prev}
 
-    def act(self, state, obs: Observation, mask):
+    def act(self, state, obs: Observation, mask, sup=None):
         pano = torch.cat([masked(obs.view_feats, mask, obs.rows), obs.view_angles], dim=2)
-        cand = torch.cat([masked(obs.cand_feats, mask, obs.rows), obs.cand_angles], dim=2)
+        cand = torch.cat([masked(obs.cand.feats, mask, obs.rows), obs.cand.angles], dim=2)
         cand = torch.cat([cand[:, :1] + self.stop_embedding, cand[:, 1:]], dim=1)
-        attended = self.feat_att_layer(self.drop(state["h"]), pano)
-        x = torch.cat([self.action_embed(state["prev"]), attended], dim=1)
-        h, c = self.lstm(self.drop(x), (state["h"], state["c"]))
-        h_tilde, _ = self.attention_layer(self.drop(h), state["ctx"], state["ctx_mask"])
+        h, c, h_tilde, _ = self.decoder(state, pano, self.drop)
         logits = self.candidate_att_layer.scores(self.drop(h_tilde), cand)
         value = self.critic(h_tilde).squeeze(1)
-        return logits, value, {**state, "h": h, "c": c, "cand_angles": obs.cand_angles}
+        return logits, value, {**state, "h": h, "c": c, "cand_angles": obs.cand.angles}

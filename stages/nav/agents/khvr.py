@@ -1,4 +1,4 @@
-"""Seed 003: VLN-KHVR, a knowledge- and history-aware visual representation (VALIDATION.md 3.6).
+"""Seed 003: VLN-KHVR, a knowledge- and history-aware visual representation (docs/validation.md 3.6).
 
 Adapted from continuous VLN-CE to the graph: ETP's waypoints are the graph's neighbours, the
 agent plans on its topological map (``topo`` action space: any map node or STOP, walked over
@@ -9,7 +9,7 @@ the map's edges), and the KHVR module builds each visited node's feature:
   the view feature and the sentences' CLIP text embeddings (``stages.nav.knowledge.retrieve``),
   f^h the visited map nodes' features + a step embedding + their direction from here;
 * filtering (eqs 4-5): M = f^k W_k (f^w W_w)^T over items x words; eq. 5's shapes do not close
-  as printed, so (VALIDATION.md) an item's weight is the softmax over items of its max over
+  as printed, so (docs/validation.md 3.6) an item's weight is the softmax over items of its max over
   words of M / sqrt(d), and f~ = weight * f (the same for the history);
 * interaction (eqs 6-7): two cross-attention layers, knowledge <-> history (the knowledge side
   without a feed-forward block, for speed), then pooling guided by the instruction's first token;
@@ -34,7 +34,7 @@ from torch import nn
 from stages.lib.text import PAD_ID
 from stages.nav.agents.common import DropMode, Policy, masked
 from stages.nav.agents.vlnbert import Block
-from stages.nav.env import GraphNavEnv, Observation
+from stages.nav.env import EnvInfo, Observation
 from stages.nav.knowledge import load_sentences, retrieve
 from stages.nav.viewstats import DEPTH_STATS
 
@@ -62,7 +62,7 @@ class KHVRConfig:
 
 def filter_items(items: torch.Tensor, words: torch.Tensor, word_mask: torch.Tensor, w_items: nn.Linear,
                  w_words: nn.Linear, item_mask: torch.Tensor | None = None) -> torch.Tensor:
-    """Eqs 4-5 as VALIDATION.md reads them: items (A, N, d) weighted by the softmax over items
+    """Eqs 4-5 as docs/validation.md 3.6 reads them: items (A, N, d) weighted by the softmax over items
     of their best match with any word."""
     m = w_items(items) @ w_words(words).transpose(1, 2) / math.sqrt(items.shape[-1])   # (A, N, L)
     best = m.masked_fill(~word_mask[:, None, :], float("-inf")).amax(dim=2)
@@ -110,7 +110,7 @@ class KHVRPolicy(Policy):
         self.dist_bias = nn.Parameter(torch.tensor(0.1))
         self.score = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, 1))
 
-    def start(self, obs: Observation, env: GraphNavEnv):
+    def start(self, obs: Observation, info: EnvInfo, sup=None):
         tokens = obs.instr[:, :self.cfg.max_words]
         mask = tokens != PAD_ID
         pos = torch.arange(tokens.shape[1], device=tokens.device)
@@ -118,7 +118,7 @@ class KHVRPolicy(Policy):
         for layer in self.encoder:
             x, _ = layer(x, x, mask)
         A, d = len(tokens), self.cfg.d_model
-        cap = env.max_steps * (1 + env.data.kmax) + 2
+        cap = info.max_steps * (1 + info.kmax) + 2
         return {"words": x, "word_mask": mask, "node_feat": torch.zeros(A, cap, d, device=x.device)}
 
     def _khvr(self, state, obs: Observation, mask) -> torch.Tensor:
@@ -139,11 +139,11 @@ class KHVRPolicy(Policy):
             f_k = self.know(torch.cat([k, ang], dim=3)).flatten(1, 2)                      # (A, 36 m, d)
             parts.append(("k", filter_items(f_k, words, wmask, self.filter_k, self.filter_w)))
         if self.cfg.history:
-            M1 = obs.map_node.shape[1]
-            visited = obs.map_visited.clone()
-            visited[torch.arange(A), obs.map_current] = False                              # the map before this step
-            step = obs.map_step.clamp(min=0, max=self.cfg.max_steps)
-            f_h = state["node_feat"][:, :M1] + self.step_embed(step) + self.hist_pos(obs.map_angles)
+            M1 = obs.map.node.shape[1]
+            visited = obs.map.visited.clone()
+            visited[torch.arange(A), obs.map.current] = False                              # the map before this step
+            step = obs.map.step.clamp(min=0, max=self.cfg.max_steps)
+            f_h = state["node_feat"][:, :M1] + self.step_embed(step) + self.hist_pos(obs.map.angles)
             f_h = filter_items(f_h, words, wmask, self.filter_h, self.filter_w, visited)
             parts.append(("h", f_h, visited))
         if len(parts) == 2:
@@ -167,21 +167,21 @@ class KHVRPolicy(Policy):
         fusion = (w[..., None] * tokens).sum(dim=1)
         return self.ffn_fusion(fusion) + self.ffn_rgb(f_r.mean(dim=1)) + self.ffn_depth(f_d.mean(dim=1))
 
-    def act(self, state, obs: Observation, mask):
+    def act(self, state, obs: Observation, mask, sup=None):
         A = len(obs)
         ar = torch.arange(A, device=obs.node.device)
         node_feat = state["node_feat"].clone()
-        node_feat[ar, obs.map_current] = self._khvr(state, obs, mask)
-        M1 = obs.map_node.shape[1]
-        seen = self.unvisited(masked(obs.map_feats, mask, obs.rows).float())
-        feat = torch.where(obs.map_visited[..., None], node_feat[:, :M1], seen)
-        step = obs.map_step.clamp(min=0, max=self.cfg.max_steps)
-        x = feat + self.node_angle(obs.map_angles) + self.step_embed(step)
+        node_feat[ar, obs.map.current] = self._khvr(state, obs, mask)
+        M1 = obs.map.node.shape[1]
+        seen = self.unvisited(masked(obs.map.feats, mask, obs.rows).float())
+        feat = torch.where(obs.map.visited[..., None], node_feat[:, :M1], seen)
+        step = obs.map.step.clamp(min=0, max=self.cfg.max_steps)
+        x = feat + self.node_angle(obs.map.angles) + self.step_embed(step)
         x = torch.cat([x[:, :1] * 0 + self.stop_token, x[:, 1:]], dim=1)
-        bias = -self.dist_bias * obs.map_dist.float()                                   # (A, 1+M, 1+M)
+        bias = -self.dist_bias * obs.map.dist.float()                                   # (A, 1+M, 1+M)
         for cross, self_att in self.graph:
             x, _ = cross(x, state["words"], state["word_mask"])
-            x = self._biased_self(self_att, x, obs.map_mask, bias)
+            x = self._biased_self(self_att, x, obs.map.mask, bias)
         logits = self.score(x).squeeze(2)
         return logits, torch.zeros(A, device=x.device), {**state, "node_feat": node_feat}
 

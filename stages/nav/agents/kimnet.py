@@ -1,4 +1,4 @@
-"""Seed 001: KIM-Net, key information matching and self-correction (VALIDATION.md 3.4).
+"""Seed 001: KIM-Net, key information matching and self-correction (docs/validation.md 3.4).
 
 * Entity abstraction (s3.2): landmark phrases of the instruction, from the project's own
   vocabulary (``stages.world.catalog``: spoken object names, mpcat40 names and room types),
@@ -42,7 +42,8 @@ from torch import nn
 
 from stages.lib.text import PAD_ID, Tokenizer, split_words
 from stages.nav.agents.common import SUCCESS_M, DropMode, Policy, SoftDotAttention, masked
-from stages.nav.env import STOP, GraphNavEnv, Observation
+from stages.nav.agents.envdrop import InstructionEncoder, PanoramicDecoder
+from stages.nav.env import STOP, EnvInfo, Observation, Supervision
 from stages.nav.viewstats import OBJECT_GEOM
 from stages.world.catalog import CATEGORIES, MPCAT40, MPCAT40_INDEX, ROOM_TYPES
 
@@ -195,11 +196,9 @@ class KIMNetPolicy(Policy):
         d = feat_dim + angle_dim
         M = cfg.match_dim
         self.vocab_size = vocab_size
-        self.embed = nn.Embedding(vocab_size + MAX_ENTITIES, cfg.word_dim, padding_idx=PAD_ID)
-        self.encoder = nn.LSTM(cfg.word_dim, cfg.enc_hidden, batch_first=True, bidirectional=True)
+        # EnvDrop's encoder and decoder (s3.3.2), built in the order that fixes the initial weights.
+        self.encoder = InstructionEncoder(vocab_size + MAX_ENTITIES, cfg.word_dim, cfg.enc_hidden, cfg.hidden)
         ctx = 2 * cfg.enc_hidden
-        self.init_h = nn.Linear(ctx, cfg.hidden)
-        self.init_c = nn.Linear(ctx, cfg.hidden)
         self.drop = nn.Dropout(cfg.dropout)
         # Entities and detections.
         self.entity_embed = nn.Embedding(N_CLASSES + len(ROOM_TYPES) + 1, cfg.entity_dim)  # last: "none left"
@@ -218,10 +217,7 @@ class KIMNetPolicy(Policy):
         self.phi_att = SoftDotAttention(M, ctx, output=False)
         self.phi_out = nn.Linear(M + ctx, 1)
         # The follower.
-        self.action_embed = nn.Sequential(nn.Linear(angle_dim, cfg.action_dim), nn.Tanh())
-        self.feat_att_layer = SoftDotAttention(cfg.hidden, d, output=False)
-        self.lstm = nn.LSTMCell(cfg.action_dim + d, cfg.hidden)
-        self.attention_layer = SoftDotAttention(cfg.hidden, ctx)
+        self.decoder = PanoramicDecoder(d, angle_dim, cfg.action_dim, cfg.hidden, ctx)
         self.c_vis = nn.Linear(d, M)
         self.c_traj = nn.Linear(M, M)
         self.query = nn.Sequential(nn.Linear(cfg.hidden + M, cfg.hidden), nn.Tanh())
@@ -247,19 +243,15 @@ class KIMNetPolicy(Policy):
                 cats[r, k] = c
         return out, cats.to(tokens.device)
 
-    def start(self, obs: Observation, env: GraphNavEnv):
-        tokens, cats = self.abstract_tokens(obs.instr, env.tokenizer)
+    def start(self, obs: Observation, info: EnvInfo, sup: Supervision | None = None):
+        if self.training and sup is None:
+            raise ValueError("KIM-Net trains on labels from the gold path: rollout passes the supervision")
+        tokens, cats = self.abstract_tokens(obs.instr, info.tokenizer)
         # Multi-word phrases leave PADs inside the sequence: move the real tokens to the front.
         keep = tokens != PAD_ID
         order = torch.argsort((~keep).to(torch.int8), dim=1, stable=True)
         tokens = tokens.gather(1, order)
-        lengths = keep.sum(dim=1)
-        words = self.drop(self.embed(tokens))
-        packed = nn.utils.rnn.pack_padded_sequence(words, lengths.cpu(), batch_first=True, enforce_sorted=False)
-        out, _ = self.encoder(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
-        ctx_mask = tokens != PAD_ID
-        pooled = ctx.masked_fill(~ctx_mask[..., None], float("-inf")).max(dim=1).values
+        ctx, ctx_mask, h0, c0 = self.encoder(tokens, keep.sum(dim=1), self.drop)
         A, dev = len(tokens), tokens.device
         M = self.cfg.match_dim
         objects = (cats >= 0) & (cats < N_CLASSES)
@@ -268,37 +260,37 @@ class KIMNetPolicy(Policy):
         for r in range(A):
             oc = cats[r][objects[r]]
             ent[r, :len(oc)] = oc
-        landmarks = self._landmarks(env, obs, ent)
-        state = {"h": torch.tanh(self.init_h(pooled)), "c": torch.tanh(self.init_c(pooled)),
+        landmarks = self._landmarks(sup, ent)
+        state = {"h": h0, "c": c0,
                  "ctx": self.drop(ctx), "ctx_mask": ctx_mask, "entities": ent, "landmark_node": landmarks,
                  "pointer": torch.zeros(A, dtype=torch.long, device=dev),
                  "psi_h": torch.zeros(A, M, device=dev), "psi_c": torch.zeros(A, M, device=dev),
                  "phi_h": torch.zeros(A, M, device=dev), "phi_c": torch.zeros(A, M, device=dev),
-                 "prev": torch.zeros(A, obs.cand_angles.shape[-1], device=dev),
+                 "prev": torch.zeros(A, obs.cand.angles.shape[-1], device=dev),
                  "lm_node": obs.node.clone(), "branch": torch.full((A,), -1, dtype=torch.long, device=dev),
                  "exclude": torch.full((A,), -1, dtype=torch.long, device=dev),
                  "low": torch.zeros(A, dtype=torch.long, device=dev),
                  "backtracks": torch.zeros(A, dtype=torch.long, device=dev)}
         if self.training:
             state["pointer"] = self._skip_unseen(state["pointer"], ent, landmarks)
-        state.update(self._gold(env, obs))
-        self._graph_positions = env.graphs.positions
-        self._memory = env.max_steps + 1
+        state.update(self._gold(sup, A, dev))
+        self._graph_positions = info.positions
+        self._memory = info.max_steps + 1
         state.update(self._reset_memory(obs, torch.ones(A, dtype=torch.bool, device=dev), None))
         return state
 
     # -- labels from the gold path -------------------------------------------------------------
 
-    def _landmarks(self, env: GraphNavEnv, obs: Observation, ent: torch.Tensor) -> torch.Tensor:
+    def _landmarks(self, sup: Supervision | None, ent: torch.Tensor) -> torch.Tensor:
         """(A, MAX_ENTITIES) global node of each object entity's landmark on the gold path, -1
-        where no gold-path viewpoint sees an object of its class."""
-        data, g = env.data, env.graphs
-        cls, dist = data.objects["class"], data.objects["geom"][..., -1]
+        where no gold-path viewpoint sees an object of its class (everywhere without the
+        supervision: greedy evaluation reads no labels)."""
         out = np.full(ent.shape, -1, dtype=np.int64)
+        if sup is None:
+            return torch.from_numpy(out).to(ent.device)
+        cls, dist = sup.data.objects["class"], sup.data.objects["geom"][..., -1]
         ent_np = ent.cpu().numpy()
-        for r, b in enumerate(obs.rows.tolist()):
-            e = env.episodes[b]
-            path = np.array([g.node(e.scan, v) for v in e.path])
+        for r, path in enumerate(sup.gold_paths()):
             lo = 0
             for k in range(MAX_ENTITIES):
                 c = ent_np[r, k]
@@ -325,16 +317,15 @@ class KIMNetPolicy(Policy):
             pointer = pointer + unseen.long()
         return pointer
 
-    def _gold(self, env: GraphNavEnv, obs: Observation) -> dict[str, torch.Tensor]:
-        """The gold path's nodes per row, (A, P), -1 past its end."""
-        g = env.graphs
-        paths = [[g.node(env.episodes[b].scan, v) for v in env.episodes[b].path] for b in obs.rows.tolist()]
-        P = max(len(p) for p in paths)
+    @staticmethod
+    def _gold(sup: Supervision | None, rows: int, device) -> dict[str, torch.Tensor]:
+        """The gold path's nodes per row, (A, P), -1 past its end (all -1 without the supervision)."""
+        paths = sup.gold_paths() if sup is not None else [np.zeros(0, dtype=np.int64)] * rows
+        P = max(1, max((len(p) for p in paths), default=1))
         nodes = np.full((len(paths), P), -1, dtype=np.int64)
         for r, p in enumerate(paths):
             nodes[r, :len(p)] = p
-        dev = obs.node.device
-        return {"gold": torch.from_numpy(nodes).to(dev)}
+        return {"gold": torch.from_numpy(nodes).to(device)}
 
     def _reset_memory(self, obs: Observation, rows: torch.Tensor, state) -> dict:
         """Start the path memory again at the current viewpoint for ``rows`` (bool)."""
@@ -350,7 +341,7 @@ class KIMNetPolicy(Policy):
 
     # -- one step ------------------------------------------------------------------------------
 
-    def act(self, state, obs: Observation, mask):
+    def act(self, state, obs: Observation, mask, sup: Supervision | None = None):
         cfg = self.cfg
         A = len(obs)
         dev = obs.node.device
@@ -371,10 +362,10 @@ class KIMNetPolicy(Policy):
         # The level views' detections (12 x 8): the up / down rows add few landmarks and
         # triple the cost of the step.
         level = slice(12, 24)
-        cls = obs.obj_class[:, level].flatten(1)                                # (A, 96)
-        geom = obs.obj_geom[:, level].flatten(1, 2).clone()
+        cls = obs.objects.cls[:, level].flatten(1)                                # (A, 96)
+        geom = obs.objects.geom[:, level].flatten(1, 2).clone()
         geom[..., -1] = geom[..., -1] / 5.0
-        ang = obs.view_angles[:, level, None].expand(-1, -1, obs.obj_class.shape[2], -1).flatten(1, 2)
+        ang = obs.view_angles[:, level, None].expand(-1, -1, obs.objects.cls.shape[2], -1).flatten(1, 2)
         det = self.detection(torch.cat([self.class_embed(cls + 1), geom, ang], dim=2))
         scores = torch.bmm(self.k_vis(det), self.q_vis(q)[:, :, None]).squeeze(2).masked_fill(cls < 0, float("-inf"))
         w = torch.softmax(scores, dim=1).nan_to_num(0.0)
@@ -391,21 +382,18 @@ class KIMNetPolicy(Policy):
         phi = torch.sigmoid(phi_logit)
         # The follower, its candidate query gated by the matchers.
         pano = torch.cat([masked(obs.view_feats, mask, obs.rows), obs.view_angles], dim=2)
-        cand = torch.cat([masked(obs.cand_feats, mask, obs.rows), obs.cand_angles], dim=2)
+        cand = torch.cat([masked(obs.cand.feats, mask, obs.rows), obs.cand.angles], dim=2)
         cand = torch.cat([cand[:, :1] + self.stop_embedding, cand[:, 1:]], dim=1)
-        attended_pano = self.feat_att_layer(self.drop(state["h"]), pano)
-        x = torch.cat([self.action_embed(state["prev"]), attended_pano], dim=1)
-        h, c = self.lstm(self.drop(x), (state["h"], state["c"]))
-        h_tilde, _ = self.attention_layer(self.drop(h), state["ctx"], state["ctx_mask"])
+        h, c, h_tilde, attended_pano = self.decoder(state, pano, self.drop)
         gate = cfg.lam * psi[:, None] * self.c_vis(attended_pano) + phi[:, None] * self.c_traj(phi_h)
         query = self.query(torch.cat([self.drop(h_tilde), gate], dim=1))
         logits = self.candidate_att_layer.scores(query, cand)
         # After a backtrack the branch taken before is not chosen again.
-        excluded = (obs.cand_node == state["exclude"][:, None]) & (obs.node == state["lm_node"])[:, None]
-        logits = logits.masked_fill(excluded & (obs.cand_node >= 0), float("-inf"))
+        excluded = (obs.cand.node == state["exclude"][:, None]) & (obs.node == state["lm_node"])[:, None]
+        logits = logits.masked_fill(excluded & (obs.cand.node >= 0), float("-inf"))
 
         new = {**state, "h": h, "c": c, "psi_h": psi_h, "psi_c": psi_c, "phi_h": phi_h, "phi_c": phi_c,
-               "mem": mem, "mem_len": n, "cand_angles": obs.cand_angles, "cand_node": obs.cand_node,
+               "mem": mem, "mem_len": n, "cand_angles": obs.cand.angles, "cand_node": obs.cand.node,
                "psi": psi.detach(), "phi": phi.detach()}
         # Labels where the gold path defines them, and the pointer: the gold landmarks while
         # training, the agent's own Psi_t when not.
@@ -466,7 +454,7 @@ class KIMNetPolicy(Policy):
     def select(self, state, keep: torch.Tensor):
         return {k: v[keep] for k, v in state.items() if k not in ("cand_angles", "cand_node")}
 
-    def correct(self, state, obs: Observation, env: GraphNavEnv):
+    def correct(self, state, obs: Observation, walk):
         """Self-correction (inference only): walk back to the last landmark after two steps off
         track, at most twice per episode, and exclude the branch taken from it."""
         if self.training or not self.cfg.self_correction:
@@ -475,7 +463,7 @@ class KIMNetPolicy(Policy):
         if not back.any():
             return state, obs
         targets = torch.where(back, state["lm_node"], obs.node)
-        obs = env.walk(targets.cpu().numpy())
+        obs = walk(targets.cpu().numpy())
         state = {**state, "exclude": torch.where(back, state["branch"], state["exclude"]),
                  "low": torch.where(back, torch.zeros_like(state["low"]), state["low"]),
                  "backtracks": state["backtracks"] + back.long()}

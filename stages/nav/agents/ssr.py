@@ -1,4 +1,4 @@
-"""Seed 002: SSR, object-goal navigation with semantic spatial relationships (VALIDATION.md 3.5).
+"""Seed 002: SSR, object-goal navigation with semantic spatial relationships (docs/validation.md 3.5).
 
 The paper's three modules, small:
 
@@ -33,7 +33,8 @@ import torch
 from torch import nn
 
 from stages.nav.agents.common import DropMode, Policy, masked
-from stages.nav.env import GraphNavEnv, Low, Observation
+from stages.nav.env import EnvInfo, Observation
+from stages.nav.spaces import Low
 from stages.nav.knowledge import load_graph
 
 ACTIONS = (Low.STOP, Low.LEFT, Low.RIGHT, Low.UP, Low.DOWN, Low.FORWARD)
@@ -124,7 +125,7 @@ class SSRPolicy(Policy):
         self.value = nn.Linear(cfg.hidden, 1)
         self.register_buffer("actions", torch.tensor([int(a) for a in ACTIONS]), persistent=False)
 
-    def start(self, obs: Observation, env: GraphNavEnv):
+    def start(self, obs: Observation, info: EnvInfo, sup=None):
         node = self.class_node[obs.goal_class.clamp(min=0)]
         if (node < 0).any() or (obs.goal_class < 0).any():
             raise ValueError("an episode's target class is not a node of the knowledge graph")
@@ -133,11 +134,11 @@ class SSRPolicy(Policy):
         z = torch.zeros(A, H, device=target.device)
         return {"target": target, "cs": target @ self.labels.T, "h": z, "c": z.clone()}
 
-    def act(self, state, obs: Observation, mask):
+    def act(self, state, obs: Observation, mask, sup=None):
         A = len(obs)
         ar = torch.arange(A, device=obs.node.device)
         view = self.view_proj(masked(obs.view_feats, mask, obs.rows)[ar, obs.view].float()[:, None])[:, 0]
-        loc = location_vectors(obs.obj_class[ar, obs.view], obs.obj_geom[ar, obs.view], self.node_class, state["cs"])
+        loc = location_vectors(obs.objects.cls[ar, obs.view], obs.objects.geom[ar, obs.view], self.node_class, state["cs"])
         V = len(self.labels)
         if self.cfg.gcn:
             nodes = torch.cat([view[:, None].expand(-1, V, -1), self.labels[None].expand(A, -1, -1)], dim=2)

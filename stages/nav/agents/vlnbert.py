@@ -116,32 +116,32 @@ class VLNBertPolicy(Policy):
         self.drop = nn.Dropout(cfg.dropout)
         self.critic = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, 1))
 
-    def start(self, obs: Observation, env):
+    def start(self, obs: Observation, info, sup=None):
         tokens = obs.instr[:, :self.cfg.max_words]
         mask = tokens != PAD_ID
         pos = torch.arange(tokens.shape[1], device=tokens.device)
         x = self.drop(self.embed_ln(self.embed(tokens) + self.position(pos)[None]))
         for layer in self.lalayer:
             x, _ = layer(x, x, mask)
-        prev = torch.zeros(len(tokens), obs.cand_angles.shape[-1], device=tokens.device)
+        prev = torch.zeros(len(tokens), obs.cand.angles.shape[-1], device=tokens.device)
         return {"lang": x, "lang_mask": mask, "cls": x[:, 0], "state": x[:, 0], "prev": prev}
 
-    def act(self, state, obs: Observation, mask):
-        cand = torch.cat([masked(obs.cand_feats, mask, obs.rows), obs.cand_angles], dim=2)
+    def act(self, state, obs: Observation, mask, sup=None):
+        cand = torch.cat([masked(obs.cand.feats, mask, obs.rows), obs.cand.angles], dim=2)
         vis = self.vision(cand)
         vis = torch.cat([vis[:, :1] + self.stop_embedding, vis[:, 1:]], dim=1)
         carried = state["state"] if self.cfg.recurrent_state else state["cls"]
         s = self.action_state_project(torch.cat([carried, state["prev"]], dim=1))
         x = torch.cat([s[:, None], vis], dim=1)
-        x_mask = torch.cat([torch.ones(len(s), 1, dtype=torch.bool, device=s.device), obs.cand_mask], dim=1)
+        x_mask = torch.cat([torch.ones(len(s), 1, dtype=torch.bool, device=s.device), obs.cand.mask], dim=1)
         for layer in self.addlayer:
             x, lang_scores, self_scores = layer(x, x_mask, state["lang"], state["lang_mask"])
         logits = self_scores[:, 0, 1:]                                 # state -> candidates
         lang_w = torch.softmax(lang_scores[:, 0], dim=1)
-        vis_w = torch.softmax(logits.masked_fill(~obs.cand_mask, float("-inf")), dim=1)
+        vis_w = torch.softmax(logits.masked_fill(~obs.cand.mask, float("-inf")), dim=1)
         attended_lang = (lang_w[:, :, None] * state["lang"]).sum(1)
         attended_vis = (vis_w[:, :, None] * x[:, 1:]).sum(1)
         fused = self.vis_lang_LayerNorm(attended_lang * attended_vis)
         new_state = self.state_ln(self.state_proj(torch.cat([x[:, 0], fused], dim=1)))
         value = self.critic(new_state).squeeze(1)
-        return logits, value, {**state, "state": new_state, "cand_angles": obs.cand_angles}
+        return logits, value, {**state, "state": new_state, "cand_angles": obs.cand.angles}

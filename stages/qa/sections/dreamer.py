@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import torch
 
-from stages.dreamer.config import CHECKPOINT, FIGURES
+from schemas.layout import LAYOUT
 from stages.dreamer.data import to_tensor
 from stages.dreamer.figures import image_grid
 from stages.dreamer.metrics import CANDIDATES, MODELS, evaluate_dreamer
@@ -39,7 +39,7 @@ def build(r: Report) -> dict:
     values = evaluation.metrics
     if not values:
         r.metrics["dreamer"] = None
-        return section("dreamer", "Dreamer", absent=f"No {CHECKPOINT} and no generated houses (train-dreamer and dream have not run).",
+        return section("dreamer", "Dreamer", absent=f"No {LAYOUT.checkpoint_path('dreamer')} and no generated houses (train-dreamer and dream have not run).",
                        images=images)
     for name, row in values.get("models", {}).items():
         row["alpha_last"] = _alpha_last(root / MODELS[name])
@@ -112,7 +112,7 @@ def _examples(r: Report, examples) -> tuple[list, bytes | None]:
 
 def _figures(r: Report) -> list[dict]:
     """Per training run (the full model, the ablation): its last image grid and its losses."""
-    figures = r.data.ds.root / FIGURES
+    figures = r.data.ds.dreamer_figures_dir
     images = []
     for tag, label in (("full", "full model"), ("noreg", "without L_reg")):
         grids = sorted(figures.glob(f"{tag}_grid_*.png"))

@@ -5,12 +5,11 @@ import numpy as np
 
 from schemas.errors import read_json
 from stages.qa import report as html
-from stages.filter.stage import SCORES
 from stages.qa.builder import Report, section, table
 
 
 def build(r: Report) -> dict:
-    path = r.data.ds.root / SCORES
+    path = r.data.ds.flywheel_scores_path
     title = "Data flywheel: generated instructions a trained follower can follow"
     if not path.is_file():
         return section("flywheel", title, absent="The filter stage has not run.")

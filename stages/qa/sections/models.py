@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from schemas.errors import read_json
+from schemas.layout import LAYOUT
 from stages.qa.builder import Report, flatten, section, table
 
 CAPTION = ("bleu1", "bleu4", "rouge_l", "meteor", "cider", "spice")
@@ -17,10 +18,10 @@ def speaker_table(values: dict) -> dict:
 
 
 def build(r: Report) -> dict:
-    files = sorted((r.data.ds.root / "checkpoints").glob("*_metrics.json"))
+    files = sorted(r.data.ds.checkpoints_dir.glob(r.data.ds.train_metrics_path("*").name))
     r.metrics["models"] = {}
     if not files:
-        return section("models", "CLIP retrieval and speaker", absent="No checkpoints/*_metrics.json.")
+        return section("models", "CLIP retrieval and speaker", absent=f"No {LAYOUT.train_metrics_path('*')}.")
     tables = []
     for f in files:
         values = read_json(f)

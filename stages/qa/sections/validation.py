@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from schemas.errors import read_json
 from stages.qa.builder import Report, section, table
-from stages.validate.stage import CURVES_PNG, METRICS_FILE
 PAPERS = {"envdrop": "KED Table 1, RCM* 53.8 / 50.7 seen, 46.2 / 42.5 unseen -> +KED 64.2 / 61.4, 48.6 / 44.5",
           "vlnbert": "KED Table 1, VLN-BERT* 70.7 / 65.9 seen, 61.4 / 55.6 unseen -> +KED 75.6 / 70.9, 64.9 / 58.1",
           "cnngru": "paper 000 Tables 1-3, 78 / 73 seen, 63 / 57 unseen",
@@ -23,7 +22,7 @@ def _cell(iv: dict, rate: bool) -> str:
 
 
 def build(r: Report) -> dict:
-    path = r.data.ds.root / METRICS_FILE
+    path = r.data.ds.validate_metrics_path
     if not path.is_file():
         return section("validation", "Validation: agents trained with and without the generated data",
                        absent="Not run: `make validate` trains the agents (S, S+B, S+G) and writes this section.")
@@ -79,12 +78,12 @@ def build(r: Report) -> dict:
                    f"{100 * rnd.get('SR', float('nan')):.1f}"])
     objectgoal = table(["agent", "condition", "seeds", "SR", "SPL (m)", "SPL (actions)", "SR at 3 m", "SR without DONE",
                         "SPL without DONE", "L>=5 SR / SPL", "random SR"], og_rows,
-                       "Object-goal episodes in the held-out houses (VALIDATION.md section 4): success is STOP at a "
+                       "Object-goal episodes in the held-out houses (docs/validation.md section 4): success is STOP at a "
                        "viewpoint within 1.5 m that sees the goal, facing it; SPL in metres and in SSR's action counts; "
                        "at 3 m; without DONE (the environment stops the agent on success, SSR's Table 2); the L>=5 "
                        "subset (at least 5 optimal actions, means over seeds); a uniform random policy.")
     images = []
-    png = r.data.ds.root / CURVES_PNG
+    png = r.data.ds.validate_curves_path
     if png.is_file():
         images.append(r.plot("validation_curves", png.read_bytes(),
                              "IL loss per decision (running mean) and val_unseen SR on a subset, per condition and seed."))

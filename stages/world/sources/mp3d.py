@@ -39,6 +39,7 @@ from pipeline.stage import TaskContext
 from schemas.connectivity import SUFFIX, ConnectivityEntry, dump_connectivity, load_connectivity
 from schemas.errors import DataError
 from schemas.house import EQUIRECT_CONVENTION, DoorRecord, HouseFile, PanoInfo, RoomRecord, ViewpointRecord
+from schemas.layout import LAYOUT
 from schemas.mp3d_download import DepthCamera, Mp3dDownload, load_camera_parameters
 from schemas.mp3d_house import REGION_TYPES, HouseSegmentation, load_house
 from schemas.r2r import R2REpisode, load_r2r
@@ -179,7 +180,7 @@ class Mp3dSource:
         Any other fault -- a viewpoint not in the graph, a step that is no edge, a wrong
         distance -- stops with the R2R file and path_id.
         """
-        from stages.export.trainer_files import path_problem
+        from schemas.r2r import path_problem
 
         split = next(sp for sc, sp in self.scans() if sc == scan)
         path = self.r2r_file(self.p.mp3d_train_split if split == "train" else self.p.mp3d_heldout_split)
@@ -244,7 +245,7 @@ class Mp3dSource:
         out_entries = kept_entries(entries, keep)
         if not out_entries:
             raise DataError(self.connectivity_path(scan), scan, "included", "no included viewpoint has its images")
-        ctx.write_text(f"connectivity/{scan}{SUFFIX}", dump_connectivity(out_entries))
+        ctx.write_text(ctx.out.connectivity_path(scan), dump_connectivity(out_entries))
 
         region_of = house.panorama_regions()
         size = (p.pano_height, p.pano_width)
@@ -258,7 +259,7 @@ class Mp3dSource:
             depth_kinds[kind] += 1
             sem, inst = label_panorama(depth, e.position, boxes)
             for suffix, data in encode_frame(Frame(rgb, depth, sem, inst), p.jpeg_quality).items():
-                ctx.write_bytes(f"panos/{scan}/{vp}.{suffix}", data)
+                ctx.write_bytes(ctx.out.panos_dir(scan) / f"{vp}.{suffix}", data)
             room = region_of.get(vp, -1)
             if room < 0:
                 room, guessed = locate_room(house, e.position), guessed + 1
@@ -270,13 +271,13 @@ class Mp3dSource:
                            camera_height=float(np.median([e.height for e in out_entries])),
                            rooms=rooms, doors=door_records(house), objects=objects, viewpoints=viewpoints,
                            pano=PanoInfo(width=p.pano_width, height=p.pano_height, convention=EQUIRECT_CONVENTION))
-        ctx.write_text(f"houses/{scan}.json", record.check(f"houses/{scan}.json").dumps())
+        ctx.write_text(ctx.out.house_path(scan), record.check(LAYOUT.house_path(scan)).dumps())
 
         episodes, dropped = self.seed_episodes(scan, out_entries, set(left_out))
         if dropped["episodes_not_shortest"]:
             ctx.log.warning("world: %s: %d R2R paths are not shortest paths of the graph; left out",
                             scan, dropped["episodes_not_shortest"])
-        ctx.write_json(f"annotations/source/{scan}.json", episodes)
+        ctx.write_json(ctx.out.source_episodes_path(scan), episodes)
         graph = Graph.from_connectivity(out_entries)
         return {"houses": 1, "rooms": len(rooms), "objects": len(objects), "viewpoints": len(viewpoints),
                 "edges": graph.num_edges, "edge_length_sum": float(sum(w for _, _, w in graph.edges())),

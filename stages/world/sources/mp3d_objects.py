@@ -21,6 +21,7 @@ import numpy as np
 from schemas.errors import DataError
 from schemas.house import ObjectRecord
 from schemas.mp3d_house import HouseSegmentation
+from schemas.views import wrap
 from stages.world.catalog import MPCAT40, MPCAT40_INDEX
 from stages.world.render import equirect_directions
 
@@ -117,7 +118,7 @@ def _columns(box: Box, centre: np.ndarray, width: int) -> list[slice]:
         return [slice(0, width)]
     # seen from outside its footprint, a box's heading extremes are at its corners
     h0 = math.atan2(box.centre[0] - centre[0], box.centre[1] - centre[1])
-    rel_h = (np.arctan2(rel[:, 0], rel[:, 1]) - h0 + math.pi) % (2 * math.pi) - math.pi
+    rel_h = wrap(np.arctan2(rel[:, 0], rel[:, 1]) - h0)
     lo = int(math.floor(((h0 + rel_h.min()) / (2 * math.pi) + 0.5) * width)) - 1
     hi = int(math.ceil(((h0 + rel_h.max()) / (2 * math.pi) + 0.5) * width)) + 1
     if hi - lo >= width:

@@ -78,19 +78,19 @@ class ProceduralSource:
         renderer = Renderer(house, nthreads=ctx.threads)  # one core per worker when workers = cores
         graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
         visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
-        ctx.write_json(f"connectivity/{scan}_connectivity.json", connectivity(graph, visible))
+        ctx.write_json(ctx.out.connectivity_path(scan), connectivity(graph, visible))
         views = []
         for i, vp in enumerate(graph.ids):
             frame = renderer.pano(graph.positions[i], p.pano_width, p.pano_height)
             for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
-                ctx.write_bytes(f"panos/{scan}/{vp}.{suffix}", data)
+                ctx.write_bytes(ctx.out.panos_dir(scan) / f"{vp}.{suffix}", data)
             views.append(visible_instances(frame.inst, tuple(p.view_size)))
         record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)
-        ctx.write_text(f"houses/{scan}.json", record.dumps())
+        ctx.write_text(ctx.out.house_path(scan), record.dumps())
         if p.write_mesh:
-            ctx.write_bytes(f"meshes/{scan}.glb", export_glb(house))
+            ctx.write_bytes(ctx.out.mesh_path(scan), export_glb(house))
         episodes = make_episodes(house, graph, scan, rng, p.episodes_per_house, p.instructions_per_path)
-        ctx.write_json(f"annotations/source/{scan}.json", episodes)
+        ctx.write_json(ctx.out.source_episodes_path(scan), episodes)
         n_edges = int(graph.adjacency.sum() // 2)
         return {"houses": 1, "rooms": len(house.rooms), "objects": len(house.objects), "viewpoints": len(graph.ids),
                 "edges": n_edges, "edge_length_sum": float(graph.lengths().sum()), "episodes": len(episodes),

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from schemas.errors import DataError
-from schemas.r2r import R2REpisode
-from stages.export.trainer_files import candidates, path_problem
+from schemas.r2r import R2REpisode, path_problem
+from stages.export.trainer_files import candidates
 from stages.lib.graphlib import Graph
 from tests.stages.export import export_fixtures as fx
 

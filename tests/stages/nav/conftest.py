@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -70,7 +71,10 @@ def tiny(tmp_path_factory) -> Path:
     from pipeline.config import RunOptions, load_config
     from pipeline.runner import run_pipeline
 
-    root = tmp_path_factory.mktemp("tiny")
+    # ENVDREAM_TEST_TINY=DIR keeps the dataset in DIR between pytest runs (the runner resumes, so a
+    # finished one costs nothing): for iterating on the navigation code, not for CI.
+    keep = os.environ.get("ENVDREAM_TEST_TINY")
+    root = Path(keep) if keep else tmp_path_factory.mktemp("tiny")
     run_pipeline(load_config("tiny", overrides=SHORT), root, STAGES, RunOptions(progress=False, workers=1),
                  echo=lambda *_: None)
     return root

@@ -8,10 +8,10 @@ import torch
 
 from schemas.layout import Dataset
 from stages.nav.agents import ABLATIONS, agent_config, make_policy, switch_overrides
-from stages.nav.agents.common import predict
+from stages.nav.agents.common import feature_mask, predict, rollout
 from stages.nav.baselines import random_walk_predictions
 from stages.nav.data import split_val_seen, training_episodes
-from stages.nav.env import GraphNavEnv
+from stages.nav.spaces import make_env
 from stages.nav.envdata import EnvData, speaker_tokenizer
 from stages.nav.evaluate import R2REvaluation
 from stages.nav.train import train
@@ -24,7 +24,7 @@ def _setup(root):
     source = [e for e in training_episodes(root, "train", "r2r") if int(e.instr_id.split("_")[0]) in keep]
     data = EnvData.from_dataset(ds, sorted({e.scan for e in source}))
     tok = speaker_tokenizer(ds)
-    return ds, train_eps, source, data, GraphNavEnv(data, "panoramic", tokenizer=tok), tok
+    return ds, train_eps, source, data, make_env(data, "panoramic", tokenizer=tok), tok
 
 
 def _sr(evaluation, flat, lens) -> float:
@@ -50,17 +50,24 @@ def test_agent_learns_above_the_random_walk(tiny, agent, updates):
 
 
 @pytest.mark.parametrize("agent", ["envdrop", "vlnbert"])
-def test_key_idea_switch_changes_the_agent(tiny, agent):
-    """The switch that removes each agent's key idea trains, and gives another policy."""
+def test_key_idea_switch_changes_the_computation(tiny, agent):
+    """The switch that removes each agent's key idea changes what a training rollout computes
+    from the same weights, batch and random stream (EnvDrop's: no environmental dropout mask;
+    VLN-BERT's: no recurrent state); a switch that did nothing would give the same loss."""
     ds, _, source, data, env, tok = _setup(tiny)
-    off = agent_config(agent, switch_overrides(agent, ABLATIONS[agent][0]))
-    outs = []
-    for cfg in (agent_config(agent), off):
+    batch = source[:16]
+
+    def loss(cfg) -> float:
         torch.manual_seed(0)
-        policy = make_policy(agent, cfg, len(tok), data.features.shape[-1], 4 * env.tile)
-        train(policy, cfg, env, source, None, 3, 8, seed=0)
-        outs.append(torch.cat([p.detach().flatten() for p in policy.parameters()]))
-    assert not torch.equal(outs[0], outs[1])
+        policy = make_policy(agent, cfg, len(tok), data.features.shape[-1], 4 * env.tile).eval()
+        mask = feature_mask(cfg.envdrop, cfg.feature_dropout, len(batch), data.features.shape[-1],
+                            torch.Generator().manual_seed(0))
+        with torch.no_grad():
+            return float(rollout(policy, env, batch, "teacher", mask).il_loss)
+
+    full = loss(agent_config(agent))
+    assert loss(agent_config(agent)) == full  # the same computation gives the same loss
+    assert loss(agent_config(agent, switch_overrides(agent, ABLATIONS[agent][0]))) != pytest.approx(full, rel=1e-6)
 
 
 def test_unknown_agent_setting_is_named():

@@ -1,4 +1,4 @@
-"""Object-goal episodes (VALIDATION.md section 4) on the tiny dataset: rules, schema, scoring."""
+"""Object-goal episodes (docs/validation.md section 4) on the tiny dataset: rules, schema, scoring."""
 import json
 from collections import deque
 
@@ -8,8 +8,9 @@ import pytest
 from schemas.errors import DataError
 from schemas.layout import Dataset
 from schemas.objectgoal import ObjectGoalFile
-from stages.nav.env import GraphNavEnv
-from stages.nav.envdata import N_VIEWS, EnvData
+from schemas.views import N_VIEWS
+from stages.nav.spaces import make_env
+from stages.nav.envdata import EnvData
 from stages.nav.episodes import (NOT_GOALS, ObjectGoalConfig, goal_categories, house_episodes, nav_episodes,
                                       score_objectgoal, write_episodes)
 
@@ -108,12 +109,12 @@ def test_schema_round_trip_and_errors(setup, tmp_path):
 
 
 def run(data, episodes, policy, **env_args):
-    env = GraphNavEnv(data, "lowlevel", max_steps=episodes[0].max_actions, **env_args)
+    env = make_env(data, "lowlevel", max_steps=episodes[0].max_actions, **env_args)
     nav = nav_episodes(episodes)
     obs = env.reset(nav)
     rng = np.random.default_rng(0)
     while len(obs):
-        obs = env.step(obs.teacher if policy == "teacher" else rng.integers(1, 6, len(obs)))
+        obs = env.step(env.teacher() if policy == "teacher" else rng.integers(1, 6, len(obs)))
     return env
 
 

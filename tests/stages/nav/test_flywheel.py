@@ -10,8 +10,10 @@ import torch
 from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
 from schemas.layout import Dataset
-from stages.filter.stage import FILTERED, SCORES, FilterConfig, follow_scores, train_episodes, train_follower
-from stages.nav.env import GraphNavEnv, NavEpisode, r2r_episodes
+from schemas.layout import LAYOUT
+from stages.filter.stage import FilterConfig, follow_scores, train_episodes, train_follower
+from stages.nav.env import NavEpisode, r2r_episodes
+from stages.nav.spaces import make_env
 from stages.nav.envdata import EnvData, speaker_tokenizer
 from tests.stages.nav.conftest import SHORT, copy_dataset
 
@@ -22,7 +24,7 @@ def test_a_trained_follower_scores_matched_instructions_higher(tiny):
     source = r2r_episodes(train_episodes(ds))
     data = EnvData.from_dataset(ds, sorted({e.scan for e in source}))
     tok = speaker_tokenizer(ds)
-    env = GraphNavEnv(data, "panoramic", tokenizer=tok)
+    env = make_env(data, "panoramic", tokenizer=tok)
     policy = train_follower(data, env, source, [], FilterConfig(follower_updates=60), seed=0, vocab=len(tok))
     # Each path with its own instruction, and with the instruction of another path of its house.
     mismatched = []
@@ -50,7 +52,7 @@ def test_filter_writes_scores_resumes_and_is_reproducible(tiny, tmp_path):
     b = copy_dataset(tiny, tmp_path / "b")
     (run,) = _filter(a, 2)
     assert run.ran == 1
-    scores = json.loads((a / SCORES).read_text())
+    scores = json.loads((a / LAYOUT.flywheel_scores_path).read_text())
     assert [r["round"] for r in scores["rounds"]] == [1, 2]
     generated = Dataset(a).episodes("generated")
     pairs = sum(len(e.instructions) for e in generated)
@@ -62,5 +64,5 @@ def test_filter_writes_scores_resumes_and_is_reproducible(tiny, tmp_path):
     (again,) = _filter(a, 2)
     assert again.ran == 0
     _filter(b, 2)
-    for rel in (SCORES, FILTERED):
+    for rel in (LAYOUT.flywheel_scores_path, LAYOUT.r2r_path("generated_filtered")):
         assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel

@@ -1,8 +1,10 @@
-"""The seed papers' agents (VALIDATION.md 3.3-3.6): seed 000's CNN+GRU fusion on low-level
+"""The seed papers' agents (docs/validation.md 3.3-3.6): seed 000's CNN+GRU fusion on low-level
 actions, KIM-Net, SSR on object goals and VLN-KHVR on the topological map. Their parts on
 constructed input (entity abstraction, the path raster, backtracking), then each learning on the
 tiny dataset, and every ablation switch changing what the model computes."""
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ from stages.nav.agents.common import predict, rollout
 from stages.nav.agents.kimnet import abstract_words, raster_paths
 from stages.nav.baselines import random_walk_predictions
 from stages.nav.data import split_val_seen, training_episodes
-from stages.nav.env import GraphNavEnv
+from stages.nav.spaces import make_env
 from stages.nav.envdata import EnvData, speaker_tokenizer
 from stages.nav.evaluate import R2REvaluation
 from stages.nav.train import train
@@ -62,7 +64,7 @@ def _setup(root, agent):
     kind = AGENTS[agent][1]
     data = EnvData.from_dataset(ds, scans, views=ViewTables.build(ds, scans))
     tok = speaker_tokenizer(ds)
-    env = GraphNavEnv(data, kind.space, backward=kind.backward, tokenizer=tok, depth=True, objects=True)
+    env = make_env(data, kind.space, backward=kind.backward, tokenizer=tok, depth=True, objects=True)
     env.text_encoder = load_clip(ds.root / "checkpoints" / "clip.pt").encode_text  # for the agents with ``text``
     return train_eps, source, data, env, tok
 
@@ -79,6 +81,8 @@ def _policy(agent, cfg, env, tok, seed=0):
 
 # The tiny profile's counts (KIM-Net with its tiny pre-training), with a margin.
 UPDATES = {"cnngru": 60, "kimnet": 80, "khvr": 50}
+AUX_LOSS = {"cnngru", "kimnet"}
+"""The agents with an auxiliary loss (CNN+GRU's progress monitor, KIM-Net's matching modules)."""
 
 
 def test_seed_agent_learns_above_the_random_walk(setup):
@@ -96,8 +100,11 @@ def test_seed_agent_learns_above_the_random_walk(setup):
     assert after > random_sr + 0.1, f"SR on training episodes {after:.2f}, random walk {random_sr:.2f}"
     assert after > before
     aux = np.asarray(curves.aux_loss)
-    if aux.any():
-        assert aux[-10:].mean() < aux[:10].mean()  # the progress monitor / the matching modules learn too
+    if agent in AUX_LOSS:  # the progress monitor / the matching modules learn too
+        assert (aux > 0).all(), f"{agent}'s auxiliary loss is zero at {np.flatnonzero(aux <= 0)[:5]}"
+        assert aux[-10:].mean() < aux[:10].mean()
+    else:
+        assert not aux.any()
     if agent == "kimnet":
         assert np.mean(curves.pretrain_loss[-5:]) < np.mean(curves.pretrain_loss[:5])
 
@@ -132,17 +139,17 @@ def test_kimnet_backtracks_when_phi_drops(tiny):
     seen = {"back": 0}
     correct, act = type(policy).correct, type(policy).act
 
-    def counting(self, state, obs, env_):
+    def counting(self, state, obs, walk):
         before = state["backtracks"].clone()
-        state, obs = correct(self, state, obs, env_)
+        state, obs = correct(self, state, obs, walk)
         back = state["backtracks"] > before
         seen["back"] += int(back.sum())
         assert torch.equal(obs.node[back], state["lm_node"][back])  # walked back to the landmark
         assert (state["exclude"][back] >= 0).all()                   # and will not take that branch again
         return state, obs
 
-    def never_stop(self, state, obs, mask):  # keeps walking, so that phi_t is read again and again
-        logits, value, state = act(self, state, obs, mask)
+    def never_stop(self, state, obs, mask, sup=None):  # keeps walking, so that phi_t is read again and again
+        logits, value, state = act(self, state, obs, mask, sup)
         return logits.index_fill(1, torch.tensor([0]), float("-inf")), value, state
 
     policy.act = never_stop.__get__(policy)
@@ -172,7 +179,7 @@ def _objectgoal_setup(root):
     cfg = ObjectGoalConfig(min_train_houses=1, min_heldout_houses=1)
     cats = goal_categories(ds, cfg)
     episodes = [e for s in scans for e in house_episodes(ds, data, s, cats, cfg).episodes]
-    env = GraphNavEnv(data, "lowlevel", max_steps=cfg.max_actions, depth=True, objects=True)
+    env = make_env(data, "lowlevel", max_steps=cfg.max_actions, depth=True, objects=True)
     return episodes, data, env, load_clip(ds.root / "checkpoints" / "clip.pt").encode_text
 
 
@@ -199,16 +206,24 @@ def test_ssr_learns_object_goals_above_random_and_its_switch_matters(tiny):
         obs = env.step(rng.choice([int(a) for a in ACTIONS], len(obs)))
     random_sr = score_objectgoal(few, data, env.paths(), env.final_views(), env.stopped, env.steps)["SR"]
 
-    cfg = agent_config("ssr", {"pretrain_updates": 150})
+    # The warm start (300 behaviour-cloning updates, the agent's default) must find goals well
+    # above chance. SR after A2C is not asserted: 60 updates on these tiny houses move it either
+    # way with the dataset's last bits (1% to 13% on builds of the same profile with other thread
+    # counts); A2C's own signal, its return rising, is checked from a weaker start (150 updates).
+    cfg = agent_config("ssr")
     torch.manual_seed(0)
     policy = make_policy("ssr", cfg, 1, data.features.shape[-1], 4 * env.tile, text_encoder=text)
     before = _objectgoal_sr(policy, env, data, few)
-    curves = train(policy, cfg, env, nav_episodes(episodes), None, 60, 32, seed=0)
-    after = _objectgoal_sr(policy, env, data, few)
-    bc = np.asarray(curves.pretrain_loss)
+    warm = train(policy, cfg, env, nav_episodes(episodes), None, 0, 32, seed=0)
+    warm_sr = _objectgoal_sr(policy, env, data, few)
+    bc = np.asarray(warm.pretrain_loss)
     assert bc[-10:].mean() < 0.8 * bc[:10].mean(), f"imitation loss {bc[:10].mean():.2f} -> {bc[-10:].mean():.2f}"
+    assert warm_sr > max(before, random_sr) + 0.03, f"SR {before:.3f} -> {warm_sr:.3f}, random {random_sr:.3f}"
+    short = dataclasses.replace(cfg, pretrain_updates=150)
+    torch.manual_seed(0)
+    a2c = make_policy("ssr", short, 1, data.features.shape[-1], 4 * env.tile, text_encoder=text)
+    curves = train(a2c, short, env, nav_episodes(episodes), None, 60, 32, seed=0)
     assert np.mean(curves.reward[-10:]) > np.mean(curves.reward[:10])  # A2C's return rises
-    assert after > max(before, random_sr) + 0.01, f"SR {before:.3f} -> {after:.3f}, random {random_sr:.3f}"
 
     # gcn=false: the same weights, without the semantic-scene module, score a batch differently.
     off = make_policy("ssr", agent_config("ssr", {"gcn": False}), 1, data.features.shape[-1], 4 * env.tile,

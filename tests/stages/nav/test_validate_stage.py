@@ -96,3 +96,40 @@ def test_mcap_and_r2r_give_the_same_episodes(tiny):
     for split in ("train", "generated"):
         a, b = mcap_episodes(tiny, {split}), json_episodes(tiny, split)
         assert a and a == b
+
+
+def test_run_fingerprint_is_built_by_exclusion():
+    """A run's fingerprint changes with every setting but the few that cannot change it, so that
+    a new setting redoes the runs by default rather than silently reusing them."""
+    from pipeline.config import load_config
+    from stages.validate.stage import _NOT_RUN_FIELDS, ValidateConfig, ValidateStage
+
+    def fingerprint(**changes) -> str:
+        config = load_config("tiny")
+        config = config.model_copy(update={"validation": config.validation.model_copy(update=changes)})
+        return ValidateStage(config).task_fingerprint("envdrop_S_seed0")
+
+    base = fingerprint()
+    updates = load_config("tiny").validation.updates
+    # Settings that never change a run leave it alone, another agent's entries included.
+    assert fingerprint(seeds=7, bootstrap=17, agents=["envdrop"], ablations="none") == base
+    assert fingerprint(updates={**updates, "vlnbert": 1}, agent={"vlnbert": {"lr": 1.0}}) == base
+    # The run's own entries and every other field redo it.
+    assert fingerprint(updates={**updates, "envdrop": updates["envdrop"] + 1}) != base
+    assert fingerprint(agent={"envdrop": {"lr": 1.0}}) != base
+    for name in sorted(set(ValidateConfig.model_fields) - _NOT_RUN_FIELDS):
+        value = getattr(load_config("tiny").validation, name)
+        other = {bool: lambda v: not v, int: lambda v: v + 1, float: lambda v: v + 0.5, str: lambda v: "mcap"
+                 if v == "r2r" else "r2r"}.get(type(value))
+        if other is not None:
+            assert fingerprint(**{name: other(value)}) != base, name
+    # A setting added later redoes the runs without anyone listing it.
+
+    class WithNewSetting(ValidateConfig):
+        new_setting: int = 0
+
+    stage = ValidateStage(load_config("tiny"))
+    stage.params = WithNewSetting(**stage.params.model_dump())
+    before = stage.task_fingerprint("envdrop_S_seed0")
+    stage.params = WithNewSetting(**stage.params.model_dump(exclude={"new_setting"}), new_setting=1)
+    assert stage.task_fingerprint("envdrop_S_seed0") != before

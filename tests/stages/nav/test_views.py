@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from schemas.layout import Dataset
-from stages.nav.env import GraphNavEnv, r2r_episodes
+from stages.nav.env import r2r_episodes
+from stages.nav.spaces import make_env
 from stages.nav.envdata import EnvData
 from stages.nav.viewstats import DEPTH_STATS, ViewTables, cut_views, depth_statistics, read_png16, view_detections
 
@@ -93,11 +94,11 @@ def test_the_environment_serves_depth_and_objects(tables):
     ds, scans, t = tables
     data = EnvData.from_dataset(ds, scans, views=t)
     eps = [e for e in r2r_episodes(ds.episodes("train")) if e.scan in scans][:3]
-    env = GraphNavEnv(data, "lowlevel", depth=True, objects=True)
+    env = make_env(data, "lowlevel", depth=True, objects=True)
     obs = env.reset(eps)
-    assert obs.depth.shape == (3, 36, 12) and obs.obj_class.shape == (3, 36, 8) and obs.obj_geom.shape == (3, 36, 8, 6)
+    assert obs.depth.shape == (3, 36, 12) and obs.objects.cls.shape == (3, 36, 8) and obs.objects.geom.shape == (3, 36, 8, 6)
     row = t.index[f"{eps[0].scan}_{eps[0].path[0]}"]
     assert np.array_equal(obs.depth[0].numpy(), t.depth[row])
-    assert np.array_equal(obs.obj_instance[0].numpy(), t.obj_instance[row])
+    assert np.array_equal(obs.objects.instance[0].numpy(), t.obj_instance[row])
     with pytest.raises(ValueError, match="depth"):
-        GraphNavEnv(EnvData.from_dataset(ds, scans), "lowlevel", depth=True)
+        make_env(EnvData.from_dataset(ds, scans), "lowlevel", depth=True)

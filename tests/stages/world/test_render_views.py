@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 import torch
 
+from schemas.views import VIEW_ELEVATION, VIEW_HEADING
 from stages.world.furnish import WALL_T
 from stages.world.house import generate_house
 from stages.world.navgraph import build_graph
 from stages.world.render import Renderer, equirect_directions
-from stages.world.views import pano_to_views, view_angles, view_rays
+from stages.world.views import pano_to_views, view_rays
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +121,7 @@ def test_object_appears_where_geometry_says(scene):
 
 
 def test_view_angles_follow_design():
-    heading, elevation = view_angles()
+    heading, elevation = VIEW_HEADING, VIEW_ELEVATION
     assert np.allclose(np.degrees(heading[:12]), np.arange(12) * 30)
     assert np.allclose(np.degrees(elevation[[0, 11, 12, 23, 24, 35]]), [-30, -30, 0, 0, 30, 30])
     rays = view_rays((4, 6))  # even sizes: the centre lies between the four middle pixels

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import torch
 
+from schemas.views import VIEW_ELEVATION, VIEW_HEADING
 from stages.world import skybox
 from stages.world.render import equirect_directions
 from stages.world.stage import pose_matrix
-from stages.world.views import pano_to_views, view_angles
+from stages.world.views import pano_to_views
 
 OUR_R = skybox.pose_rotation(pose_matrix((1.0, 2.0, 1.5)))
 
@@ -83,7 +84,7 @@ def test_simulator_model_shows_our_perspective_views(rotation):
     faces = skybox.pano_to_faces(pano, rotation, face_size=256)
     views = pano_to_views(torch.from_numpy(pano).permute(2, 0, 1)[None].float(), (60, 80))[0]
     views = views.permute(0, 2, 3, 1).round().clamp(0, 255).byte().numpy()
-    headings, elevations = view_angles()
+    headings, elevations = VIEW_HEADING, VIEW_ELEVATION
     for ix in (0, 5, 12, 15, 18, 21, 30):  # down, level and up views all round
         sim = _simulator_view(faces, rotation, headings[ix], elevations[ix], (60, 80))
         assert _psnr(sim, views[ix]) > 30, ix
