@@ -14,6 +14,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from stages.lib.precision import autocast
+
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
 CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
 
@@ -32,7 +34,9 @@ class ClipVitEncoder(nn.Module):
         s = self.input_size
         left = (views.shape[-1] - s) // 2
         x = (views[..., :s, left:left + s] - self.mean) / self.std
-        return self.model(pixel_values=x.to(self.model.dtype)).image_embeds
+        # bf16 where the device multiplies it natively (stages.lib.precision), as the ResNet.
+        with autocast(x.device):
+            return self.model(pixel_values=x.to(self.model.dtype)).image_embeds.float()
 
 
 def _norm_stats(path: Path) -> tuple[tuple, tuple]:

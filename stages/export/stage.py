@@ -4,8 +4,9 @@ Four kinds of task, so that the heavy parts run in parallel and each redoes only
   ``trainer``       connectivity/scans.txt, annotations/R2R_{train,heldout}.json (the generated
                     split's R2R_generated.json is the caption stage's, checked here),
                     annotations/scanvp_candview_relangles.json, shards/index.json, the probe
-                    graph, the vocabularies and, with a BERT tokenizer, R2R_<split>_enc.json
-                    (stages/export/trainer_files.py says which trainer reads which)
+                    graph (with skyboxes on, its placeholder skybox), the vocabularies and, with
+                    a BERT tokenizer, R2R_<split>_enc.json (stages/export/trainer_files.py says
+                    which trainer reads which)
   ``scene.<scan>``  scenes/<scan>.usdc, with texture files under scenes/textures/<scan>/
   ``skybox.<scan>`` sim/<scan>/matterport_skybox_images/<vp>_skybox_small.jpg and
                     _skybox_depth_small.png, Matterport3DSimulator's cube faces (stages/world/skybox.py)
@@ -25,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.stage import Stage, TaskContext
-from schemas.connectivity import PROBE_SCAN
+from schemas.connectivity import PROBE_SCAN, PROBE_VIEWPOINT
 from schemas.errors import DataError, read_json
 from schemas.house import HouseFile
 from schemas.layout import LAYOUT, Dataset
@@ -42,6 +43,9 @@ TRAINER = "trainer"
 SHARD_INDEX = str(LAYOUT.shard_index_path)
 GENERATED_DIR = str(LAYOUT.generated_dir)
 SOURCE_ORDER = ("train", "heldout")
+PROBE_SKYBOX_SIZE = 64
+"""Face size of the probe's placeholder skybox when ``export.skybox_size`` is 0 (no panorama to
+take it from)."""
 
 
 class ExportConfig(BaseModel):
@@ -245,6 +249,8 @@ class ExportStage(Stage):
             ctx.write_json(PROBE_GRAPH, probe_graph())
             listed = sorted([*scans, PROBE_SCAN])  # the current simulator loads every listed scan
             stats["probe_graph"] = 1
+            if self.params.skyboxes:
+                stats["probe_skyboxes"] = self._probe_skybox(ctx)
         ctx.write_text(SCANS_TXT, "".join(f"{s}\n" for s in listed))
         by_split: dict[str, list[R2REpisode]] = {}
         splits = source_house_splits(root)
@@ -306,6 +312,20 @@ class ExportStage(Stage):
         return {"scenes": 1, "scene_triangles": stats["triangles"]}
 
     # ------------------------------------------------------------ simulator skyboxes
+
+    def _probe_skybox(self, ctx: TaskContext) -> int:
+        """A placeholder skybox for the probe viewpoint: mid-grey faces, every depth 2 m. The
+        simulator with preloading opens the skybox of every graph that ``scans.txt`` lists (and
+        aborts on a missing one), and HAMT's feature extractor renders each listed viewpoint; the
+        trainers read only the probe's heading and elevation, so what it shows is never used."""
+        from stages.world import skybox
+
+        size = self.params.skybox_size or PROBE_SKYBOX_SIZE
+        rgb = np.full((6, size, size, 3), 128, dtype=np.uint8)
+        depth = skybox.depth_mm_to_skybox(np.full((6, size, size), 2000, dtype=np.int64))
+        skybox.write_skybox(ctx.out.sim_dir / PROBE_SCAN / skybox.SKYBOX_DIR, PROBE_VIEWPOINT, rgb, depth,
+                            self.params.skybox_jpeg_quality)
+        return 1
 
     def _skyboxes(self, ctx: TaskContext, scan: str) -> dict:
         """Every viewpoint's cube faces: the simulator preloads the skybox of each graph entry."""

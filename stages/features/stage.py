@@ -1,6 +1,8 @@
 """Per-view features: a frozen image encoder over the 36 views of every viewpoint.
 
-Encoders (``features.encoder``), each written under the name trainers look for:
+Our CLIP-like features are always written, since the pipeline's own consumers (the filter and
+validate stages, the QA report's agents) read them; ``features.encoder`` adds another encoder for
+the trainers. Encoders, each written under the name trainers look for:
   ``clip``          our CLIP-like encoder (checkpoints/clip.pt), ``features/clip.*``
   ``resnet152``     torchvision's ImageNet ResNet-152, pooled 2,048-d (a local weights file),
                     ``features/ResNet-152-imagenet.*``, the features EnvDrop and Recurrent-VLN-BERT
@@ -37,10 +39,10 @@ VIEW_CHUNK = 72  # views per encoder call
 class FeaturesConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    encoder: Literal["clip", "resnet152", "clip-vit-b16"] = Field("clip", description="Image encoder: our CLIP-like one, torchvision's ImageNet ResNet-152 or CLIP ViT-B/16 (module docstring).")
+    encoder: Literal["clip", "resnet152", "clip-vit-b16"] = Field("clip", description="The trainers' image encoder: our CLIP-like one, torchvision's ImageNet ResNet-152 or CLIP ViT-B/16 (module docstring); our CLIP-like features are written besides, for the pipeline's own stages.")
     checkpoint: str = Field(str(LAYOUT.checkpoint_path("clip")), description="Our CLIP-like encoder's checkpoint, relative to the dataset root (encoder clip).")
     weights: str | None = Field(None, description="resnet152: a torchvision ImageNet weights file (.pth); clip-vit-b16: a local transformers model directory.")
-    resnet_view_size: list[int] = Field([240, 320], min_length=2, max_length=2, description="View size (h, w) fed to ResNet-152 (4:3; R2R's own were 480x640).")
+    resnet_view_size: list[int] = Field([224, 224], min_length=2, max_length=2, description="View size (h, w) fed to ResNet-152: 224 x 224 (a 60 deg square view), the size the trainers' users extract at and ResNet's own (R2R's were 480 x 640, 4:3).")
     batch_viewpoints: int = Field(32, ge=1, description="Viewpoints per encoder batch (36 views each).")
     dtype: Literal["float16", "float32"] = Field("float32", description="Storage type in the HDF5 file (the TSV is float32, as trainers expect).")
 
@@ -53,9 +55,15 @@ def feature_name(encoder: str) -> str:
     return FEATURE_NAMES.get(encoder, encoder)
 
 
-def load_encoder(params: FeaturesConfig, root: Path, device: str):
-    """The image encoder ``params`` names: ``image_size`` (h, w) of its views, ``encode_image``."""
-    if params.encoder == "clip":
+def encoders(params: FeaturesConfig) -> list[str]:
+    """The encoders the stage runs: our CLIP-like one, then ``features.encoder`` if it is another."""
+    return ["clip"] if params.encoder == "clip" else ["clip", params.encoder]
+
+
+def load_encoder(params: FeaturesConfig, root: Path, device: str, encoder: str):
+    """Image encoder ``encoder`` with ``params``' weights: ``image_size`` (h, w) of its views,
+    ``encode_image``."""
+    if encoder == "clip":
         from stages.clip.model import load_clip
 
         ckpt = Path(root) / params.checkpoint
@@ -64,9 +72,9 @@ def load_encoder(params: FeaturesConfig, root: Path, device: str):
         return load_clip(ckpt, device)
     if not params.weights:
         raise DataError(Path(root), "-", "features.weights",
-                        f"encoder {params.encoder!r} needs its weights: set features.weights to a local "
-                        + ("torchvision resnet152 .pth file" if params.encoder == "resnet152" else "CLIP ViT-B/16 directory"))
-    if params.encoder == "resnet152":
+                        f"encoder {encoder!r} needs its weights: set features.weights to a local "
+                        + ("torchvision resnet152 .pth file" if encoder == "resnet152" else "CLIP ViT-B/16 directory"))
+    if encoder == "resnet152":
         from stages.encoders.resnet import load_resnet152
 
         return load_resnet152(params.weights, tuple(params.resnet_view_size), device)
@@ -76,13 +84,12 @@ def load_encoder(params: FeaturesConfig, root: Path, device: str):
 
 
 def encoder_inputs(params: FeaturesConfig, root: Path) -> list[Path]:
-    """The files the encoder's outputs depend on (for the runner's fingerprints)."""
-    if params.encoder == "clip":
-        return [Path(root) / params.checkpoint]
-    if not params.weights:
-        return []
+    """The files the encoders' outputs depend on (for the runner's fingerprints)."""
+    files = [Path(root) / params.checkpoint]
+    if params.encoder == "clip" or not params.weights:
+        return files
     w = Path(params.weights)
-    return sorted(p for p in w.glob("*") if p.is_file()) if w.is_dir() else [w]
+    return files + (sorted(p for p in w.glob("*") if p.is_file()) if w.is_dir() else [w])
 
 
 def read_pano(path: Path) -> np.ndarray:
@@ -165,22 +172,30 @@ class FeaturesStage(Stage):
         return paths
 
     def run(self, ctx: TaskContext) -> dict:
-        model = load_encoder(self.params, ctx.root, ctx.device)
         vps = ctx.data.included_viewpoints(ctx.task)
-        feats = encode_viewpoints(model, [ctx.data.pano_path(ctx.task, vp) for vp in vps],
-                                  self.params.batch_viewpoints, ctx.device)
-        image_h, image_w = model.image_size
-        npy, index = ctx.out.feature_shard_paths(feature_name(self.params.encoder), ctx.task)
-        np.save(ctx.output(npy), feats)
-        ctx.write_json(index, {"scan": ctx.task, "viewpoints": vps, "image_w": int(image_w),
-                               "image_h": int(image_h), "vfov": VFOV_DEG, "dim": int(feats.shape[-1])})
-        ctx.log.info("%s: %d viewpoints, %d features each", ctx.task, len(vps), feats.shape[-1])
+        paths = [ctx.data.pano_path(ctx.task, vp) for vp in vps]
+        for encoder in encoders(self.params):
+            model = load_encoder(self.params, ctx.root, ctx.device, encoder)
+            feats = encode_viewpoints(model, paths, self.params.batch_viewpoints, ctx.device)
+            image_h, image_w = model.image_size
+            npy, index = ctx.out.feature_shard_paths(feature_name(encoder), ctx.task)
+            np.save(ctx.output(npy), feats)
+            ctx.write_json(index, {"scan": ctx.task, "viewpoints": vps, "image_w": int(image_w),
+                                   "image_h": int(image_h), "vfov": VFOV_DEG, "dim": int(feats.shape[-1])})
+            ctx.log.info("%s: %s, %d viewpoints, %d features each", ctx.task, encoder, len(vps), feats.shape[-1])
         return {"viewpoints": len(vps)}
 
     def finish(self, ctx: TaskContext) -> dict:
+        rows = 0
+        for encoder in encoders(self.params):
+            rows = self._merge(ctx, encoder)
+        return {"rows": rows}
+
+    def _merge(self, ctx: TaskContext, encoder: str) -> int:
+        """One encoder's house shards merged into ``features/<name>.hdf5`` and ``.tsv``."""
         import h5py
 
-        enc = feature_name(self.params.encoder)
+        enc = feature_name(encoder)
         rows = 0
         # Stream house by house so that memory holds one house's features, never the whole set.
         with h5py.File(ctx.output(ctx.out.features_path(enc)), "w", libver="v110") as h5, \
@@ -196,9 +211,9 @@ class FeaturesStage(Stage):
                     ds.attrs["vfov"] = meta["vfov"]
                     tsv.write(tsv_line(scan, vp, meta["image_w"], meta["image_h"], meta["vfov"], f))
                     rows += 1
-        ctx.write_json(ctx.out.features_meta_path(enc), {"encoder": self.params.encoder, "rows": rows, "views": N_VIEWS,
-                                                "dtype": self.params.dtype, "view_order": "ix = 12*e + h"})
-        return {"rows": rows}
+        ctx.write_json(ctx.out.features_meta_path(enc), {"encoder": encoder, "rows": rows, "views": N_VIEWS,
+                                                         "dtype": self.params.dtype, "view_order": "ix = 12*e + h"})
+        return rows
 
 
 def read_tsv(path: Path) -> Iterator[dict]:

@@ -41,6 +41,7 @@ def test_resnet152_features_are_2048_wide_under_their_usual_name(dataset, tmp_pa
                                                     "resnet_view_size": [24, 32], "batch_viewpoints": 4})
     rows = _rows(dataset / "features/ResNet-152-imagenet.hdf5")
     assert len(rows) == 18 and all(v.shape == (36, 2048) for v in rows.values())
+    assert set(_rows(dataset / "features/clip.hdf5")) == set(rows)  # ours too, for the pipeline's own stages
     from stages.features.stage import read_tsv
 
     tsv = {f"{r['scanId']}_{r['viewpointId']}": r["features"] for r in read_tsv(dataset / "features/ResNet-152-imagenet.tsv")}

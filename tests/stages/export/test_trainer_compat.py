@@ -45,6 +45,19 @@ def _checks(obj):
             yield from _checks(v)
 
 
+def test_the_probe_has_a_skybox_in_the_simulators_layout(exported):
+    """The simulator preloads the skybox of every scan scans.txt lists, and HAMT's extractor
+    renders each listed viewpoint: the probe's placeholder opens as six square faces side by side
+    (RGB) with a depth strip of the same layout, grey and 2 m away."""
+    folder = exported / "sim" / PROBE_SCAN / skybox.SKYBOX_DIR
+    strip = cv2.imread(str(folder / skybox.rgb_name(PROBE_VIEWPOINT)))
+    assert strip is not None and strip.shape[1] == 6 * strip.shape[0]
+    rgb, depth = skybox.read_skybox(folder, PROBE_VIEWPOINT)
+    assert rgb.shape[:3] == (6, strip.shape[0], strip.shape[0]) and depth.shape == rgb.shape[:3]
+    assert abs(int(np.median(rgb)) - 128) <= 2
+    assert (skybox.skybox_to_depth_mm(depth) == 2000).all()
+
+
 def test_a_real_probe_scan_is_a_house(tmp_path):
     conn = tmp_path / "connectivity"
     conn.mkdir()
