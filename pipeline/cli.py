@@ -54,9 +54,17 @@ def _config_for(out: Path, args):
 
 
 def cmd_status(args) -> int:
-    from pipeline.runner import stage_status
+    from pipeline.runner import stage_status, verify
 
     out = Path(args.out)
+    if args.verify:
+        rows = verify(out)
+        for stage, task, rel, why in rows:
+            print(f"{stage} {task}: {rel} {why}")
+        tasks = len({(stage, task) for stage, task, _, _ in rows})
+        print(f"{len(rows)} outputs of {tasks} finished tasks missing or changed; envdream run redoes those tasks"
+              if rows else "every finished task's outputs match its marker")
+        return 1 if rows else 0
     config = _config_for(out, args)
     rows = stage_status(config, out)
     print(f"{'stage':<15} {'tasks':>11}  state")
@@ -142,6 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("status", help="stage-by-stage progress of a dataset directory")
     s.add_argument("--out", required=True)
     s.add_argument("--profile", default="default")
+    s.add_argument("--verify", action="store_true",
+                   help="hash every finished task's outputs afresh and list those missing or changed")
     s.set_defaults(fn=cmd_status)
 
     sub.add_parser("stages", help="the stages in order, with what each reads and writes").set_defaults(fn=cmd_stages)
@@ -180,13 +190,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pipeline.lock import DatasetLocked
     from pipeline.stage import CheckFailed
     from schemas.errors import DataError
 
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (DataError, ConfigError) as exc:  # bad input: one line; anything else is a bug, with its traceback
+    except (DataError, ConfigError, DatasetLocked) as exc:  # bad input: one line; anything else is a bug, with its traceback
         if args.debug:
             raise
         cause = getattr(exc, "cause", None)  # Ray wraps task errors

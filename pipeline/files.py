@@ -34,8 +34,9 @@ def atomic_write_json(path: Path, obj: object) -> None:
 _DIGESTS: dict[tuple, str] = {}
 
 
-def sha256_file(path: Path) -> str:
-    """The file's SHA-256, remembered per process by its path and stat.
+def sha256_file(path: Path, cached: bool = True) -> str:
+    """The file's SHA-256, remembered per process by its path and stat (``cached=False`` reads it
+    again whatever its stat says: ``envdream status --verify``).
 
     The runner keys every task by the digests of its inputs, twice for a task it runs (its key
     and its scratch key), and many tasks share inputs: each of 270 dream tasks reads the
@@ -45,7 +46,7 @@ def sha256_file(path: Path) -> str:
     """
     st = os.stat(path)
     key = (os.fspath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
-    if key not in _DIGESTS:
+    if key not in _DIGESTS or not cached:
         h = hashlib.sha256()
         with open(path, "rb") as f:
             for block in iter(lambda: f.read(1 << 20), b""):

@@ -6,8 +6,9 @@ State lives under ``<root>/.state``:
                                  leaves out the stage's ``resume_across`` fields
   done/<stage>/<task>.json  completion marker: input key, output hashes, stats
   logs/<stage>/<task>.log   per-task log
+  lock                      the run that holds the dataset (pipeline/lock.py)
 A task is redone when its marker is missing, its key (stage fingerprint + input hashes)
-changed, or one of its outputs is gone.
+changed, or one of its outputs is gone or no longer has the hash the marker recorded.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from pydantic import BaseModel
 from pipeline import progress
 from pipeline.config import RunOptions, config_from_dict, resolve_device
 from pipeline.files import atomic_write_json, sha256_file, sweep_temporaries
+from pipeline.lock import dataset_lock
 from pipeline.metering import Meter
 from pipeline.registry import ENTRIES, StageEntry, entry
 from pipeline.stage import Stage, TaskContext
@@ -69,10 +71,36 @@ def read_marker(root: Path, stage: str, task: str) -> dict | None:
 
 
 def is_done(root: Path, stage: str, task: str, key: str) -> bool:
+    """Whether the task's marker has this key and its outputs still have the hashes it recorded
+    (a truncated or damaged output makes the task run again)."""
     marker = read_marker(root, stage, task)
     if marker is None or marker.get("key") != key:
         return False
-    return all((root / rel).is_file() for rel in marker["outputs"])
+    return not damaged(root, marker)
+
+
+def damaged(root: Path, marker: dict, cached: bool = True) -> dict[str, str]:
+    """The outputs of a marker that are ``missing`` or ``changed`` since it was written."""
+    out = {}
+    for rel, digest in marker["outputs"].items():
+        path = root / rel
+        if not path.is_file():
+            out[rel] = "missing"
+        elif sha256_file(path, cached) != digest:
+            out[rel] = "changed"
+    return out
+
+
+def verify(root: Path) -> list[tuple[str, str, str, str]]:
+    """(stage, task, output, missing | changed) for every finished task's outputs, each file
+    hashed afresh against its marker: ``envdream status --verify``."""
+    rows = []
+    for path in sorted((state_dir(root) / "done").glob("*/*.json")):
+        marker = read_marker(root, path.parent.name, path.stem)
+        if marker is None:
+            continue
+        rows += [(path.parent.name, path.stem, rel, why) for rel, why in sorted(damaged(root, marker, False).items())]
+    return rows
 
 
 @dataclass
@@ -225,16 +253,17 @@ def run_pipeline(config: BaseModel, root: Path, stage_names: list[str], options:
     cores, or a lone task) runs alone. Stages start in the order given: none overtakes an earlier one
     that is ready but waiting for cores. Returns the summaries in that order."""
     root.mkdir(parents=True, exist_ok=True)
-    sweep_temporaries(root)
-    shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
-    stages = [entry(name, entries).stage_class()(config) for name in stage_names]
-    executor = make_executor(options) if any(s.parallel for s in stages) else None
-    try:
-        summaries = _Scheduler(stages, config, root, executor, options, entries, echo).run()
-    finally:
-        if executor is not None:
-            executor.close()
+    with dataset_lock(root):  # one run per dataset (pipeline/lock.py)
+        sweep_temporaries(root)
         shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
+        stages = [entry(name, entries).stage_class()(config) for name in stage_names]
+        executor = make_executor(options) if any(s.parallel for s in stages) else None
+        try:
+            summaries = _Scheduler(stages, config, root, executor, options, entries, echo).run()
+        finally:
+            if executor is not None:
+                executor.close()
+            shutil.rmtree(state_dir(root) / "staging", ignore_errors=True)
     return [summaries[s.name] for s in stages]
 
 

@@ -249,6 +249,11 @@ class Dataset:
         """``.state/`` (the runner's markers, staging, logs and scratch)."""
         return self.root / ".state"
 
+    @property
+    def lock_path(self) -> Path:
+        """``.state/lock``: who runs on the dataset now (pipeline/lock.py)."""
+        return self.state_dir / "lock"
+
     # ------------------------------------------------------------------ listings
 
     def scans(self) -> list[str]:

@@ -108,3 +108,17 @@ def test_every_shipped_profile_is_a_valid_config():
     assert {"default", "tiny"} <= set(names)
     for name in names:
         assert load_config(name).profile == name
+
+
+def test_a_dataset_another_run_holds_is_one_line_naming_the_holder(tmp_path):
+    import os
+    import socket
+
+    lock = tmp_path / "ds" / ".state" / "lock"
+    lock.parent.mkdir(parents=True)
+    holder = os.getppid()  # alive, on this host, and not the run below
+    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": holder, "started": 0}))
+    res = envdream("run", "--profile", "tiny", "--out", str(tmp_path / "ds"), "--stages", "world")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert f"pid {holder}" in res.stderr and str(lock) in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "ds" / "houses").exists()

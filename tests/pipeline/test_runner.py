@@ -62,11 +62,17 @@ def test_rerun_skips_done_and_redoes_changed(tmp_path):
     # A changed config section redoes that stage only.
     again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0)
     assert [s.ran for s in again] == [0, 6]
-    # A changed input redoes the downstream task that reads it.
+    # An output changed by hand no longer has its marker's hash: its own task makes it again,
+    # and the task that reads it stays up to date, its input being what it read before.
+    made = (tmp_path / "toy" / "house04.json").read_text()
     (tmp_path / "toy" / "house04.json").write_text(json.dumps({"house": "house04", "values": [1.0]}))
     again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0)
-    assert again[1].ran == 1
-    assert json.loads((tmp_path / "sums" / "house04.json").read_text()) == {"sum": 2.0, "label": "toy"}
+    assert [s.ran for s in again] == [1, 0] and (tmp_path / "toy" / "house04.json").read_text() == made
+    # A changed input redoes the downstream task that reads it.
+    again = toy_stages.run(tmp_path, workers=1, sum__scale=2.0, make__values=3)
+    assert [s.ran for s in again] == [6, 6]
+    values = json.loads((tmp_path / "toy" / "house04.json").read_text())["values"]
+    assert json.loads((tmp_path / "sums" / "house04.json").read_text()) == {"sum": sum(values) * 2.0, "label": "toy"}
 
 
 def test_a_field_read_from_another_section_redoes_the_stage_that_reads_it(tmp_path):
@@ -232,11 +238,23 @@ def _read(path: Path) -> str:
         return ""
 
 
+def _as_if_written_by_its_task(root: Path, stage: str, task: str) -> None:
+    """Record the task's outputs as they are now in its marker: a stage that wrote bad data
+    (a changed output is otherwise remade by its task before anything reads it)."""
+    from pipeline.files import atomic_write_json, sha256_file
+    from pipeline.runner import marker_path
+
+    marker = read_marker(root, stage, task)
+    marker["outputs"] = {rel: sha256_file(root / rel) for rel in marker["outputs"]}
+    atomic_write_json(marker_path(root, stage, task), marker)
+
+
 def test_bad_input_names_file_record_field_and_keeps_earlier_outputs(tmp_path):
     toy_stages.run(tmp_path, workers=1)
     before = dataset_files(tmp_path)
     bad = tmp_path / "toy" / "house01.json"
     bad.write_text(json.dumps({"house": "house01", "values": "oops"}))
+    _as_if_written_by_its_task(tmp_path, "make", "house01")
     with pytest.raises(DataError) as err:
         toy_stages.run(tmp_path, workers=1, sum__scale=3.0)
     msg = str(err.value)
@@ -299,3 +317,48 @@ def test_outputs_named_by_the_staging_layout_land_in_place_under_a_relative_out(
     written = ctx.write_text(ctx.out.rooms_path("h1"), "{}")
     assert written == staging / "rooms" / "h1.json" and (tmp_path / staging / "rooms" / "h1.json").is_file()
     assert ctx.write_text("rooms/h2.json", "{}") == staging / "rooms" / "h2.json"
+
+
+def test_verify_finds_a_truncated_output_and_run_redoes_only_its_task(tmp_path, capsys):
+    from pipeline.cli import main
+    from pipeline.runner import verify
+
+    toy_stages.run(tmp_path / "clean", workers=1)
+    root = tmp_path / "ds"
+    toy_stages.run(root, workers=1)
+    assert verify(root) == []
+    npy = root / "toy" / "house03.npy"
+    npy.write_bytes(npy.read_bytes()[:100])  # truncated in place: the same name, a shorter file
+    (root / "sums" / "house05.json").unlink()
+    assert verify(root) == [("make", "house03", "toy/house03.npy", "changed"),
+                            ("sum", "house05", "sums/house05.json", "missing")]
+    assert main(["status", "--out", str(root), "--verify"]) == 1
+    out = capsys.readouterr().out
+    assert "make house03: toy/house03.npy changed" in out and "2 outputs of 2 finished tasks" in out
+    again = toy_stages.run(root, workers=1)
+    assert [s.ran for s in again] == [1, 1]
+    assert verify(root) == [] and dataset_files(root) == dataset_files(tmp_path / "clean")
+
+
+def test_a_second_run_is_refused_while_the_first_lives_and_allowed_after_it_was_killed(tmp_path):
+    from pipeline.lock import DatasetLocked
+
+    repo = Path(toy_stages.__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo))
+    root = tmp_path / "ds"
+    proc = subprocess.Popen([sys.executable, "-m", "tests.pipeline.toy_stages", str(root), "5"], env=env)
+    lock = root / ".state" / "lock"
+    deadline = time.time() + 60
+    while time.time() < deadline and not lock.is_file():
+        time.sleep(0.05)
+    try:
+        with pytest.raises(DatasetLocked, match=f"another run is working on this dataset .*pid {proc.pid}"):
+            toy_stages.run(root, workers=1)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert lock.is_file()  # a SIGKILL leaves it; its holder is gone, so the next run takes it over
+    toy_stages.run(root, workers=1)
+    assert not lock.exists()
+    toy_stages.run(tmp_path / "clean", workers=1)
+    assert dataset_files(root) == dataset_files(tmp_path / "clean")
