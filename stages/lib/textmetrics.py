@@ -91,7 +91,9 @@ def js_divergence(p: Counter | dict, q: Counter | dict, q_total: float | None = 
     if sp == 0 or sq == 0:
         raise ValueError("Jensen-Shannon divergence of an empty distribution")
     js = 0.0
-    for k in set(p) | set(q):
+    # A fixed order: a set's order follows the process's string hashing, and the sum's last bits
+    # with it (the QA report differed between two runs of the same dataset).
+    for k in sorted(set(p) | set(q), key=repr):
         a, b = p.get(k, 0) / sp, q.get(k, 0) / sq
         m = (a + b) / 2
         if a:

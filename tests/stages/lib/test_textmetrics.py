@@ -82,3 +82,19 @@ def test_js_divergence_known_values():
 def test_js_divergence_with_a_truncated_reference():
     # q lists only "a" of its total 2; p's "z" (unlisted) and q's missing mass share a bucket.
     assert tm.js_divergence(Counter({"a": 1, "z": 1}), {"a": 1}, q_total=2) == pytest.approx(0.0)
+
+
+def test_js_divergence_has_the_same_bits_under_any_string_hashing():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("from collections import Counter; from stages.lib import textmetrics as tm; "
+            "p = Counter(f'w{i % 97} x{i % 13}'.split()[i % 2] for i in range(5000)); "
+            "q = Counter(f'w{i % 89} y{i % 7}'.split()[i % 2] for i in range(4000)); "
+            "print(repr(tm.js_divergence(p, q)))")
+    repo = Path(__file__).resolve().parents[3]
+    outs = {subprocess.run([sys.executable, "-c", code], cwd=repo, capture_output=True, text=True, check=True,
+                           env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in ("1", "2", "3")}
+    assert len(outs) == 1, outs
