@@ -78,8 +78,9 @@ class ResNetEncoder(nn.Module):
     """The features stage's image encoder: views in [0, 1] -> pooled ResNet features.
 
     Channels-last, in bf16 where the device multiplies it natively (``stages.lib.precision``): on
-    this project's 2-core CPU that is 2.3x fp32's speed, the pooled features within 0.3% of fp32's
-    (relative norm of the difference); ``bench/bench_encoders.py`` measures it."""
+    this project's 2-core CPU 0.41 viewpoints/s at 224 x 224 against fp32's 0.14 (0.66 of the bf16
+    matrix-product rate; ``bench/bench_encoders.py``), the pooled features within 0.3% of fp32's
+    (relative norm of the difference)."""
 
     def __init__(self, net: ResNet, image_size: tuple[int, int]):
         super().__init__()
