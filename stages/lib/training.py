@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import io
 import math
+import sys
+from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 
@@ -40,10 +42,32 @@ class TrainerConfig(BaseModel):
 
 def save_checkpoint(obj, path: Path) -> None:
     """``torch.save`` through memory, then an atomic write: the archive torch writes records the
-    file name it is given, so saving under a temporary name would make the bytes depend on it."""
+    file name it is given, so saving under a temporary name would make the bytes depend on it.
+    The tree is saved in ``canonical`` form, so that the same state gives the same bytes."""
     buf = io.BytesIO()
-    torch.save(obj, buf)
+    torch.save(canonical(obj), buf)
     atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def canonical(obj):
+    """The same tree with fresh containers and interned strings. A pickle refers back to an
+    object it has written already, so its bytes depend on which objects are shared, not only on
+    the values: a resumed optimiser's state keys are strings read from a file, where an
+    uninterrupted one's are the interned literals that other keys share (the dreamer's checkpoint
+    differed so after a kill and resume). Tensors are left as they are (torch stores each
+    storage once, by identity, either way)."""
+    if isinstance(obj, str):
+        return sys.intern(obj)
+    if isinstance(obj, OrderedDict):  # a module's state_dict, with the version table it carries
+        out = OrderedDict((canonical(k), canonical(v)) for k, v in obj.items())
+        if hasattr(obj, "_metadata"):
+            out._metadata = canonical(obj._metadata)
+        return out
+    if isinstance(obj, dict):
+        return {canonical(k): canonical(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(canonical(v) for v in obj)
+    return obj
 
 
 def step_rng(seed: int, step: int) -> np.random.Generator:

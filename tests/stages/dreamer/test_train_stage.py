@@ -14,6 +14,7 @@ from stages.dreamer.config import DreamerConfig
 from stages.dreamer.sampler import PanoSampler
 from stages.dreamer.stage import TrainDreamerStage, load_frozen
 from stages.dreamer.train import Run, fit
+from stages.lib.training import save_checkpoint
 
 SMALL = dict(batch=2, resolution=(32, 64), channels=(8, 16, 16), tex_branch=(8, 8, 16), tex_channels=16,
              disc_channels=(8, 8, 16), tex_dim=8, ins_trajectories=2, grid_pairs=2)
@@ -82,6 +83,10 @@ def test_resumed_run_equals_uninterrupted(root):
     for k, v in whole["model"].items():
         assert torch.equal(v, resumed["model"][k]), k
     assert figs.keys() == figs2.keys() and all(figs[k] == figs2[k] for k in figs)
+    # The same state, the same bytes: a resumed optimiser's state is saved as the other's.
+    save_checkpoint(whole, root / "whole.pt")
+    save_checkpoint(resumed, root / "resumed.pt")
+    assert (root / "whole.pt").read_bytes() == (root / "resumed.pt").read_bytes()
 
 
 def test_a_killed_run_goes_on_with_more_steps_and_keeps_its_snapshot_step(root):
