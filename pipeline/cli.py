@@ -191,13 +191,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from pipeline.lock import DatasetLocked
+    from pipeline.runner import DiskFull
     from pipeline.stage import CheckFailed
     from schemas.errors import DataError
 
     args = build_parser().parse_args(argv)
     try:
         return args.fn(args)
-    except (DataError, ConfigError, DatasetLocked) as exc:  # bad input: one line; anything else is a bug, with its traceback
+    except (DataError, ConfigError, DatasetLocked, DiskFull) as exc:  # bad input: one line; anything else is a bug, with its traceback
         if args.debug:
             raise
         cause = getattr(exc, "cause", None)  # Ray wraps task errors
@@ -207,6 +208,17 @@ def main(argv: list[str] | None = None) -> int:
     except CheckFailed as exc:
         print(f"envdream: check failed: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # a full disk outside a task (the manifest, a marker): one line too
+        import errno
+
+        from pipeline.runner import free_space
+
+        if exc.errno != errno.ENOSPC or args.debug:
+            raise
+        where = exc.filename or "the dataset folder"
+        print(f"envdream: error: {where}: no space left on device ({free_space(Path(where)) if exc.filename else 'free space unknown'}"
+              " free there); free some space and rerun the same command to resume", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("envdream: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

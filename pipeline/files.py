@@ -19,11 +19,17 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}{TMP_SUFFIX}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        if durable:
-            f.flush()
-            os.fsync(f.fileno())
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)  # a failed write (a full disk) leaves no half file behind
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
     os.replace(tmp, path)
 
 

@@ -12,6 +12,7 @@ changed, or one of its outputs is gone or no longer has the hash the marker reco
 """
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import logging
@@ -135,18 +136,57 @@ class TaskResult:
     outputs: int = 0
 
 
+class DiskFull(RuntimeError):
+    """A task's write failed for lack of space (one line for the CLI; no marker was written)."""
+
+
 def execute_task(spec: TaskSpec) -> TaskResult:
     """Run one task and commit its outputs; the same function under every executor."""
-    if not spec.threads:
-        return _execute(spec)
-    import torch
-
-    before = torch.get_num_threads()  # a task run in the main process must not leave it at one thread
-    torch.set_num_threads(spec.threads)
     try:
-        return _execute(spec)
-    finally:
-        torch.set_num_threads(before)
+        if not spec.threads:
+            return _execute(spec)
+        import torch
+
+        before = torch.get_num_threads()  # a task run in the main process must not leave it at one thread
+        torch.set_num_threads(spec.threads)
+        try:
+            return _execute(spec)
+        finally:
+            torch.set_num_threads(before)
+    except OSError as exc:
+        # The failing write's own path when the OS names it (open, rename), else the task's
+        # staging folder, where every output of the task is written first.
+        where = Path(exc.filename) if exc.filename else state_dir(Path(spec.root)) / "staging" / spec.stage / spec.task
+        if not out_of_space(exc, where):
+            raise
+        raise DiskFull(f"{where}: no space left on device while {spec.stage} {spec.task} wrote its outputs "
+                       f"({free_space(where)} free there); the task is not marked done: free some space and rerun "
+                       "the same command to resume") from None
+
+
+def _free_bytes(path: Path) -> int | None:
+    """Free bytes of the filesystem that holds ``path`` (its nearest existing folder)."""
+    path = Path(path)
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    try:
+        return shutil.disk_usage(path).free
+    except OSError:
+        return None
+
+
+def free_space(path: Path) -> str:
+    free = _free_bytes(path)
+    return "unknown" if free is None else f"{free / 2**20:.1f} MiB"
+
+
+def out_of_space(exc: OSError, where: Path) -> bool:
+    """Whether a failed write ran out of space: ENOSPC, or a write error without an errno (numpy's
+    and HDF5's short writes say only how much was written) where the disk has under 1 MiB left."""
+    if exc.errno == errno.ENOSPC:
+        return True
+    free = _free_bytes(where)
+    return not exc.errno and free is not None and free < 2**20
 
 
 def _execute(spec: TaskSpec) -> TaskResult:

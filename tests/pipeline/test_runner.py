@@ -362,3 +362,34 @@ def test_a_second_run_is_refused_while_the_first_lives_and_allowed_after_it_was_
     assert not lock.exists()
     toy_stages.run(tmp_path / "clean", workers=1)
     assert dataset_files(root) == dataset_files(tmp_path / "clean")
+
+
+@pytest.fixture()
+def small_disk(tmp_path):
+    """A 2 MiB tmpfs the test mounts (root only), and a function that grows it to 32 MiB."""
+    mount = tmp_path / "small"
+    mount.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here (needs root and mount): {res.stderr.strip()}")
+    try:
+        yield mount, lambda: subprocess.run(["mount", "-o", "remount,size=32m", str(mount)], check=True)
+    finally:
+        subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_full_disk_stops_with_one_line_marks_nothing_half_done_and_resumes(small_disk, tmp_path):
+    from pipeline.runner import DiskFull, verify
+
+    mount, grow = small_disk
+    root = mount / "ds"
+    big = {"make__values": 60_000}  # 480 KB a house: six do not fit in 2 MiB
+    with pytest.raises(DiskFull, match=r"no space left on device while make house\d\d wrote its outputs \(.* MiB free"):
+        toy_stages.run(root, workers=1, **big)
+    done = list((root / ".state" / "done" / "make").glob("*.json"))
+    assert len(done) < 6 and verify(root) == []  # every task marked done has all its outputs
+    assert not list(root.rglob(f"*{TMP_SUFFIX}")) and not any((root / ".state" / "staging").rglob("*"))
+    grow()
+    toy_stages.run(root, workers=1, **big)
+    toy_stages.run(tmp_path / "clean", workers=1, **big)
+    assert dataset_files(root) == dataset_files(tmp_path / "clean")
