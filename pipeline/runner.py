@@ -192,6 +192,11 @@ def out_of_space(exc: OSError, where: Path) -> bool:
 def _execute(spec: TaskSpec) -> TaskResult:
     progress.set_step_bars(spec.step_bars)
     root = Path(spec.root)
+    if not root.is_dir():  # a cluster node without the shared filesystem the dataset is on
+        import socket
+
+        raise DataError(root, spec.task, None, f"worker node {socket.gethostname()} cannot see the dataset folder "
+                                               "(the dataset must be on storage every node mounts at the same path)")
     entries = tuple(StageEntry(*e) for e in spec.entries)
     config = config_from_dict(spec.config, entries)
     stage: Stage = entry(spec.stage, entries).stage_class()(config)

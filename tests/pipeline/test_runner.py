@@ -393,3 +393,61 @@ def test_a_full_disk_stops_with_one_line_marks_nothing_half_done_and_resumes(sma
     toy_stages.run(root, workers=1, **big)
     toy_stages.run(tmp_path / "clean", workers=1, **big)
     assert dataset_files(root) == dataset_files(tmp_path / "clean")
+
+
+def test_a_ray_worker_node_lost_mid_stage_is_survived(tmp_path):
+    """A real three-node Ray cluster on this machine (a head without CPUs, two one-CPU worker
+    nodes); one worker node is killed while its task is in flight: Ray runs the lost task again
+    on the other node, the run completes, and its files equal an undisturbed local run's."""
+    pytest.importorskip("ray")
+    import threading
+
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False})
+    try:
+        nodes = [cluster.add_node(num_cpus=1) for _ in range(2)]
+        cluster.wait_for_nodes()
+        outcome: dict = {}
+
+        def run():
+            try:
+                start = time.perf_counter()
+                toy_stages.run(tmp_path / "ray", executor="ray", ray_address=cluster.address, make__sleep=3.0)
+                outcome["seconds"] = time.perf_counter() - start
+            except BaseException as exc:  # re-raised below, in the test's thread
+                outcome["error"] = exc
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        staging = tmp_path / "ray" / ".state" / "staging" / "make"
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(staging.glob("house*"))) < 2:
+            time.sleep(0.1)  # both nodes are inside a task
+        assert len(list(staging.glob("house*"))) >= 2, "the tasks never started"
+        cluster.remove_node(nodes[0], allow_graceful=False)
+        thread.join(timeout=300)
+        assert not thread.is_alive(), "the run hung after losing a node"
+        if "error" in outcome:
+            raise outcome["error"]
+    finally:
+        cluster.shutdown()
+    # The lost task ran again: its second run found the scratch state its first one left.
+    resumed = [t for t in (f"house{i:02d}" for i in range(6))
+               if read_marker(tmp_path / "ray", "make", t)["stats"]["resumed"]]
+    assert resumed, "no task was lost with the node"
+    print(f"run with a node lost: {outcome['seconds']:.1f} s, tasks run again: {resumed}")
+    toy_stages.run(tmp_path / "local", workers=1)
+    assert dataset_files(tmp_path / "ray") == dataset_files(tmp_path / "local")
+
+
+def test_a_worker_that_cannot_see_the_dataset_says_which_node_and_folder(tmp_path):
+    import socket
+
+    from pipeline.runner import TaskSpec, execute_task
+
+    missing = tmp_path / "not-shared" / "ds"
+    spec = TaskSpec("make", "house00", "key", str(missing), toy_stages.config().model_dump(mode="json"), "cpu",
+                    tuple((e.name, e.section, e.stage_ref, e.config_ref) for e in toy_stages.ENTRIES))
+    with pytest.raises(DataError, match=f"node {socket.gethostname()} cannot see the dataset folder"):
+        execute_task(spec)
