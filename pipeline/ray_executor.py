@@ -35,7 +35,9 @@ class RayExecutor:
             if address:
                 ray.init(address=address, **kwargs)
             else:
-                ray.init(num_cpus=workers or None, **kwargs)
+                # "local" starts a cluster of our own even where another one runs on this machine
+                # (a bare init would join that one, whose resources are not ours to set).
+                ray.init(address="local", num_cpus=workers or None, **kwargs)
         self._remote_cache: dict[Callable, object] = {}
         self._lock = threading.Lock()  # stages side by side map from their own threads
 
