@@ -211,13 +211,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a full disk outside a task (the manifest, a marker): one line too
         import errno
 
-        from pipeline.runner import free_space
+        from pipeline.runner import disk_full
 
         if exc.errno != errno.ENOSPC or args.debug:
             raise
-        where = exc.filename or "the dataset folder"
-        print(f"envdream: error: {where}: no space left on device ({free_space(Path(where)) if exc.filename else 'free space unknown'}"
-              " free there); free some space and rerun the same command to resume", file=sys.stderr)
+        where = Path(exc.filename) if exc.filename else Path(getattr(args, "out", None) or ".")
+        print(f"envdream: error: {disk_full(where)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("envdream: interrupted; rerun the same command to resume", file=sys.stderr)

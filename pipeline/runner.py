@@ -159,9 +159,14 @@ def execute_task(spec: TaskSpec) -> TaskResult:
         where = Path(exc.filename) if exc.filename else state_dir(Path(spec.root)) / "staging" / spec.stage / spec.task
         if not out_of_space(exc, where):
             raise
-        raise DiskFull(f"{where}: no space left on device while {spec.stage} {spec.task} wrote its outputs "
-                       f"({free_space(where)} free there); the task is not marked done: free some space and rerun "
-                       "the same command to resume") from None
+        raise disk_full(where, f" while {spec.stage} {spec.task} wrote its outputs",
+                        "the task is not marked done: ") from None
+
+
+def disk_full(where: Path, doing: str = "", state: str = "") -> DiskFull:
+    """The one-line error of a write at ``where`` that ran out of space (a task's, or the driver's)."""
+    return DiskFull(f"{where}: no space left on device{doing} ({free_space(where)} free there); {state}"
+                    "free some space and rerun the same command to resume")
 
 
 def _free_bytes(path: Path) -> int | None:

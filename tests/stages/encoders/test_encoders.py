@@ -8,6 +8,7 @@ import torch
 
 from schemas.errors import DataError
 from stages.encoders.resnet import ResNet
+from tests.stages.encoders.random_weights import clip_vit_dir, resnet152_file
 from tests.stages.export import export_fixtures as fx
 
 
@@ -34,9 +35,7 @@ def _rows(path):
 
 
 def test_resnet152_features_are_2048_wide_under_their_usual_name(dataset, tmp_path):
-    torch.manual_seed(0)
-    weights = tmp_path / "resnet152-random.pth"
-    torch.save(ResNet().state_dict(), weights)
+    weights = resnet152_file(tmp_path)
     fx.run_stages(dataset, ["features"], features={"encoder": "resnet152", "weights": str(weights),
                                                     "resnet_view_size": [24, 32], "batch_viewpoints": 4})
     rows = _rows(dataset / "features/ResNet-152-imagenet.hdf5")
@@ -61,13 +60,7 @@ def test_encoders_without_weights_say_so(dataset):
 
 
 def test_clip_vit_b16_features_from_a_local_directory(dataset, tmp_path):
-    from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
-
-    torch.manual_seed(0)
-    cfg = CLIPVisionConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
-                           image_size=32, patch_size=16, projection_dim=24)
-    CLIPVisionModelWithProjection(cfg).save_pretrained(tmp_path / "clip-vit")
-    fx.run_stages(dataset, ["features"], features={"encoder": "clip-vit-b16", "weights": str(tmp_path / "clip-vit")})
+    fx.run_stages(dataset, ["features"], features={"encoder": "clip-vit-b16", "weights": str(clip_vit_dir(tmp_path))})
     rows = _rows(dataset / "features/CLIP-ViT-B-16-views.hdf5")
     assert len(rows) == 18 and all(v.shape == (36, 24) for v in rows.values())
     assert np.std(next(iter(rows.values())), axis=0).mean() > 0

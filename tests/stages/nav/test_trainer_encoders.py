@@ -14,30 +14,20 @@ from pathlib import Path
 
 import h5py
 import pytest
-import torch
 
 from pipeline.config import RunOptions, load_config
 from pipeline.runner import run_pipeline
+from tests.stages.encoders.random_weights import clip_vit_dir, resnet152_file
 from tests.stages.nav.conftest import SHORT, copy_dataset
 
 
 def _resnet(tmp_path) -> dict:
-    from stages.encoders.resnet import ResNet
-
-    torch.manual_seed(0)
-    torch.save(ResNet().state_dict(), tmp_path / "resnet152-random.pth")
-    return {"features.encoder": "resnet152", "features.weights": str(tmp_path / "resnet152-random.pth"),
+    return {"features.encoder": "resnet152", "features.weights": str(resnet152_file(tmp_path)),
             "features.resnet_view_size": [24, 32]}
 
 
 def _clip_vit(tmp_path) -> dict:
-    from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
-
-    torch.manual_seed(0)
-    cfg = CLIPVisionConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
-                           image_size=32, patch_size=16, projection_dim=24)
-    CLIPVisionModelWithProjection(cfg).save_pretrained(tmp_path / "clip-vit")
-    return {"features.encoder": "clip-vit-b16", "features.weights": str(tmp_path / "clip-vit")}
+    return {"features.encoder": "clip-vit-b16", "features.weights": str(clip_vit_dir(tmp_path))}
 
 
 README = Path(__file__).resolve().parents[3] / "README.md"
