@@ -135,7 +135,7 @@ class DreamMetadata(BaseModel):
 
     house_a: str = Field(description="Source of the semantics, graph, depth and semantic maps.")
     house_b: str = Field(description="Source of the textures.")
-    method: Literal["ked", "transfer"] = Field("ked", description="What dreamt the panoramas: the learned dreamer, or per-class colour transfer.")
+    method: Literal["ked", "transfer", "shading"] = Field("ked", description="What dreamt the panoramas: the learned dreamer, per-class colour transfer, or A's shading times B's class colour.")
     checkpoint_step: int = Field(0, description="Training step of the dreamer that dreamt the house (0 for transfer).")
     room_mapping: list[RoomSource] = Field(default_factory=list, description="Per room of A, its texture source in B.")
     key_node_mapping: list[KeyNodeSource] = Field(default_factory=list, description="Per key node of A, its source key node of B.")

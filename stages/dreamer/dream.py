@@ -7,7 +7,8 @@ node of A takes the texture code of a random key node of B. The new house keeps 
 
 ``method: transfer`` dreams the same plan without the networks: each view of A is re-coloured
 class by class with the colour statistics of its source view of B (``transfer.py``), the
-classical baseline the learned dreamer (``method: ked``) is measured against.
+classical baseline the learned dreamer (``method: ked``) is measured against. ``method: shading``
+is the other classical one: A's relative luma times B's class mean colour (``transfer.py``).
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from schemas.layout import Dataset
 from stages.dreamer.data import House, load_panos, read_classes, read_pano, to_tensor, to_uint8
 from stages.dreamer.config import CHECKPOINT as DREAMER_CHECKPOINT
 from stages.dreamer.model import Dreamer
-from stages.dreamer.transfer import colour_transfer
+from stages.dreamer.transfer import colour_transfer, shading_transfer
 from stages.lib.precision import autocast
 
 COPIED = ("depth", "sem", "inst")
@@ -40,7 +41,7 @@ class DreamConfig(BaseModel):
 
     num_houses: int = Field(270, ge=0, description="Generated houses (KED: 270).")
     prefix: str = Field("dream", pattern=r"^[A-Za-z][A-Za-z0-9-]*$", description="Scan ids are <prefix><4 digits>.")
-    method: Literal["ked", "transfer"] = Field("ked", description="ked: the learned dreamer; transfer: per-class colour transfer in Lab (the baseline, no checkpoint).")
+    method: Literal["ked", "transfer", "shading"] = Field("ked", description="ked: the learned dreamer; transfer: per-class colour transfer in Lab; shading: per class, A's luma relative to its class mean times B's class mean colour (the baselines, no checkpoint).")
     checkpoint: str = Field(DREAMER_CHECKPOINT, description="The trained dreamer, relative to the dataset.")
     batch: int = Field(8, ge=1, description="Panoramas per forward pass.")
     jpeg_quality: int = Field(95, ge=1, le=100, description="JPEG quality of the dreamt panoramas.")
@@ -132,8 +133,14 @@ def dream_panoramas(model: Dreamer, root: Path, a: House, b: House, plan: DreamP
     return out
 
 
-def transfer_panoramas(root: Path, a: House, b: House, plan: DreamPlan) -> dict[str, np.ndarray]:
-    """{viewpoint of A: A's panorama re-coloured per class from its source view of B}, at A's size."""
+BASELINES = {"transfer": colour_transfer, "shading": shading_transfer}
+"""The classical dreamers, by ``method``: (A's panorama, its classes, B's view, its classes) -> RGB."""
+
+
+def transfer_panoramas(root: Path, a: House, b: House, plan: DreamPlan, method: str = "transfer") -> dict[str, np.ndarray]:
+    """{viewpoint of A: A's panorama re-coloured per class from its source view of B}, at A's size,
+    by the classical ``method`` (``BASELINES``)."""
+    recolour = BASELINES[method]
     ds = Dataset(root)
     sources: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     out = {}
@@ -141,7 +148,7 @@ def transfer_panoramas(root: Path, a: House, b: House, plan: DreamPlan) -> dict[
         src = plan.texture_source[vp]
         if src not in sources:
             sources[src] = (read_pano(ds.pano_path(b.scan, src)), read_classes(ds.pano_path(b.scan, src, "sem")))
-        out[vp] = colour_transfer(read_pano(ds.pano_path(a.scan, vp)), read_classes(ds.pano_path(a.scan, vp, "sem")),
+        out[vp] = recolour(read_pano(ds.pano_path(a.scan, vp)), read_classes(ds.pano_path(a.scan, vp, "sem")),
                                   *sources[src])
     return out
 

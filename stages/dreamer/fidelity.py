@@ -12,6 +12,23 @@ semantic map [H,W] the two share: A's, which a ground-truth swap keeps exactly).
   the right colours scores well, and it is in Lab units (a difference of about 2 is visible);
 - ``structure_score``: the F1 score of the image's Canny edges against the ground truth's,
   an edge counting as found within one pixel (1 is every edge, and only those);
+- ``texture_distance``: per semantic class, how far the image's texture statistics are from the
+  truth's (0 is identical; lower is better), averaged over classes by pixel count. The
+  statistics are of oriented gradient energy on Lab lightness: derivative-of-Gaussian filters at
+  scales sigma 1, 2 and 4 pixels and 4 orientations (0, 45, 90, 135 degrees, steered from the x
+  and y derivatives), the magnitude of each response, and its mean and standard deviation over
+  the class's *interior* at that scale (its pixels whose whole filter support, radius 3 sigma,
+  lies in the class; the width wraps). That is 24 numbers per class and panorama; the distance
+  is the root mean square difference of ``log(1 + s / 1 L unit)`` over them. So it is: 0 for
+  the truth against itself; blind to the colour of a class (colour_distance measures that) and
+  nearly blind to a small shift of it; far for a flat fill, whose gradient energy is 0 at every
+  scale, while the truth's planks and tiles have some; and blind to what lies outside the class
+  masks, since no filter at an interior pixel reaches out of its class. The logarithm weighs a
+  faint texture's error as much as a strong one's, relatively. A class with fewer than
+  ``MIN_CLASS_PIXELS`` interior pixels at a scale leaves that scale out; one with none at any
+  scale is left out. Gram matrices of a filter bank were the other candidate; they mix colour
+  and texture and cost more, and KED's class-sized regions need statistics that a flat region
+  cannot match, which these are.
 - ``nyquist_peak``: how far the power at a period of 2 pixels (the Nyquist frequency) and of 4
   stands out from the frequencies around it: the signature of a checkerboard, which a stride-2
   transposed convolution or pixel shuffle leaves. About 1 or less for a rendered image.
@@ -99,6 +116,78 @@ def colour_distance(image: np.ndarray, truth: np.ndarray, sem: np.ndarray) -> fl
         total += count * gaussian_w2(lab_i[sel].astype(np.float64), lab_t[sel].astype(np.float64))
         weight += count
     return total / weight if weight else float("nan")
+
+
+TEXTURE_SIGMAS = (1.0, 2.0, 4.0)
+"""Scales of the texture measure's derivative-of-Gaussian filters, in pixels."""
+TEXTURE_ANGLES = (0.0, np.pi / 4, np.pi / 2, 3 * np.pi / 4)
+TEXTURE_FLOOR = 1.0
+"""Lab lightness units per pixel: gradient energies are compared as log(1 + energy / this)."""
+
+
+def _wrap_pad(z: np.ndarray, r: int) -> np.ndarray:
+    """Pad by r: wrapped along the width (a panorama's heading), reflected at the poles."""
+    z = cv2.copyMakeBorder(z, 0, 0, r, r, cv2.BORDER_WRAP)
+    return cv2.copyMakeBorder(z, r, r, 0, 0, cv2.BORDER_REFLECT)
+
+
+def _gradient_energies(image: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """Per scale: (support radius, |oriented derivative of Gaussian| of Lab L as [H,W,angles])."""
+    lum = np.ascontiguousarray(to_lab(image)[..., 0], np.float32)
+    out = []
+    for sigma in TEXTURE_SIGMAS:
+        r = int(np.ceil(3 * sigma))
+        x = np.arange(-r, r + 1, dtype=np.float64)
+        g = np.exp(-(x**2) / (2 * sigma**2))
+        g /= g.sum()
+        dg = -x / sigma**2 * g  # d/dx of the normalised Gaussian
+        padded = _wrap_pad(lum, r)
+        gx = cv2.sepFilter2D(padded, cv2.CV_32F, dg, g, borderType=cv2.BORDER_ISOLATED)[r:-r, r:-r]
+        gy = cv2.sepFilter2D(padded, cv2.CV_32F, g, dg, borderType=cv2.BORDER_ISOLATED)[r:-r, r:-r]
+        # sigma-normalised, so a given edge gives about the same energy at every scale
+        out.append((r, np.abs(np.stack([np.cos(t) * gx + np.sin(t) * gy for t in TEXTURE_ANGLES], -1)) * sigma))
+    return out
+
+
+def _interior(mask: np.ndarray, r: int) -> np.ndarray:
+    """The pixels of ``mask`` whose (2r+1)^2 neighbourhood, padded as the filters pad, is all in it."""
+    kernel = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+    return cv2.erode(_wrap_pad(mask.astype(np.uint8), r), kernel, borderType=cv2.BORDER_ISOLATED)[r:-r, r:-r] > 0
+
+
+def _log_stats(energies: np.ndarray) -> np.ndarray:
+    """log(1 + x / TEXTURE_FLOOR) of the mean and standard deviation of [N, angles] energies."""
+    px = energies.astype(np.float64)
+    return np.log1p(np.concatenate([px.mean(0), px.std(0)]) / TEXTURE_FLOOR)
+
+
+def texture_distances(image: np.ndarray, truth: np.ndarray, sem: np.ndarray) -> dict[int, tuple[float, int]]:
+    """{class: (texture distance, pixel count)} for the classes the measure can see (see the module)."""
+    _check(image, truth)
+    if sem.shape != image.shape[:2]:
+        raise ValueError(f"semantic map {sem.shape} does not match the images {image.shape[:2]}")
+    ours, theirs = _gradient_energies(image), _gradient_energies(truth)
+    out = {}
+    for cls, count in zip(*np.unique(sem, return_counts=True)):
+        if count < MIN_CLASS_PIXELS:
+            continue
+        mask = sem == cls
+        diffs = []
+        for (r, e_i), (_, e_t) in zip(ours, theirs):
+            inner = _interior(mask, r)
+            if inner.sum() < MIN_CLASS_PIXELS:
+                continue
+            diffs.append(_log_stats(e_i[inner]) - _log_stats(e_t[inner]))
+        if diffs:
+            out[int(cls)] = (float(np.sqrt(np.mean(np.concatenate(diffs) ** 2))), int(count))
+    return out
+
+
+def texture_distance(image: np.ndarray, truth: np.ndarray, sem: np.ndarray) -> float:
+    """Per-class texture statistics distance, weighted by class area; NaN when no class is seen."""
+    per_class = texture_distances(image, truth, sem)
+    weight = sum(n for _, n in per_class.values())
+    return sum(d * n for d, n in per_class.values()) / weight if weight else float("nan")
 
 
 def edges(image: np.ndarray) -> np.ndarray:

@@ -10,8 +10,9 @@ Two sets of house pairs are measured:
 
 On both, every panorama is compared at the dreamer's resolution with its ground truth
 (``truth.py``: A's geometry rendered with the materials of the room of B its texture came from),
-and so are the baselines on the same panoramas: ``identity`` (A unchanged) and ``transfer``
-(per-class colour transfer, ``transfer.py``); ``learned`` is the dreamer (the exported houses
+and so are the baselines on the same panoramas: ``identity`` (A unchanged), ``transfer`` (per-class
+colour transfer) and ``shading`` (A's shading times B's class mean colour; both ``transfer.py``);
+``learned`` is the dreamer (the exported houses
 themselves when the dream stage ran it, else dreamt afresh). ``fidelity.py`` defines the
 measures. Texture consistency is judged by a fixed descriptor (per class group, Lab statistics
 and edge energy) that none of the models compared was trained with, on every candidate and on
@@ -44,7 +45,7 @@ from stages.dreamer.truth import GroundTruth
 from stages.world.catalog import MPCAT40_INDEX
 
 MODELS = {"full": CHECKPOINT, "full_at_ablation": FULL_AT_ABLATION, "noreg": ABLATION_CHECKPOINT}
-CANDIDATES = ("learned", "transfer", "identity")
+CANDIDATES = ("learned", "shading", "transfer", "identity")
 JUDGE_GROUPS = {"floor": (MPCAT40_INDEX["floor"],), "wall": (MPCAT40_INDEX["wall"],), "ceiling": (MPCAT40_INDEX["ceiling"],)}
 
 
@@ -176,7 +177,8 @@ class Scores:
         if truth is not None and not peaks_only:
             row.update(psnr=fidelity.psnr(image, truth), ssim=fidelity.ssim(image, truth),
                        colour_distance=fidelity.colour_distance(image, truth, sem),
-                       structure=fidelity.structure_score(image, truth))
+                       structure=fidelity.structure_score(image, truth),
+                       texture_distance=fidelity.texture_distance(image, truth, sem))
         self.rows.append(row)
         if sem is not None:
             self.judged.setdefault(house, []).append((texture_descriptor(image, sem), label))
@@ -228,7 +230,8 @@ class Measurer:
         vps = list(pair.plan.texture_source)
         out = {"identity": {vp: read_pano(self.ds.pano_path(pair.a.scan, vp)) for vp in vps}}
         exported = {vp: read_pano(p) for vp, p in pair.exported.items()}
-        out["transfer"] = exported if pair.method == "transfer" else transfer_panoramas(self.root, pair.a, pair.b, pair.plan)
+        for method in ("shading", "transfer"):
+            out[method] = exported if pair.method == method else transfer_panoramas(self.root, pair.a, pair.b, pair.plan, method)
         if pair.method == "ked":
             out["learned"] = exported
         elif "full" in self.models:

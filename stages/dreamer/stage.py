@@ -170,7 +170,7 @@ class DreamStage(Stage):
             step = int(ckpt.get("step", 0))
             images = dream_panoramas(model, root, a, b, plan, tuple(ckpt["resolution"]), self.params.batch, ctx.device)
         else:
-            images = transfer_panoramas(root, a, b, plan)
+            images = transfer_panoramas(root, a, b, plan, self.params.method)
 
         new_of = new_image_ids(scan, [e.image_id for e in a.entries])
         for old, img in images.items():

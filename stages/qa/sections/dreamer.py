@@ -1,4 +1,4 @@
-"""The dreamer: its dreams against ground-truth swaps and two baselines, its ablation, its last
+"""The dreamer: its dreams against ground-truth swaps and three baselines, its ablation, its last
 image grids and loss curves."""
 from __future__ import annotations
 
@@ -21,15 +21,16 @@ FIDELITY_ROWS = (
     ("ssim", "SSIM against the truth", "higher"),
     ("colour_distance", "colour distance per class (Lab W2)", "lower"),
     ("structure", "structure (edge F1 against the truth)", "higher"),
+    ("texture_distance", "texture distance per class (oriented gradient energy)", "lower"),
     ("texture_gap", "texture consistency gap (fixed judge)", "truth's"),
     ("nyquist_peak", "spectral peak at Nyquist (checkerboard)", "truth's"),
     ("period4_peak", "spectral peak at period 4", "truth's"),
 )
-MODEL_ROWS = ("step", "alpha_last", "psnr", "colour_distance", "structure", "nyquist_peak", "texture_gap",
+MODEL_ROWS = ("step", "alpha_last", "psnr", "colour_distance", "structure", "texture_distance", "nyquist_peak", "texture_gap",
               "semantic_mae", "frechet_clip")
-SHOWN = ("A", "B", "learned", "transfer", "truth")
+SHOWN = ("A", "B", "learned", "shading", "transfer", "truth")
 SHOWN_LABELS = {"A": "A (semantics; identity)", "B": "B's source view (texture)", "learned": "learned dreamer",
-                "transfer": "colour transfer", "truth": "ground truth"}
+                "shading": "A's shading, B's colour", "transfer": "colour transfer", "truth": "ground truth"}
 
 
 def build(r: Report) -> dict:
@@ -48,7 +49,10 @@ def build(r: Report) -> dict:
         "Ground truth: house A's geometry, lights and camera rendered with the wall, floor, ceiling and object "
         "materials of the room of house B whose view dressed the panorama (Algorithm 1's choice). Every image is "
         f"compared at the dreamer's resolution ({_size(values)}). Baselines on the same panoramas: identity (A "
-        "unchanged) and colour transfer (per semantic class, A's Lab statistics matched to B's view's).",
+        "unchanged), colour transfer (per semantic class, A's Lab statistics matched to B's view's) and shading "
+        "(per semantic class, A's luma over its class mean times B's view's class mean colour). The texture "
+        "distance compares, per class, the mean and spread of oriented gradient energies at 3 scales inside the "
+        "class (0 is the truth's texture; a flat fill of the right colour scores far).",
     ]
     for key, title in (("exported", "exported dreamt houses"), ("heldout", "held-out pairs, dreamt afresh")):
         block = values.get(key, {})

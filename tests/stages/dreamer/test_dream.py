@@ -132,3 +132,44 @@ def test_qa_dreams_a_checkpoint_once_when_another_holds_the_same_weights():
     rows = Measurer.model_rows(stub, [pair], "no truth here", SimpleNamespace(clip=None), classes=False)
     assert dreamt == ["full", "noreg"]
     assert rows["full_at_ablation"] == rows["full"] and set(rows) == {"full", "full_at_ablation", "noreg"}
+
+
+def test_dream_by_shading_writes_the_baseline_and_qa_scores_it_beside_the_others(dataset):
+    """``method: shading`` needs no checkpoint and writes each view of A recoloured from its source
+    view of B; QA's candidates on a pair are every method, the exported one read back from disk."""
+    from schemas.layout import Dataset
+    from stages.dreamer.data import read_classes
+    from stages.dreamer.metrics import CANDIDATES, Measurer, exported_pairs
+    from stages.dreamer.transfer import shading_transfer
+
+    root, _ = dataset
+    (root / "checkpoints" / "dreamer.pt").unlink()
+    stage = DreamStage(SimpleNamespace(dream=DreamConfig(num_houses=2, method="shading"), seed=0))
+    assert all("dreamer.pt" not in str(p) for p in stage.inputs(root, "dream0000"))
+    out = run_task(root, stage, "dream0000", "s1")
+    house = json.loads((out / "houses" / "dream0000.json").read_text())
+    meta = house["dream"]
+    assert meta["method"] == "shading"
+    a, b = load_house(root, meta["house_a"]), load_house(root, meta["house_b"])
+    source = {vp: s["source_viewpoint"] for s in meta["room_mapping"] for vp in a.rooms[s["room"]]}
+    source.update({k["viewpoint"]: k["source_viewpoint"] for k in meta["key_node_mapping"]})
+    pano = lambda scan, vp, kind="rgb": root / "panos" / scan / f"{vp}.{kind}.{'jpg' if kind == 'rgb' else 'png'}"
+    for new, old in meta["vp_mapping"].items():
+        want = shading_transfer(read_pano(pano(a.scan, old)), read_classes(pano(a.scan, old, "sem")),
+                                read_pano(pano(b.scan, source[old])), read_classes(pano(b.scan, source[old], "sem")))
+        got = read_pano(out / "panos" / "dream0000" / f"{new}.rgb.jpg")
+        assert np.abs(got.astype(float) - want).mean() < 3, new
+
+    for rel in ("houses", "panos/dream0000", "connectivity", "rooms"):  # publish the house as the stage would
+        (root / rel).mkdir(parents=True, exist_ok=True)
+        for f in (out / rel).iterdir():
+            if f.is_file():
+                (root / rel / f.name).write_bytes(f.read_bytes())
+    [pair] = [p for p in exported_pairs(root, 5) if p.scan == "dream0000"]
+    measurer = SimpleNamespace(root=root, ds=Dataset(root), models={})
+    named = Measurer.candidates(measurer, pair)
+    assert set(named) == set(CANDIDATES) - {"learned"} and "shading" in CANDIDATES
+    assert all(set(images) == set(pair.plan.texture_source) for images in named.values())
+    vp = next(iter(pair.exported))
+    assert np.array_equal(named["shading"][vp], read_pano(pair.exported[vp]))  # the exported dream, as written
+    assert not np.array_equal(named["transfer"][vp], named["shading"][vp])
