@@ -27,7 +27,7 @@ def run() -> list[dict]:
         for scan, _, depth in HOUSES:
             out = Path(tmp) / scan
             cfg = load_config("default", overrides=dl.overrides() + [
-                f"world.mp3d_scans=[{scan}]", "world.mp3d_heldout_split=''", "world.on_missing_viewpoint=skip"])
+                f"world.scans=[{scan}]", "world.mp3d_heldout_split=''", "world.on_missing_viewpoint=skip"])
             wall, cpu = time.perf_counter(), time.process_time()
             run_pipeline(cfg, out, ["world"], RunOptions(progress=False, workers=1), echo=lambda *_: None)
             wall, cpu = time.perf_counter() - wall, time.process_time() - cpu

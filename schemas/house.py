@@ -45,6 +45,8 @@ class RoomRecord(BaseModel):
     type: str
     bbox: list[float] = Field(min_length=4, max_length=4, description="xmin, ymin, xmax, ymax (m)")
     polygon: list[list[float]] = Field(min_length=3, description="floor outline, counter-clockwise (m)")
+    level: int | None = Field(None, description="twin houses: the level (storey or landing) the room is on")
+    floor: float | None = Field(None, description="twin houses: the room's median floor height (m, world z)")
 
     @field_validator("bbox")
     @classmethod
@@ -74,6 +76,7 @@ class ObjectRecord(BaseModel):
     center: list[float] = Field(min_length=3, max_length=3)
     size: list[float] = Field(min_length=3, max_length=3)
     yaw: float
+    source_id: str | None = Field(None, description="twin houses: the REVERIE objId the object was placed from")
 
     @field_validator("center", "size")
     @classmethod
@@ -204,5 +207,12 @@ class HouseFile(BaseModel):
         return house.check(path)
 
     def dumps(self) -> str:
-        return json.dumps(self.model_dump(mode="json"), separators=(",", ":"))
+        # The twins' optional fields (a room's level and floor, an object's source_id) are left
+        # out where unset, so procedural and mp3d house files stay as they were.
+        data = self.model_dump(mode="json")
+        for record in data["rooms"] + data["objects"]:
+            for key in ("level", "floor", "source_id"):
+                if record.get(key, 0) is None:
+                    del record[key]
+        return json.dumps(data, separators=(",", ":"))
 

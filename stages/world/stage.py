@@ -1,7 +1,8 @@
 """The world stage: the source houses, one per task, from a source, in the dataset layout of DESIGN.md.
 
 ``world.source`` picks the reader (``stages/world/sources/``): ``procedural`` (default, no external
-data) generates furnished houses; ``mp3d`` reads a Matterport3D download. Each writes, per house,
+data) generates furnished houses; ``mp3d`` reads a Matterport3D download; ``twin`` builds houses
+around the real Matterport3D graphs, with REVERIE's objects and R2R's instructions. Each writes, per house,
 ``connectivity/<scan>_connectivity.json``, ``panos/<scan>/``, ``houses/<scan>.json`` and its seed
 episodes ``annotations/source/<scan>.json``; ``finish`` merges the episodes into
 ``annotations/R2R_source.json``.
@@ -24,7 +25,9 @@ from stages.world.sources.procedural import pose_matrix  # noqa: F401  (its old 
 class WorldConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    source: Literal["procedural", "mp3d"] = Field("procedural", description="Where houses come from: procedural (generated) or mp3d (a Matterport3D download).")
+    source: Literal["procedural", "mp3d", "twin"] = Field(
+        "procedural", description="Where houses come from: procedural (generated), mp3d (a Matterport3D download) or twin "
+                                  "(the real Matterport3D graphs and R2R's instructions, with procedural geometry around them).")
     scan_prefix: str = Field("proc", description="Procedural: scan ids are this prefix and a 4-digit number (no '_').")
     num_train_houses: int = Field(61, ge=0, description="Procedural: source houses for training (R2R has 61).")
     num_heldout_houses: int = Field(11, ge=0, description="Procedural: houses no training stage sees, for unseen evaluation.")
@@ -41,11 +44,14 @@ class WorldConfig(BaseModel):
     write_mesh: bool = Field(True, description="Procedural: also write meshes/<scan>.glb with textures.")
     view_size: list[int] = Field([30, 40], min_length=2, max_length=2, description="Size (h, w) of the views used to list visible objects.")
     mp3d_root: str = Field("", description="mp3d: the folder holding v1/scans/<scan>/ of a Matterport3D download (read only).")
-    connectivity: str = Field("", description="mp3d: folder of the simulator's <scan>_connectivity.json files.")
-    r2r: str = Field("", description="mp3d: folder of the R2R files (R2R_train.json, R2R_val_unseen.json, ...).")
-    mp3d_train_split: str = Field("train", description="mp3d: R2R split whose scans are the train houses and whose instructions seed them.")
-    mp3d_heldout_split: str = Field("val_unseen", description="mp3d: R2R split whose scans are the held-out houses ('' for none).")
-    mp3d_scans: list[str] = Field([], description="mp3d: only these scans of the two splits (empty: all of them).")
+    connectivity: str = Field("", description="mp3d and twin: folder of the simulator's <scan>_connectivity.json files.")
+    r2r: str = Field("", description="mp3d and twin: folder of the R2R files (R2R_train.json, R2R_val_unseen.json, ...).")
+    reverie: str = Field("", description="twin: folder of REVERIE's boxes, BBox/<scan>_<viewpoint>.json files as the REVERIE "
+                                         "repository ships them or one <scan>.json per scan ('' for none: no objects).")
+    category_mapping: str = Field("", description="twin: Matterport's category_mapping.tsv (raw names to mpcat40); needed with reverie.")
+    mp3d_train_split: str = Field("train", description="mp3d and twin: R2R split whose scans are the train houses and whose instructions seed them.")
+    mp3d_heldout_split: str = Field("val_unseen", description="mp3d and twin: R2R split whose scans are the held-out houses ('' for none).")
+    scans: list[str] = Field([], description="mp3d and twin: only these scans of the two R2R splits (empty: all of them).")
     mp3d_face_size: int = Field(1024, ge=8, description="mp3d: side of the download's skybox faces in pixels; a face of another size is an error.")
     mp3d_depth: Literal["auto", "skybox", "undistorted"] = Field("auto", description="mp3d: depth from the simulator's _skybox_depth_small.png, the undistorted depth images, or auto (the first when present).")
     on_missing_viewpoint: Literal["stop", "skip"] = Field("stop", description="mp3d: an included viewpoint without skybox or depth images stops the run, or is left out of the house with a warning.")

@@ -17,4 +17,8 @@ def make_source(params):
         from stages.world.sources.mp3d import Mp3dSource
 
         return Mp3dSource(params)
+    if params.source == "twin":
+        from stages.world.sources.twin import TwinSource
+
+        return TwinSource(params)
     raise ValueError(f"unknown world source {params.source!r}")

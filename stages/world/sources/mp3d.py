@@ -156,13 +156,13 @@ class Mp3dSource:
     def scans(self) -> list[tuple[str, str]]:
         """(scan, split): the train split's scans, then the held-out split's, each sorted."""
         rows = [(scan, split) for split in ("train", "heldout") for scan in sorted(self._episodes.get(split, {}))]
-        if self.p.mp3d_scans:
+        if self.p.scans:
             known = {scan for scan, _ in rows}
-            unknown = [s for s in self.p.mp3d_scans if s not in known]
+            unknown = [s for s in self.p.scans if s not in known]
             if unknown:
-                raise ConfigError(f"world.mp3d_scans: {unknown[:3]} are in neither R2R split "
+                raise ConfigError(f"world.scans: {unknown[:3]} are in neither R2R split "
                                   f"({self.p.mp3d_train_split}, {self.p.mp3d_heldout_split or 'none'})")
-            rows = [(scan, split) for scan, split in rows if scan in set(self.p.mp3d_scans)]
+            rows = [(scan, split) for scan, split in rows if scan in set(self.p.scans)]
         return rows
 
     def connectivity_path(self, scan: str) -> Path:

@@ -209,7 +209,7 @@ def test_locate_room_for_a_panorama_without_region(mp3d_download):
 # ---------------------------------------------------------------- bad input
 
 
-ONE_HOUSE = ["world.mp3d_scans=[synthHouse0]", "world.mp3d_heldout_split=''"]
+ONE_HOUSE = ["world.scans=[synthHouse0]", "world.mp3d_heldout_split=''"]
 
 
 @pytest.fixture
