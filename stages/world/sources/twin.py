@@ -42,7 +42,7 @@ from stages.world.sources.mp3d import Mp3dSource, kept_entries
 from stages.world.twin_objects import NOT_PLACED, SHAPE_OF_CLASS, PlacedObject, place, room_type
 from stages.world.views import visible_instances
 
-SNAP = 0.5  # metres: an object whose bottom is this near its floor stands on it
+SNAP = 0.15  # metres: an object whose bottom is this near its floor stands on it (the boxes put it there within their noise)
 CAMERA_CLEAR = 0.3  # no object within this of a camera's column down to its floor
 
 
@@ -85,6 +85,16 @@ def blocked(scene: o3d.t.geometry.RaycastingScene, graph: twin.TwinGraph) -> tup
         t, prim = out["t_hit"].numpy(), out["primitive_ids"].numpy().astype(np.int64)
         hits.append(np.where(t < length - 1e-3, prim, -1))
     return hits[0], hits[1]
+
+
+def column_hits(scene: o3d.t.geometry.RaycastingScene, graph: twin.TwinGraph) -> np.ndarray:
+    """(N,) first triangle between each camera and its floor below (-1: none): the camera must
+    stand on its own floor, ``height`` below it."""
+    cams = graph.cameras
+    rays = np.c_[cams, np.zeros((len(cams), 2)), -np.ones(len(cams))].astype(np.float32)
+    out = scene.cast_rays(o3d.core.Tensor(rays))
+    t, prim = out["t_hit"].numpy(), out["primitive_ids"].numpy().astype(np.int64)
+    return np.where(t < graph.heights - 0.02, prim, -1)
 
 
 class TwinSource(Mp3dSource):
@@ -198,7 +208,9 @@ class TwinSource(Mp3dSource):
             tris = np.concatenate([c[0] for c in chunks]).reshape(-1, 3)
             scene.add_triangles(o3d.core.Tensor(tris), o3d.core.Tensor(np.arange(len(tris), dtype=np.uint32).reshape(-1, 3)))
             h0, h1 = blocked(scene, graph)
-            culprits, stuck = set(), set()
+            down = column_hits(scene, graph)
+            culprits, stuck = {int(owner[t]) for t in down if t >= 0 and owner[t] >= 0}, set()
+            cameras_blocked = int(((down >= 0) & (owner[np.maximum(down, 0)] < 0)).sum())
             for hits in (h0, h1):
                 for e in np.flatnonzero(hits >= 0):
                     k = int(owner[hits[e]])
@@ -243,7 +255,7 @@ class TwinSource(Mp3dSource):
                 "episodes": len(episodes), "instructions": sum(len(e["instructions"]) for e in episodes),
                 "levels": n_storeys, "multi_level_houses": int(n_storeys > 1), "landings": int(geo.landing.sum()),
                 "stair_edges": len(geo.stair_edges), "steps_dropped": removed["step"], "railings_dropped": removed["railing"],
-                "edges_blocked": edges_blocked, "triangles": len(soup.tris), **dropped_eps, **counts}
+                "edges_blocked": edges_blocked, "cameras_blocked": cameras_blocked, "triangles": len(soup.tris), **dropped_eps, **counts}
 
     def _fit_to_house(self, objects: list[PlacedObject], near: list[int], graph: twin.TwinGraph):
         """Objects stood on their floor, shrunk (twice at most) or dropped where they hold a camera
