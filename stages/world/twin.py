@@ -46,6 +46,7 @@ CORRIDOR = 0.7  # and this far from its edges
 DOOR_HALF = 0.45  # no wall this close to an edge of the level
 STOREY = 1.8  # storeys' floors are at least this far apart
 LEVEL_BAND = 1.0  # a viewpoint this close to a storey's floor is on it
+LANDING_BAND = 0.15  # landings this close in height are one level
 MIN_LEVEL_SHARE = 0.05
 STEP_RISE = 0.18
 TREAD = 0.25  # depth of a step's slab under its top
@@ -96,7 +97,11 @@ def storeys(floors: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     level = gap.argmin(1)
     landing = gap.min(1) > LEVEL_BAND
     refs = list(ref)
-    for i in np.flatnonzero(landing):
+    # landings at one height (within LANDING_BAND, chained in height order) share a level
+    for i in sorted(np.flatnonzero(landing), key=lambda i: floors[i]):
+        if len(refs) > len(ref) and abs(floors[i] - refs[-1]) <= LANDING_BAND:
+            level[i] = len(refs) - 1
+            continue
         level[i] = len(refs)
         refs.append(float(floors[i]))
     return level, np.array(refs), np.arange(len(refs)) >= len(ref)
@@ -271,8 +276,11 @@ def cut_stairwells(graph: TwinGraph, geo_cells: list[Cells], origin: np.ndarray,
             held = c.held.reshape(-1)[near] & ~pad
             hf = c.has_floor.reshape(-1)
             hc = c.has_ceiling.reshape(-1)
+            # a pad's ceiling too low for the line leaving it up a steep stair is raised over it
+            low = c.held.reshape(-1)[near] & pad & c.has_ceiling.reshape(-1)[near] & (ce[near] > ramp + 0.2) & (ce[near] < eye + 0.1)
+            ce[near[low]] = np.maximum(ce[near[low]], eye[low] + HEADROOM + 0.05)
             cut_f = held & (fl[near] > ramp + 0.2) & (fl[near] < eye + HEADROOM)
-            cut_c = held & (ce[near] > ramp + 0.2) & (ce[near] < eye + HEADROOM)
+            cut_c = held & (ce[near] > ramp + 0.2) & (ce[near] < eye + 0.1)
             hf[near[cut_f]] = False
             hc[near[cut_c]] = False
             np.minimum.at(need_floor[k], near[cut_f], ramp[cut_f] - TREAD)
@@ -323,8 +331,10 @@ def _repeat2(values: np.ndarray) -> np.ndarray:
     return np.concatenate([values, values])
 
 
-def slab_triangles(c: Cells, origin: np.ndarray, room_of_vp: np.ndarray, mats: dict, parts: SoupParts) -> None:
-    """Floor and ceiling quads of a level's cells, and the risers between cells of different height."""
+def slab_triangles(c: Cells, origin: np.ndarray, room_of_vp: np.ndarray, mats: dict, parts: SoupParts,
+                   edges: list = ()) -> None:
+    """Floor and ceiling quads of a level's cells, and the risers between cells of different height
+    (``edges``: (a, b, lowest floor, highest camera) of every edge, kept clear of ceiling steps)."""
     ny, nx = c.held.shape
     iy, ix = np.nonzero(c.held)
     x0 = origin[0] + ix * CELL
@@ -362,6 +372,14 @@ def slab_triangles(c: Cells, origin: np.ndarray, room_of_vp: np.ndarray, mats: d
                 corners = np.stack([np.stack([xa, yb, z0], -1), np.stack([xa + CELL, yb, z0], -1),
                                     np.stack([xa + CELL, yb, z1], -1), np.stack([xa, yb, z1], -1)], 1)
                 owner = c.owner[jy, jx]
+            if z is c.ceiling and edges:
+                # a ceiling step where an edge passes under it is left open, as a doorway is
+                mid = corners[:, [0, 2], :2].mean(1)
+                keep = np.ones(len(mid), bool)
+                for a, b, zlo, zhi in edges:
+                    d, _ = _segment_distance(mid, a, b)
+                    keep &= ~((d < DOOR_HALF) & (z0 < zhi + HEADROOM) & (z1 > zlo))
+                corners, owner = corners[keep], owner[keep]
             r = room_of_vp[owner]
             parts.add(quads(corners), _repeat2(np.array([mats[int(q)]["wall"] for q in r], np.int32)),
                       MPCAT40_INDEX["wall"], 0, _repeat2(r))
@@ -395,7 +413,10 @@ def wall_triangles(graph: TwinGraph, lv: int, level: np.ndarray, cells: list[Cel
     bottom, top = plenum_bounds(cells, lv)
     floor = np.pad(bottom, 1)
     ceil = np.pad(top, 1)
-    edges = [(cams[i, :2], cams[j, :2]) for i, j in graph.edges if level[i] == lv or level[j] == lv]
+    floors = graph.floors
+    # every edge whose walking span (its lower floor to its higher camera) meets the level's
+    # walls can need a doorway in them: the level's own, and others' passing through its space
+    edges = [(cams[i, :2], cams[j, :2], min(floors[i], floors[j]), max(cams[i, 2], cams[j, 2])) for i, j in graph.edges]
     segs = []  # (p0 (2,), p1 (2,), side cell (y, x) in padded coords, normal (2,))
     for axis in (0, 1):
         if axis == 1:  # boundary between (y, x) and (y, x + 1)
@@ -417,10 +438,12 @@ def wall_triangles(graph: TwinGraph, lv: int, level: np.ndarray, cells: list[Cel
     if not segs:
         return
     mids = np.array([(p0 + p1) / 2 for p0, p1, _ in segs])
+    spans = np.array([(min(floor[y, x] for y, x, _ in sides if held[y, x]), max(ceil[y, x] for y, x, _ in sides if held[y, x]))
+                      for _, _, sides in segs])
     door = np.zeros(len(segs), bool)
-    for a, b in edges:
+    for a, b, zlo, zhi in edges:
         d, _ = _segment_distance(mids, a, b)
-        door |= d < DOOR_HALF
+        door |= (d < DOOR_HALF) & (spans[:, 0] < zhi) & (spans[:, 1] > zlo)
     quads_out, mat_out, room_out = [], [], []
     for (p0, p1, sides), is_door in zip(segs, door):
         if is_door:
@@ -524,8 +547,10 @@ def build(graph: TwinGraph, rng: np.random.Generator, bank: MaterialBank, room_t
     rooms_for_mats = [_RoomStub(r, kinds[r]) for r in range(n_rooms)]
     mats = _materials(rng, rooms_for_mats, bank)
     parts = SoupParts()
+    spans = [(graph.cameras[i, :2], graph.cameras[j, :2], min(floors[i], floors[j]), max(graph.cameras[i, 2], graph.cameras[j, 2]))
+             for i, j in graph.edges]
     for lv, c in enumerate(cells):
-        slab_triangles(c, origin, room, mats, parts)
+        slab_triangles(c, origin, room, mats, parts, spans)
         if not landing[lv]:
             wall_triangles(graph, lv, level, cells, origin, room, mats, parts)
     stair_mat = bank.add(surface_material(rng, "stairs", "planks", "floor"))

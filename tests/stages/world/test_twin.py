@@ -199,3 +199,16 @@ def test_bad_input_names_file_record_and_field(shared_data, tmp_path):
     with pytest.raises(DataError) as err:
         src.check()
     assert "17DRP5sb8fy" in str(err.value) and "connectivity" in str(err.value)
+
+
+def test_fidelity_report(twins, shared_data, tmp_path):
+    from stages.world.twin_fidelity import main
+
+    out = tmp_path / "fidelity.json"
+    main([str(twins), "--connectivity", str(shared_data / "mp3d" / "connectivity"), "--r2r", str(shared_data / "r2r"),
+          "--reverie", str(shared_data / "reverie" / "bbox_by_scan"), "--out", str(out)])
+    s = json.loads(out.read_text())["summary"]
+    assert s["scans"] == 2 and s["position_max_dev"] <= 1e-6 and s["scans_same_edges"] == 2
+    assert s["r2r_valid"] == s["r2r_distance_ok"] == s["r2r_paths"] > 0
+    assert s["stair_edges"] > 0 and s["stair_edges_seen"] == s["stair_edges"]
+    assert s["visibilities_reproduced"] > 0.5 * s["visibilities"]
