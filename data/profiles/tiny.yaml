@@ -72,8 +72,11 @@ validation:
   agent: {kimnet: {pretrain_updates: 20}, ssr: {pretrain_updates: 60}}
   objectgoal: {min_train_houses: 1, min_heldout_houses: 1}
   backtranslate_paths: 60
-  curve_every: 20
-  curve_episodes: 30
+  # Evaluate every 20 updates on 30 episodes of each split; stop after 3 evaluations without a better
+  # val_seen SPL, or at the cap above.
+  select_every: 20
+  select_episodes: 30
+  patience: 3
   bootstrap: 2000
 filter:
   follower_updates: 60

@@ -25,14 +25,14 @@ from schemas.layout import Dataset
 from stages.clip.model import load_clip
 from stages.nav import data as vdata
 from stages.nav.agents import AGENTS, make_policy
-from stages.nav.agents.common import SUCCESS_M, predict
+from stages.nav.agents.common import predict
 from stages.nav.agents.ssr import ACTIONS as SSR_ACTIONS
 from stages.nav.baselines import random_action_outcomes
 from stages.nav.env import r2r_episodes
 from stages.nav.envdata import EnvData, speaker_tokenizer
 from stages.nav.episodes import goal_categories, house_episodes, nav_episodes, objectgoal_scores, summarise_objectgoal
 from stages.nav.evaluate import R2REvaluation
-from stages.nav.metrics import METRICS
+from stages.nav.metrics import METRICS, score_paths
 from stages.nav.spaces import make_env
 from stages.nav.train import Pool
 from stages.nav.viewstats import ViewTables
@@ -47,8 +47,8 @@ class Run:
     train: list                  # training episodes (NavEpisode)
     pool: object                 # augmentation Pool, or None
     pool_s: float                # seconds building the pool
-    splits: dict[str, list]      # split -> episodes, for the learning curves
-    success_rate: Callable       # (policy, episodes) -> SR, a learning-curve point
+    splits: dict[str, list]      # split -> episodes, for the selection curve
+    point: Callable              # (policy, episodes) -> {"SR", "SPL"}: a selection-curve point
     score: Callable              # policy -> the result's "splits" record
     extra: Callable[[], dict]    # the result's task-specific fields, after training
 
@@ -104,7 +104,7 @@ def instruction_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, 
         return out
 
     return Run(policy, env, source, pool, pool_s, episodes,
-               success_rate=lambda policy, few: _success_rate(data, few, *predict(policy, env, few)),
+               point=lambda policy, few: _curve_point(data, few, *predict(policy, env, few)),
                score=score, extra=dict)
 
 
@@ -138,8 +138,11 @@ def objectgoal_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, d
     def walk(e, episodes):
         return predict(policy, e, nav_episodes(episodes), outcomes=True)
 
-    def success_rate(policy, few) -> float:
-        return float(objectgoal_scores(few, data, *walk(env, few))["SR"].mean()) if few else float("nan")
+    def point(policy, few) -> dict[str, float]:
+        if not few:
+            return {"SR": float("nan"), "SPL": float("nan")}
+        sc = objectgoal_scores(few, data, *walk(env, few))
+        return {"SR": float(sc["SR"].mean()), "SPL": float(sc["SPL"].mean())}
 
     def score(policy) -> dict:
         out = {}
@@ -163,12 +166,15 @@ def objectgoal_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, d
 
     pool = Pool.plain(nav_episodes(generated)) if condition == "S+G" else None
     return Run(policy, env, nav_episodes(train_og), pool, 0.0, splits,
-               success_rate=success_rate, score=score, extra=extra)
+               point=point, score=score, extra=extra)
 
 
-def _success_rate(data, episodes, flat, lens) -> float:
-    """SR of greedy trajectories (a learning-curve point): final viewpoint within 3 m of the goal."""
+def _curve_point(data, episodes, flat, lens) -> dict[str, float]:
+    """SR and SPL of greedy trajectories (a selection-curve point), by the R2R metrics
+    (``metrics.score_paths``) against each episode's reference path."""
+    if not len(episodes):
+        return {"SR": float("nan"), "SPL": float("nan")}
     g = data.graphs
-    ends = flat[np.cumsum(lens) - 1]
-    goals = np.array([g.node(e.scan, e.path[-1]) for e in episodes])
-    return float(np.mean(g.dist(ends, goals) < SUCCESS_M)) if len(episodes) else float("nan")
+    refs = [g.nodes(e.scan, e.path) for e in episodes]
+    sc = score_paths(g, flat, lens, np.concatenate(refs), np.array([len(r) for r in refs], dtype=np.int64))
+    return {"SR": float(sc["SR"].mean()), "SPL": float(sc["SPL"].mean())}

@@ -6,7 +6,8 @@ the paired differences S+G - S and S+G - S+B (houses resampled jointly for both 
 with bootstrap p. An ablation (``<agent>@<setting>=<value>``, trained, or scored at inference
 on the full agent's weights) is a row of its own and is compared with the full agent on the
 same condition ("ablated - full"). The verdict sentence says whether S+G beat S on val_unseen
-by intervals that exclude 0 (docs/validation.md section 5).
+by intervals that exclude 0 (docs/validation.md section 5). Each entry also lists its runs'
+updates to the selected checkpoint (``updates_to_best``) and updates trained (``updates_run``).
 """
 from __future__ import annotations
 
@@ -60,6 +61,9 @@ def summarise_runs(ds: Dataset, runs: list[dict], params) -> dict:
                      "seeds": [r["seed"] for r in rs], "updates": rs[0]["updates"],
                      "train_episodes": rs[0]["train_episodes"], "pool_episodes": rs[0]["pool_episodes"],
                      "parameters": rs[0]["parameters"],
+                     "updates_to_best": [r.get("updates_to_best") for r in rs],
+                     "updates_run": [r.get("updates_run", r["updates"]) for r in rs],
+                     "schedule": rs[0].get("schedule"),
                      "train_seconds": [r["seconds"]["train"] for r in rs], "splits": {}}
             entry["task"] = rs[0].get("task", "instructions")
             for split in SPLITS:
@@ -150,31 +154,58 @@ def verdict(differences: dict) -> dict[str, str]:
     return out
 
 
+def _point(e: dict, split: str, metric: str) -> float:
+    """A curve point's value (runs before selection recorded SR alone, as a float)."""
+    v = e.get(split)
+    if isinstance(v, dict):
+        return v.get(metric, float("nan"))
+    return v if metric == "SR" and v is not None else float("nan")
+
+
 def write_curves(runs: list[dict], path: Path) -> None:
-    """Learning curves per agent: IL loss per decision and val_unseen SR, one line per condition."""
+    """Per agent: the IL loss per decision, and val_seen (solid) and val_unseen (dashed) SR and
+    SPL on the evaluation subsets over updates, one colour per condition, the selected checkpoint
+    of each run marked; the seen/unseen gap is the distance between a colour's two lines."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     agents = sorted({r["agent"] for r in runs if "@" not in r["agent"]})  # ablations: in the tables
-    fig, axes = plt.subplots(len(agents), 2, figsize=(10, 3.2 * len(agents)), squeeze=False)
+    fig, axes = plt.subplots(len(agents), 3, figsize=(14, 3.2 * len(agents)), squeeze=False)
     colours = {"S": "tab:blue", "S+B": "tab:orange", "S+G": "tab:green", "S+Gf": "tab:red"}
+    others = ["tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray"]
+    for i, c in enumerate(sorted({r["condition"] for r in runs} - set(colours))):  # any other condition
+        colours[c] = others[i % len(others)]
     for row, agent in zip(axes, agents):
         for r in sorted((r for r in runs if r["agent"] == agent), key=lambda r: (r["condition"], r["seed"])):
             c = r["curves"]
-            label = r["condition"] if r["seed"] == 0 else None
+            colour = colours[r["condition"]]
+            first = r["seed"] == min(x["seed"] for x in runs if x["agent"] == agent and x["condition"] == r["condition"])
             loss = np.asarray(c["il_loss"])
-            k = max(1, len(loss) // 50)  # a running mean, so that the trend shows through the batch noise
-            smooth = np.convolve(loss, np.ones(k) / k, mode="valid")
-            row[0].plot(np.asarray(c["update"])[k - 1:], smooth, color=colours.get(r["condition"]), alpha=0.7, label=label)
-            if c["evals"]:
-                row[1].plot([e["update"] for e in c["evals"]], [100 * e["val_unseen"] for e in c["evals"]],
-                            color=colours.get(r["condition"]), alpha=0.7, marker="o", ms=3, label=label)
+            if len(loss):
+                k = max(1, len(loss) // 50)  # a running mean, so that the trend shows through the batch noise
+                smooth = np.convolve(loss, np.ones(k) / k, mode="valid")
+                row[0].plot(np.asarray(c["update"])[k - 1:], smooth, color=colour, alpha=0.7,
+                            label=r["condition"] if first else None)
+            if not c["evals"]:
+                continue
+            x = [e["update"] for e in c["evals"]]
+            for ax, metric in ((row[1], "SR"), (row[2], "SPL")):
+                for split, style in (("val_seen", "-"), ("val_unseen", "--")):
+                    ax.plot(x, [100 * _point(e, split, metric) for e in c["evals"]], style, color=colour, alpha=0.7,
+                            marker="o", ms=2.5, label=f"{r['condition']} {split.removeprefix('val_')}" if first else None)
+                best = c.get("updates_to_best")
+                if best is not None:
+                    e = next((e for e in c["evals"] if e["update"] == best), None)
+                    if e is not None:
+                        ax.plot([best], [100 * _point(e, "val_seen", metric)], "*", color=colour, ms=9)
         row[0].set_title(f"{agent}: IL loss per decision")
-        row[1].set_title(f"{agent}: val_unseen SR (%) on a subset")
+        row[1].set_title(f"{agent}: SR (%), seen solid, unseen dashed")
+        row[2].set_title(f"{agent}: SPL (%); * the selected checkpoint")
         for ax in row:
             ax.set_xlabel("update")
-            ax.legend(fontsize=8)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

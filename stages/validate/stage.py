@@ -1,8 +1,11 @@
 """Stage ``validate``: does the generated data help? (docs/validation.md sections 3 and 5)
 
-One task per (agent, condition, seed): train the agent for the agent's fixed number of
-updates on the condition's data and score it on ``val_seen`` (paths of the training houses held
-out of training) and ``val_unseen`` (the held-out houses). The agents (``agents``) are
+One task per (agent, condition, seed): train the agent on the condition's data to the plateau
+of its val_seen SPL (every ``select_every`` updates a fixed val_seen subset is scored, the best
+checkpoint is kept, the run stops after ``patience`` evaluations without a better one or at the
+agent's cap ``updates``; val_unseen is recorded on the curve and never selects), restore the best
+checkpoint and score it on ``val_seen`` (paths of the training houses held out of training) and
+``val_unseen`` (the held-out houses). The agents (``agents``) are
 KED's two backbones and the seed papers' agents, each in its own action space; an agent that
 finds objects (SSR) trains and is scored on object-goal episodes instead (``stages.nav.tasks``:
 conditions S and S+G, SR / SPL in metres and actions, without DONE); with
@@ -12,7 +15,8 @@ as tasks ``<agent>@<setting>=<value>_S_seed<k>``, and switches that act only at 
 Conditions:
 
 * ``S``   source only (``R2R_train`` minus val_seen);
-* ``S+G`` source + generated houses (KED), batches alternating 1:1;
+* ``S+G`` source + generated houses (KED), a source and a pool batch per update (``schedule``
+  accumulate, the default) or alternating 1:1 (alternate);
 * ``S+B`` source + speaker-captioned new paths in the source houses (EnvDrop's back-translation);
 * ``S+Gf`` source + the generated pairs the ``filter`` stage's follower kept (the data flywheel;
   read from ``annotations/R2R_generated_filtered.json``).
@@ -57,9 +61,23 @@ class ValidateConfig(BaseModel):
                                             "all six agents' make validate within 90 min on 2 cores (3: about 2 h).")
     updates: dict[str, int] = Field({"envdrop": 600, "vlnbert": 200, "cnngru": 1000, "kimnet": 300, "ssr": 1000,
                                      "khvr": 100},
-                                    description="Updates per agent, the same for every condition. docs/validation.md 3.7's "
-                                                "rule: updates x s/update <= 240 s with two runs side by side on 2 "
-                                                "cores (VLN-BERT 1.3 s and KHVR 2.6 s an update, measured so).")
+                                    description="The cap of updates per agent, the same for every condition (a run "
+                                                "stops earlier after ``patience``). docs/validation.md 3.7's rule: "
+                                                "updates x s/update <= 240 s with two runs side by side on 2 cores "
+                                                "(VLN-BERT 1.3 s and KHVR 2.6 s an update, measured so).")
+    select_every: int = Field(100, ge=0, description="Updates between evaluations: the val_seen subset's SPL selects "
+                              "the checkpoint, val_unseen is only recorded on the curve (0: none, the last weights "
+                              "are scored).")
+    select_episodes: int = Field(200, ge=1, description="Episodes of each split an evaluation scores (evenly "
+                                 "spaced, the same every time).")
+    patience: int = Field(5, ge=0, description="Evaluations (not updates) without a better val_seen SPL before a "
+                          "run stops (0: train to the cap).")
+    schedule: Literal["accumulate", "alternate"] = Field(
+        "accumulate", description="Augmented conditions: accumulate, one source and one pool batch per update "
+                                  "(EnvDrop's --accumulateGrad: every condition sees S's source batches); or "
+                                  "alternate, source and pool batches 1:1, each its own update.")
+    pool_il_scale: float = Field(3.0, ge=0, description="A pool batch's IL weight over a source batch's (il+a2c "
+                                 "recipe with A2C): EnvDrop's ml_weight 0.6 for augmented, 0.2 for source batches.")
     batch_size: int = Field(32, description="Episodes per update.")
     rl: bool = Field(True, description="A2C on sampled actions besides IL (EnvDrop's and VLN-BERT's training).")
     agent: dict[str, dict] = Field({}, description="Per-agent setting overrides, e.g. {envdrop: {envdrop: none}} "
@@ -79,8 +97,6 @@ class ValidateConfig(BaseModel):
     val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
     backtranslate_paths: int = Field(3000, description="New paths in the train houses the speaker captions (S+B).")
     backtranslate_dropout: float = Field(0.4, description="Environmental dropout of the S+B speaker and follower.")
-    curve_every: int = Field(100, description="Updates between learning-curve evaluations (0: none).")
-    curve_episodes: int = Field(200, description="Episodes of each split a learning-curve point scores.")
     bootstrap: int = Field(10_000, description="Bootstrap replicates of the intervals.")
 
     @field_validator("agent_conditions")
@@ -165,7 +181,7 @@ class ValidateStage(Stage):
         import dataclasses
 
         from stages.nav.tasks import instruction_run, objectgoal_run
-        from stages.nav.train import train
+        from stages.nav.train import Selection, train
 
         p = self.params
         agent, condition, seed, switch = parse_task(ctx.task)
@@ -177,20 +193,27 @@ class ValidateStage(Stage):
         r = setup(ctx.data, p, agent, condition, cfg, ctx.seed, ctx.device)
         policy = r.policy
 
-        def curve_point(policy) -> dict:
-            """SR on an evenly spaced subset of each split (a learning-curve point)."""
-            return {s: r.success_rate(policy, eps[:: max(1, len(eps) // p.curve_episodes)][:p.curve_episodes])
-                    for s, eps in r.splits.items()}
+        subsets = {s: eps[:: max(1, len(eps) // p.select_episodes)][:p.select_episodes]
+                   for s, eps in r.splits.items()}  # fixed: the same episodes at every evaluation
+        if p.select_every and not subsets["val_seen"]:
+            raise CheckFailed(f"{ctx.task}: no val_seen episodes to select the checkpoint on")
+        # Selection reads val_seen only; val_unseen is scored for the curve by a separate callback.
+        select = Selection(p.select_every, p.patience, seen=lambda policy: r.point(policy, subsets["val_seen"]),
+                           watch=lambda policy: {s: r.point(policy, eps) for s, eps in subsets.items()
+                                                 if s != "val_seen"})
 
         bar_steps = iter(step_range(0, getattr(cfg, "pretrain_updates", 0) + updates, f"{ctx.task}"))
         t1 = time.perf_counter()
         curves = train(policy, cfg, r.env, r.train, r.pool, updates, p.batch_size, ctx.seed, rl=p.rl,
-                       curve_every=p.curve_every, evaluate=curve_point, progress=lambda _: next(bar_steps, None))
+                       schedule=p.schedule, pool_il_scale=p.pool_il_scale, select=select,
+                       progress=lambda _: next(bar_steps, None))
         train_s = time.perf_counter() - t1
         t2 = time.perf_counter()
         splits = r.score(policy)
         result = {"agent": f"{agent}@{switch}" if switch else agent, "base_agent": agent, "switch": switch,
-                  "condition": condition, "seed": seed, "updates": updates, **r.extra(),
+                  "condition": condition, "seed": seed, "updates": updates, "updates_run": curves.updates_run,
+                  "updates_to_best": curves.updates_to_best, "stopped": curves.stopped, "schedule": p.schedule,
+                  **r.extra(),
                   "config": {k: v for k, v in vars(cfg).items()},
                   "parameters": sum(x.numel() for x in policy.parameters()),
                   "train_episodes": len(r.train), "pool_episodes": len(r.pool) if r.pool is not None else 0,
@@ -203,7 +226,7 @@ class ValidateStage(Stage):
         result["seconds"] = {"pool": round(r.pool_s, 2), "train": round(train_s, 2),
                              "evaluate": round(time.perf_counter() - t2, 2)}
         ctx.write_json(ctx.out.validate_run_path(ctx.task), result)
-        return {"runs": 1, "updates": updates}
+        return {"runs": 1, "updates": curves.updates_run}
 
     def finish(self, ctx: TaskContext) -> dict[str, float]:
         from stages.validate.results import summarise_runs, write_curves

@@ -2,9 +2,12 @@
 
 A table shaped like KED's Table 1 (val seen / val unseen: TL, NE, SR, SPL, means over seeds with
 95% bootstrap intervals), the paired differences S+G - S and S+G - S+B, the sanity rows, the
-learning curves and one plain sentence per agent. Absent until ``make validate`` has run.
+updates to the selected (best val_seen SPL) checkpoint per agent and condition, the curves of
+val_seen and val_unseen over updates, and one plain sentence per agent. Absent until ``make validate`` has run.
 """
 from __future__ import annotations
+
+import numpy as np
 
 from schemas.errors import read_json
 from stages.qa.builder import Report, section, table
@@ -30,7 +33,9 @@ def build(r: Report) -> dict:
     r.metrics["validation"] = {"verdict": m["verdict"], "differences": m["differences"],
                                "means": {a: {c: {s: {k: v["mean"] for k, v in e["splits"][s]["mean"].items()}
                                                  for s in e["splits"]} for c, e in conds.items()}
-                                         for a, conds in m["results"].items()}}
+                                         for a, conds in m["results"].items()},
+                               "updates_to_best": {a: {c: e.get("updates_to_best") for c, e in conds.items()}
+                                                   for a, conds in m["results"].items()}}
     cols = [("TL", False), ("NE", False), ("SR", True), ("SPL", True)]
     headers = ["agent", "paper", "condition", "seeds", "updates"] + [f"{s} {k}" for s in ("seen", "unseen") for k, _ in cols]
     rows, ablation_rows = [], []
@@ -64,6 +69,19 @@ def build(r: Report) -> dict:
                               _cell(d["SPL"], True), _cell(d["NE"], False)])
     diffs = table(["agent", "difference", "split", "SR (points)", "SR p", "SPL (points)", "NE (m)"], drows,
                   "Paired differences: the same evaluation episodes, houses resampled jointly for both conditions.")
+    sel_rows = []
+    for agent, conds in m["results"].items():
+        for cond, e in conds.items():
+            best = [b for b in e.get("updates_to_best", []) if b is not None]
+            if "@" in agent or not best:
+                continue
+            ran = e.get("updates_run", [])
+            sel_rows.append([agent, cond, e.get("schedule") or "-", e["updates"], f"{np.mean(best):.0f}",
+                             ", ".join(str(b) for b in best), ", ".join(str(n) for n in ran)])
+    selection = table(["agent", "condition", "schedule", "cap", "updates to best (mean)", "per seed", "updates run"],
+                      sel_rows, "Training to the plateau: each run keeps the checkpoint with the best SPL on a fixed "
+                      "val_seen subset (never val_unseen) and stops after validation.patience evaluations without a "
+                      "better one, or at the cap; the tables above score the restored checkpoint.")
     og_rows = []
     for agent, conds in m["results"].items():
         for cond, e in conds.items():
@@ -86,8 +104,10 @@ def build(r: Report) -> dict:
     png = r.data.ds.validate_curves_path
     if png.is_file():
         images.append(r.plot("validation_curves", png.read_bytes(),
-                             "IL loss per decision (running mean) and val_unseen SR on a subset, per condition and seed."))
+                             "IL loss per decision (running mean), and SR and SPL on the evaluation subsets of "
+                             "val_seen (solid) and val_unseen (dashed) over updates, per condition and seed; a star "
+                             "marks the checkpoint selected on val_seen SPL."))
     notes = list(m["verdict"].values()) + m.get("notes", [])
     return section("validation", "Validation: agents trained with and without the generated data",
-                   notes=notes, tables=[main, diffs] + ([ablations] if ablation_rows else [])
+                   notes=notes, tables=[main, diffs] + ([selection] if sel_rows else []) + ([ablations] if ablation_rows else [])
                    + ([objectgoal] if og_rows else []), images=images)

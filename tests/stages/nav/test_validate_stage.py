@@ -13,7 +13,7 @@ from stages.nav.data import json_episodes, mcap_episodes
 from tests.stages.nav.conftest import SHORT, copy_dataset
 
 QUICK = SHORT + ["validation.seeds=2", "validation.agents=[envdrop]", "validation.updates={envdrop: 6}",
-                 "validation.backtranslate_paths=16", "validation.curve_every=3", "validation.curve_episodes=8",
+                 "validation.backtranslate_paths=16", "validation.select_every=3", "validation.select_episodes=8",
                  "validation.bootstrap=200", "validation.batch_size=8", "validation.ablations=none"]
 
 
@@ -40,6 +40,13 @@ def test_validate_writes_results_and_report_and_resumes(tiny, tmp_path):
     assert m["verdict"]["envdrop"].startswith("envdrop: ")
     assert m["sanity"]["stop_at_start"]["val_unseen"]["SR"]["mean"] == 0.0
     assert (root / "validate" / "learning_curves.png").stat().st_size > 1000
+    # Trained to the val_seen plateau: the restored checkpoint's update, both splits on the curve.
+    run = json.loads((root / "validate" / "runs" / "envdrop_S+G_seed0.json").read_text())
+    assert run["schedule"] == "accumulate" and 3 <= run["updates_to_best"] <= run["updates_run"] <= 6
+    assert [e["update"] for e in run["curves"]["evals"]] == list(range(3, run["updates_run"] + 1, 3))
+    assert all(set(e[s]) == {"SR", "SPL"} for e in run["curves"]["evals"] for s in ("val_seen", "val_unseen"))
+    assert res["S+G"]["updates_to_best"] == [json.loads((root / "validate" / "runs" / f"envdrop_S+G_seed{k}.json")
+                                                        .read_text())["updates_to_best"] for k in (0, 1)]
 
     (again,) = _run(root, ["validate"])
     assert again.ran == 0  # resumes: every run is up to date
@@ -47,6 +54,7 @@ def test_validate_writes_results_and_report_and_resumes(tiny, tmp_path):
     _run(root, ["qa"])
     qa = json.loads((root / "qa" / "metrics.json").read_text())
     assert qa["validation"]["verdict"] == m["verdict"]
+    assert qa["validation"]["updates_to_best"]["envdrop"]["S+G"] == res["S+G"]["updates_to_best"]
     assert "Validation: agents trained with and without the generated data" in (root / "qa" / "report.html").read_text()
 
 
