@@ -51,6 +51,18 @@ def house_record(house: House, graph: NavGraph, scan: str, split: str, seed: int
                      pano=PanoInfo(width=width, height=height, convention=EQUIRECT_CONVENTION))
 
 
+def render_panoramas(ctx: TaskContext, renderer: Renderer, scan: str, ids, positions, p) -> list:
+    """Render and write every viewpoint's panoramas (``panos/<scan>/``); returns each one's visible
+    instances per view, for its house record."""
+    views = []
+    for i, vp in enumerate(ids):
+        frame = renderer.pano(positions[i], p.pano_width, p.pano_height)
+        for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
+            ctx.write_bytes(ctx.out.panos_dir(scan) / f"{vp}.{suffix}", data)
+        views.append(visible_instances(frame.inst, tuple(p.view_size)))
+    return views
+
+
 class ProceduralSource:
     """Houses ``<scan_prefix>0000``..: the first ``num_train_houses`` train, the rest held out."""
 
@@ -79,12 +91,7 @@ class ProceduralSource:
         graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
         visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
         ctx.write_json(ctx.out.connectivity_path(scan), connectivity(graph, visible))
-        views = []
-        for i, vp in enumerate(graph.ids):
-            frame = renderer.pano(graph.positions[i], p.pano_width, p.pano_height)
-            for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
-                ctx.write_bytes(ctx.out.panos_dir(scan) / f"{vp}.{suffix}", data)
-            views.append(visible_instances(frame.inst, tuple(p.view_size)))
+        views = render_panoramas(ctx, renderer, scan, graph.ids, graph.positions, p)
         record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)
         ctx.write_text(ctx.out.house_path(scan), record.dumps())
         if p.write_mesh:

@@ -39,8 +39,8 @@ from stages.world.layout import Layout
 from stages.world.materials import OBJECT_SLOTS, MaterialBank, object_material
 from stages.world.render import Renderer
 from stages.world.sources.mp3d import Mp3dSource, kept_entries
+from stages.world.sources.procedural import render_panoramas
 from stages.world.twin_objects import NOT_PLACED, SHAPE_OF_CLASS, PlacedObject, place, room_type
-from stages.world.views import visible_instances
 
 SNAP = 0.15  # metres: an object whose bottom is this near its floor stands on it (the boxes put it there within their noise)
 CAMERA_CLEAR = 0.3  # no object within this of a camera's column down to its floor
@@ -236,12 +236,7 @@ class TwinSource(Mp3dSource):
 
         ctx.write_text(ctx.out.connectivity_path(scan), dump_connectivity(out_entries))
         renderer = Renderer(house, nthreads=ctx.threads)
-        views = []
-        for k, vp in enumerate(graph.ids):
-            frame = renderer.pano(graph.cameras[k], p.pano_width, p.pano_height)
-            for suffix, data in renderer.encode(frame, p.jpeg_quality).items():
-                ctx.write_bytes(ctx.out.panos_dir(scan) / f"{vp}.{suffix}", data)
-            views.append(visible_instances(frame.inst, tuple(p.view_size)))
+        views = render_panoramas(ctx, renderer, scan, graph.ids, graph.cameras, p)
         record = self._record(scan, split, ctx.seed, graph, geo, kinds, kept_objects, views)
         ctx.write_text(ctx.out.house_path(scan), record.check(LAYOUT.house_path(scan)).dumps())
         if p.write_mesh:
