@@ -212,3 +212,17 @@ def test_fidelity_report(twins, shared_data, tmp_path):
     assert s["r2r_valid"] == s["r2r_distance_ok"] == s["r2r_paths"] > 0
     assert s["stair_edges"] > 0 and s["stair_edges_seen"] == s["stair_edges"]
     assert s["visibilities_reproduced"] > 0.5 * s["visibilities"]
+
+
+def test_qa_twins_section(twins):
+    """The report's twin section: the world stage's counts and, with the public files the run
+    read still at hand, the fidelity measures."""
+    from stages.qa.builder import Report, ReportData
+    from stages.qa.sections import twins as twins_section
+
+    r = Report(ReportData.load(twins), None, "clip", 0, "cpu")
+    out = twins_section.build(r)
+    assert out["absent"] is None and len(out["tables"]) == 2
+    m = r.metrics["twins"]
+    assert m["built"]["twins"] == len(SCANS) and m["built"]["edges_blocked"] == 0
+    assert m["fidelity"]["r2r_distance_ok"] == m["fidelity"]["r2r_paths"] > 0
