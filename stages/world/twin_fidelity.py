@@ -25,8 +25,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from schemas.connectivity import load_connectivity
+from schemas.connectivity import SUFFIX, load_connectivity
 from schemas.house import HouseFile
+from schemas.layout import Dataset
 from schemas.r2r import load_r2r, path_problem
 from schemas.reverie import load_scan_boxes
 from stages.lib.graphlib import Graph
@@ -37,9 +38,10 @@ STAIR_RISE = 0.5
 
 
 def scan_fidelity(root: Path, scan: str, connectivity: Path, episodes: list, reverie: Path | None) -> dict:
-    house = HouseFile.load(root / "houses" / f"{scan}.json")
-    _, real = load_connectivity(connectivity / f"{scan}_connectivity.json")
-    _, ours = load_connectivity(root / "connectivity" / f"{scan}_connectivity.json")
+    ds = Dataset(root)
+    house = HouseFile.load(ds.house_path(scan))
+    _, real = load_connectivity(connectivity / f"{scan}{SUFFIX}")
+    _, ours = load_connectivity(ds.connectivity_path(scan))
     inc = [e for e in real if e.included]
     same_ids = [e.image_id for e in ours] == [e.image_id for e in inc]
     dev = float(np.abs(np.array([e.position for e in ours]) - np.array([e.position for e in inc])).max()) if same_ids else math.inf
@@ -83,13 +85,13 @@ def scan_fidelity(root: Path, scan: str, connectivity: Path, episodes: list, rev
         if floor[hi] - floor[lo] < STAIR_RISE:
             continue
         stairs += 1
-        sem = cv2.imread(str(root / "panos" / scan / f"{lo}.sem.png"), cv2.IMREAD_UNCHANGED)
+        sem = cv2.imread(str(ds.pano_path(scan, lo, "sem")), cv2.IMREAD_UNCHANGED)
         w = sem.shape[1]
         d = pos[hi] - pos[lo]
         col = int(((math.atan2(d[0], d[1]) / (2 * math.pi) + 0.5) % 1.0) * w)
         window = np.take(sem, range(col - w // 12, col + w // 12), axis=1, mode="wrap")
         stairs_seen += (window == MPCAT40_INDEX["stairs"]).mean() > 0.02
-    holes = [float((cv2.imread(str(root / "panos" / scan / f"{e.image_id}.depth.png"), cv2.IMREAD_UNCHANGED) == 0).mean())
+    holes = [float((cv2.imread(str(ds.pano_path(scan, e.image_id, "depth")), cv2.IMREAD_UNCHANGED) == 0).mean())
              for e in ours]
     out.update(stair_edges=stairs, stair_edges_seen=int(stairs_seen), hole_share=float(np.mean(holes)),
                panos_with_holes=float(np.mean(np.array(holes) > 0)))
@@ -129,7 +131,7 @@ def main(argv=None) -> None:
             if ep.distance is not None:  # the test split has neither path nor distance
                 by_scan.setdefault(ep.scan, []).append(ep)
     rows = []
-    for house in sorted((args.dataset / "houses").glob("*.json")):
+    for house in sorted(Dataset(args.dataset).houses_dir.glob("*.json")):
         if json.loads(house.read_text()).get("source") != "twin":
             continue
         rows.append(scan_fidelity(args.dataset, house.stem, args.connectivity, by_scan.get(house.stem, []), args.reverie))

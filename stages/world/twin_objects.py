@@ -246,9 +246,8 @@ def place(obj: ReverieObject, mpcat40: str, cameras: dict[str, np.ndarray]) -> t
 # ---------------------------------------------------------------- room types from their objects
 
 # (room type, the raw-name words or mpcat40 classes that make it, where the rule comes from).
-# The first rule any object of a room matches decides its type; the order puts the rules whose
-# objects are the most specific first (a bathroom may hold a towel rack and a cabinet, a bedroom a
-# desk). Region names are Matterport3D's (niessner/Matterport data_organization.md, region labels).
+# The rule that most of a room's objects match decides its type; on a tie the earlier rule wins,
+# and the order puts the rules whose objects are the most specific first (a bedroom may hold a desk). Region names are Matterport3D's (niessner/Matterport data_organization.md, region labels).
 ROOM_RULES: tuple[tuple[str, frozenset[str], str], ...] = (
     ("bathroom", frozenset({"shower", "bathtub", "bath tub", "toilet"}),
      "Matterport region 'a': 'should have a toilet and a sink'; a shower or tub is only ever in one"),
@@ -283,16 +282,19 @@ def _matches(words: frozenset[str], name: str, mpcat40: str) -> bool:
 def room_type(objects: list[tuple[str, str]], *, stairs: bool = False, hallway: bool = False) -> tuple[str, str]:
     """(type, the rule that decided it) of a room from its objects' (raw name, mpcat40 class).
 
-    A room that is part of a staircase is ``stairs``; otherwise the first rule of ``ROOM_RULES``
-    that an object matches; a room with none that the partition found as a key-node corridor is a
+    A room that is part of a staircase is ``stairs``; otherwise the rule of ``ROOM_RULES`` that
+    most of its objects match (ties: the earlier rule); a room with none that the partition found as a key-node corridor is a
     ``hallway`` (KED's key nodes: the corridors and doorways every route passes); else ``other
     room`` (Matterport region 'z': 'clearly a room, but the function is not clear')."""
     if stairs:
         return "stairs", "a landing between levels"
     names = [(n.lower().replace("_", " ").replace("#", " ").strip(), c) for n, c in objects]
-    for kind, words, why in ROOM_RULES:
-        if any(_matches(words, n, c) for n, c in names):
-            return kind, why
+    # the rule most of the room's objects match (a large room that holds one toilet and a sofa
+    # group is a living room); ties go to the earlier rule
+    votes = [sum(_matches(words, n, c) for n, c in names) for _, words, _ in ROOM_RULES]
+    if max(votes, default=0) > 0:
+        kind, _, why = ROOM_RULES[votes.index(max(votes))]
+        return kind, why
     if hallway:
         return "hallway", "no typed object; key nodes of the partition (corridors)"
     return "other room", "no object that types a room"

@@ -166,6 +166,8 @@ def test_room_type_rules():
     assert room_type([("bed sheet", "misc")])[0] == "other room"  # the head noun decides: a sheet
     assert room_type([("sofa", "sofa")], stairs=True)[0] == "stairs"
     assert room_type([("washing machine", "appliances")])[0] == "laundry room"
+    # most objects decide: one toilet in a large room with a sofa group
+    assert room_type([("toilet", "toilet"), ("sofa", "sofa"), ("couch", "sofa"), ("coffee table", "table")])[0] == "living room"
 
 
 def test_both_reverie_layouts_read_the_same(shared_data, tmp_path):
