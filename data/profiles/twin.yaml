@@ -21,6 +21,9 @@ clip:
   steps: 3000
 speaker:
   steps: 4000
+  # scored on R2R val_seen (its paths lie in the train houses) against people's references
+  eval_splits: [train]
+  eval_r2r: ../shared/data/r2r/R2R_val_seen.json
 dreamer:
   steps: 300
   batch: 4

@@ -11,6 +11,7 @@ import numpy as np
 
 from pipeline.stage import Stage, TaskContext
 from schemas.layout import LAYOUT, Dataset
+from schemas.r2r import load_r2r
 from stages.clip.model import load_clip
 from stages.speaker.model import checkpoint_dict
 from stages.lib.text import Tokenizer
@@ -34,7 +35,7 @@ class TrainSpeakerStage(Stage):
         ds = Dataset(root)
         scans = ds.houses(self.params.train_splits + self.params.eval_splits)
         # The seed paths' views come from the panoramas, their view indices from connectivity.
-        files = [ds.source_r2r_path, ds.checkpoint_path("clip")]
+        files = [ds.source_r2r_path, ds.checkpoint_path("clip")] + ([Path(self.params.eval_r2r)] if self.params.eval_r2r else [])
         for s in scans:
             files += [ds.house_path(s), ds.connectivity_path(s)]
             files += [ds.pano_path(s, vp) for vp in ds.included_viewpoints(s)]
@@ -45,7 +46,8 @@ class TrainSpeakerStage(Stage):
         root, ds = Path(ctx.root), Dataset(ctx.root)
         clip = load_clip(ds.checkpoint_path("clip"), ctx.device)
         train = load_episodes(root, ds.houses(p.train_splits), clip, ctx.device)
-        held = load_episodes(root, ds.houses(p.eval_splits), clip, ctx.device)
+        held = load_episodes(root, ds.houses(p.eval_splits), clip, ctx.device,
+                             episodes=load_r2r(p.eval_r2r) if p.eval_r2r else None)
         tok = Tokenizer.build([t for ts in train.instructions for t in ts], min_count=p.min_word_count)
         resume = ctx.scratch / "resume.pt"
         model, losses = train_speaker(p, train, tok, ctx.seed, ctx.device, resume, log=ctx.log)

@@ -38,6 +38,9 @@ class SpeakerConfig(TrainerConfig):
     min_word_count: int = Field(1, description="Words seen fewer times in training become <unk>.")
     eval_decoding: Decoding = Field(default_factory=Decoding, description="Decoding of the held-out instructions the metrics score.")
     java_metrics: bool = Field(True, description="Also METEOR (and SPICE where CoreNLP is) when a java is on the PATH (20-90 s to start).")
+    eval_r2r: str = Field("", description="An R2R file whose episodes in the dataset's eval_splits houses are the held-out set, "
+                                          "instead of those houses' seed episodes (the twin profile: R2R_val_seen.json, whose "
+                                          "paths lie in the train houses, with people's references); '' for the seed episodes.")
 
 
 @dataclass
@@ -48,10 +51,10 @@ class EpisodeSet:
     instructions: list[list[str]]
 
 
-def load_episodes(root: Path, scans: list[str], clip, device="cpu") -> EpisodeSet:
-    """Every seed episode of ``scans`` with its trajectory features."""
+def load_episodes(root: Path, scans: list[str], clip, device="cpu", episodes=None) -> EpisodeSet:
+    """Every seed episode of ``scans`` (or every one of ``episodes`` there) with its trajectory features."""
     by_scan: dict[str, list] = {}
-    for ep in Dataset(root).episodes("source"):
+    for ep in Dataset(root).episodes("source") if episodes is None else episodes:
         by_scan.setdefault(ep.scan, []).append(ep)
     parts, texts = [], []
     for scan in scans:
