@@ -13,7 +13,10 @@ For every twin house of DATASET (``houses/<scan>.json`` with ``source: twin``):
   view) visibilities whose view lists the object's instance in ``houses/<scan>.json``;
 - stairs: the share of edges climbing 0.5 m or more whose low end's class panorama shows stairs
   in the edge's direction;
-- holes: the share of panorama pixels with no surface (depth 0).
+- holes: the share of panorama pixels with no surface (depth 0);
+- the exported USD scenes (where the export stage ran): rays from every viewpoint against its
+  depth panorama that hit nothing (holes) or a surface behind the true one (see-through),
+  ``stages.export.view_check``.
 """
 from __future__ import annotations
 
@@ -95,6 +98,12 @@ def scan_fidelity(root: Path, scan: str, connectivity: Path, episodes: list, rev
              for e in ours]
     out.update(stair_edges=stairs, stair_edges_seen=int(stairs_seen), hole_share=float(np.mean(holes)),
                panos_with_holes=float(np.mean(np.array(holes) > 0)))
+    # the exported USD scene, ray-cast from every viewpoint against its depth panorama
+    if ds.scene_path(scan).is_file():
+        from stages.export.view_check import view_errors
+
+        total, _ = view_errors(ds.scene_path(scan), ds.panos_dir(scan), ours)
+        out.update(usd_rays=total.rays, usd_holes=total.holes, usd_see_through=total.see_through)
     return out
 
 
@@ -114,6 +123,8 @@ def summarise(rows: list[dict]) -> dict:
         "visibilities_reproduced": sum(r["visibilities_reproduced"] for r in rows),
         "stair_edges": sum(r["stair_edges"] for r in rows), "stair_edges_seen": sum(r["stair_edges_seen"] for r in rows),
         "hole_share": float(np.average([r["hole_share"] for r in rows], weights=[r["viewpoints"] for r in rows])),
+        "usd_rays": sum(r.get("usd_rays", 0) for r in rows), "usd_holes": sum(r.get("usd_holes", 0) for r in rows),
+        "usd_see_through": sum(r.get("usd_see_through", 0) for r in rows),
     }
 
 

@@ -64,6 +64,9 @@ def build(r: Report) -> dict:
             ["stair edges (>= 0.5 m) with stairs in the view along them",
              f"{fidelity['stair_edges_seen']} of {fidelity['stair_edges']}"],
             ["panorama pixels with no surface (holes)", round(fidelity["hole_share"], 5)],
+            ["USD scenes against the depth panoramas: holes, see-through (share of rays)",
+             f"{fidelity['usd_holes'] / max(fidelity['usd_rays'], 1):.5f}, {fidelity['usd_see_through'] / max(fidelity['usd_rays'], 1):.5f}"
+             if fidelity["usd_rays"] else "no scenes (the export stage has not run)"],
         ], "Against the public files the run read (stages.world.twin_fidelity)."))
     else:
         notes.append(f"The fidelity measures need the public files the run read (world.connectivity "
