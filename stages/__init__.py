@@ -19,10 +19,12 @@ REGISTRY: list[tuple[str, str, str, str]] = [
     ("filter", "filter", "stages.filter.stage:FilterStage", "stages.filter.stage:FilterConfig"),
     ("export", "export", "stages.export.stage:ExportStage", "stages.export.stage:ExportConfig"),
     ("views", "views", "stages.views.stage:ViewsStage", "stages.views.stage:ViewsConfig"),
+    ("truth", "truth", "stages.truth.stage:TruthStage", "stages.truth.stage:TruthConfig"),
     ("validate", "validation", "stages.validate.stage:ValidateStage", "stages.validate.stage:ValidateConfig"),
     ("qa", "qa", "stages.qa.stage:QAStage", "stages.qa.stage:QAConfig"),
 ]
-OPT_IN = frozenset({"views", "validate"})
-"""Stages a run without ``--stages`` leaves out: ``validate`` trains agents for tens of minutes
-and ``views`` cuts the depth and instance panoramas only some of them read (``make validate``
-runs both, then ``qa`` again for its report section)."""
+OPT_IN = frozenset({"views", "truth", "validate"})
+"""Stages a run without ``--stages`` leaves out: ``validate`` trains agents for tens of minutes,
+``views`` cuts the depth and instance panoramas only some of them read (``make validate``
+runs both, then ``qa`` again for its report section) and ``truth`` renders the dreamt houses'
+ground truth for validation's S+T control only."""

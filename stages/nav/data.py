@@ -9,6 +9,10 @@
   sample stage's rules, that share no (start, goal) with a source path, captioned by the
   dataset's speaker under one environmental-dropout mask per chunk; the follower trains on a
   chunk with the same mask.
+* The controls (docs/validation.md section 5): ``subsample`` (S+Gs, the generated pool cut to
+  the S+B pool's size), ``seed_instruction_episodes`` (S+Go, the dreamt houses' paths with the
+  world's own seed instructions), ``half_houses`` (S-R, the scaling curve standing in for S+R);
+  S+T's features are the ``truth`` stage's (``truth_features_path``).
 """
 from __future__ import annotations
 
@@ -25,6 +29,22 @@ from stages.nav.env import NavEpisode, r2r_episodes
 
 VAL_SEEN_SEED = 20190601
 """Fixed: every condition and seed holds out the same val_seen paths."""
+CONTROL_SEED = 20240537
+"""Fixed: every agent and seed of a control trains on the same subsample, half of the houses and
+seed instructions."""
+CONTROLS = ("S+T", "S+Go", "S+Gs", "S-R")
+"""The controls of docs/validation.md section 5: a perfect dreamer, perfect language, the amount,
+and the scaling curve of the source houses."""
+DREAMT_POOLS = ("S+G", "S+T", "S+Go", "S+Gs")
+"""Conditions whose pool is the dreamt houses' paths."""
+
+
+def truth_features_path(ds: Dataset) -> Path:
+    """``features/clip-truth.hdf5``: the ``truth`` stage's features of the dreamt houses'
+    ground-truth re-renders (condition S+T)."""
+    from stages.truth.stage import TRUTH_FEATURES
+
+    return ds.features_path(TRUTH_FEATURES)
 
 
 def run_inputs(ds: Dataset, condition: str) -> dict[Path, str]:
@@ -32,8 +52,12 @@ def run_inputs(ds: Dataset, condition: str) -> dict[Path, str]:
     writes each file."""
     need = {ds.r2r_path("train"): "export", ds.r2r_path("heldout"): "export", ds.candidates_path: "export",
             ds.features_path("clip"): "features"}
-    if condition == "S+G":
+    if condition in ("S+G", "S+Gs", "S+T"):
         need.update({ds.generated_r2r_path: "caption", ds.shard_index_path: "export"})
+    if condition == "S+T":
+        need[truth_features_path(ds)] = "truth"
+    elif condition == "S+Go":
+        need.update({ds.generated_r2r_path: "caption", ds.manifest_path: "world"})
     elif condition == "S+B":
         need.update({ds.checkpoint_path("speaker"): "train-speaker", ds.checkpoint_path("clip"): "train-clip"})
     elif condition == "S+Gf":
@@ -154,3 +178,93 @@ def backtranslate(ds: Dataset, records: list[dict], chunk: int, drop: float, see
                    for r, text in zip(recs[lo:lo + chunk], texts)]
             chunks.append((eps, mask))
     return chunks
+
+
+# ---------------------------------------------------------------- the controls
+
+
+def subsample(episodes: Sequence[NavEpisode], n: int, seed: int = CONTROL_SEED) -> list[NavEpisode]:
+    """``n`` of ``episodes`` (instruction-path pairs), drawn without replacement by a fixed seed,
+    in their original order (all of them when there are no more)."""
+    if n >= len(episodes):
+        return list(episodes)
+    keep = set(np.random.default_rng(seed).choice(len(episodes), size=n, replace=False).tolist())
+    return [e for i, e in enumerate(episodes) if i in keep]
+
+
+def backtranslation_pool_size(ds: Dataset, n_paths: int) -> int:
+    """The number of pairs in the S+B pool (``backtranslation_paths`` less the captions: one
+    instruction a path), which does not depend on the run's seed."""
+    return len(backtranslation_paths(ds, ds.houses(["train"]), ds.episodes("train"), n_paths, 0))
+
+
+def half_houses(houses: Sequence[str], seed: int = CONTROL_SEED) -> list[str]:
+    """The train houses S-R keeps: half of them (rounded up), by a fixed seed, sorted."""
+    houses = sorted(houses)
+    k = (len(houses) + 1) // 2
+    return sorted(houses[i] for i in np.random.default_rng(seed).choice(len(houses), size=k, replace=False))
+
+
+def rebuild_world_house(ds: Dataset, scan: str, world: dict, with_graph: bool = True):
+    """(House, NavGraph or None) of procedural source house ``scan``, regenerated from its seed
+    and the run's world settings as the world stage made it (``stages.dreamer.truth.rebuild_house``'s
+    rule; a rebuild whose viewpoints differ from the record stops)."""
+    from stages.world.house import generate_house
+    from stages.world.navgraph import build_graph
+    from stages.world.render import Renderer
+
+    record = ds.house(scan)
+    if record.source != "procedural":
+        raise DataError(ds.house_path(scan), scan, "source",
+                        f"{record.source!r} houses have no seed-instruction generator (only procedural ones)")
+    rng = np.random.default_rng(record.seed)
+    house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
+    if not with_graph:
+        return house, None
+    graph = build_graph(house, Renderer(house, nthreads=1), rng, float(world["viewpoint_spacing"]),
+                        float(world["max_edge_length"]), float(world["prune_beta"]))
+    if graph.ids != [vp.id for vp in record.viewpoints]:
+        raise DataError(ds.house_path(scan), scan, "seed", "the house rebuilt from its seed and the run's world "
+                        "settings has other viewpoints than the record")
+    return house, graph
+
+
+def seed_instruction_episodes(ds: Dataset, episodes: Sequence[R2REpisode],
+                              seed: int = CONTROL_SEED) -> list[R2REpisode]:
+    """``episodes`` of dreamt houses with their instructions rewritten by the world's own
+    seed-instruction generator (``stages.world.instructions``: ``path_events`` of the path in the
+    dreamt house's truth, then ``realise``), as many per path as the speaker wrote.
+
+    The truth of a dreamt house is house A's geometry, rooms (and their types), objects and graph,
+    with the object materials house B gives their slots (``stages.dreamer.truth.swapped_house``):
+    A's House regenerated from its seed, with B's material bank, which is all that
+    ``path_events`` reads of the materials (an object's colour word)."""
+    import dataclasses
+
+    from stages.dreamer.truth import world_settings
+    from stages.world.instructions import path_events, realise
+
+    world = world_settings(ds)
+    built: dict[str, tuple] = {}
+    banks: dict[str, object] = {}
+    out = []
+    for e in episodes:
+        meta = ds.house(e.scan).dream
+        if meta is None:
+            raise DataError(ds.house_path(e.scan), e.scan, "dream", "not a dreamt house (no dream record)")
+        if meta.house_a not in built:
+            built[meta.house_a] = rebuild_world_house(ds, meta.house_a, world)
+        if meta.house_b not in banks:
+            banks[meta.house_b] = rebuild_world_house(ds, meta.house_b, world, with_graph=False)[0].bank
+        house_a, graph = built[meta.house_a]
+        truth = dataclasses.replace(house_a, bank=banks[meta.house_b])
+        index = {vp: i for i, vp in enumerate(graph.ids)}
+        try:
+            path = [index[meta.vp_mapping[vp]] for vp in e.path]
+        except KeyError as exc:
+            raise DataError(ds.generated_r2r_path, str(e.path_id), "path", f"viewpoint {exc} is not in house A") from None
+        events = path_events(truth, graph, path, float(e.heading))
+        rng = np.random.default_rng([seed, e.path_id])
+        texts = [realise(rng, events) for _ in e.instructions]
+        out.append(e.model_copy(update={"instructions": texts}))
+    return out

@@ -1,7 +1,8 @@
 """The two tasks the agents train and are scored on, each as one run's setup (``Run``):
 
 * ``instruction_run``: R2R-style episodes. Training on the source instructions less the
-  val_seen paths (``data.split_val_seen``) plus the condition's pool (S+G, S+Gf, S+B), scored on
+  val_seen paths (``data.split_val_seen``) plus the condition's pool (S+G, S+Gf, S+B and the
+  controls S+T, S+Go, S+Gs; S-R trains on half of the train houses' instructions), scored on
   val_seen and val_unseen by the R2R metrics (``evaluate``).
 * ``objectgoal_run``: object-goal episodes (``episodes``, docs/validation.md section 4) in the
   source houses (and the generated ones for S+G), every k-th train-house episode held out as
@@ -62,14 +63,27 @@ def instruction_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, 
     held = {e.path_id for e in val_seen_r2r}
     source = [e for e in vdata.training_episodes(ds.root, "train", p.episodes_from)
               if int(e.instr_id.rsplit("_", 1)[0]) not in held]
+    if condition == "S-R":  # the scaling curve: the source episodes of half the train houses
+        kept = set(vdata.half_houses(ds.houses(["train"])))
+        source = [e for e in source if e.scan in kept]
     generated = []
-    if condition == "S+G":
+    if condition in ("S+G", "S+T", "S+Gs"):
         generated = vdata.training_episodes(ds.root, "generated", p.episodes_from)
     elif condition == "S+Gf":  # the filtered pairs are not in the MCAP shards
         generated = vdata.json_episodes(ds.root, "generated_filtered")
-    scans = sorted({e.scan for e in source} | {e.scan for e in unseen_r2r} | {e.scan for e in generated})
+    t0 = time.perf_counter()  # building a control's pool counts as the pool's seconds
+    if condition == "S+Go":  # the same paths, the world's seed instructions
+        generated = sorted(r2r_episodes(vdata.seed_instruction_episodes(ds, ds.episodes("generated"))),
+                           key=vdata._order)
+    elif condition == "S+Gs":  # the amount: as many pairs as the S+B pool
+        generated = vdata.subsample(generated, vdata.backtranslation_pool_size(ds, p.backtranslate_paths))
+    control_s = time.perf_counter() - t0
+    scans = sorted({e.scan for e in source} | {e.scan for e in val_seen_r2r} | {e.scan for e in unseen_r2r}
+                   | {e.scan for e in generated})
     views = ViewTables.from_dataset(ds, scans) if kind.views else None
     data = EnvData.from_dataset(ds, scans, views=views)
+    if condition == "S+T":  # a perfect dreamer: the dreamt houses' ground-truth re-renders
+        truth_features(data, vdata.truth_features_path(ds), sorted({e.scan for e in generated}))
     tokenizer = speaker_tokenizer(ds)
     env = make_env(data, kind.space, backward=kind.backward, tokenizer=tokenizer, depth=kind.views,
                    objects=kind.views, device=device)
@@ -82,13 +96,13 @@ def instruction_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, 
 
     t0 = time.perf_counter()
     pool = None
-    if condition in ("S+G", "S+Gf"):
+    if condition in (*vdata.DREAMT_POOLS, "S+Gf"):
         pool = Pool.plain(generated)
     elif condition == "S+B":
         records = vdata.backtranslation_paths(ds, ds.houses(["train"]), ds.episodes("train"),
                                               p.backtranslate_paths, seed)
         pool = Pool(vdata.backtranslate(ds, records, p.batch_size, p.backtranslate_dropout, seed))
-    pool_s = time.perf_counter() - t0
+    pool_s = time.perf_counter() - t0 + control_s
 
     splits = {"val_seen": val_seen_r2r, "val_unseen": unseen_r2r}
     evals = {s: R2REvaluation(eps, data.graphs) for s, eps in splits.items()}
@@ -167,6 +181,32 @@ def objectgoal_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, d
     pool = Pool.plain(nav_episodes(generated)) if condition == "S+G" else None
     return Run(policy, env, nav_episodes(train_og), pool, 0.0, splits,
                point=point, score=score, extra=extra)
+
+
+def truth_features(data: EnvData, path, scans) -> None:
+    """Replace, in place, the view features of every viewpoint of ``scans`` in ``data`` with the
+    ``truth`` stage's (``features/clip-truth.hdf5``: the ground-truth re-renders of the dreamt
+    houses); a viewpoint without one stops."""
+    import h5py
+
+    from schemas.errors import DataError
+
+    g = data.graphs
+    want = set(scans)
+    names = np.asarray(g.scans)[g.node_scan]
+    if not path.exists():
+        raise DataError(path, "-", None, "no ground-truth features (run the truth stage)")
+    with h5py.File(path, "r") as h5:
+        for node, (scan, vp) in enumerate(zip(names, g.vp_ids)):
+            if scan not in want:
+                continue
+            key = f"{scan}_{vp}"
+            if key not in h5:
+                raise DataError(path, key, None, "no ground-truth features for this viewpoint")
+            arr = h5[key][()]
+            if arr.shape != data.features.shape[1:]:
+                raise DataError(path, key, "shape", f"{arr.shape}, expected {data.features.shape[1:]}")
+            data.features[node] = arr
 
 
 def _curve_point(data, episodes, flat, lens) -> dict[str, float]:

@@ -2,8 +2,8 @@
 
 Per (agent, condition, split): every metric's mean over seeds with a hierarchical bootstrap
 interval (seeds, then houses as clusters) and the seed-only t interval. Per agent and split:
-the paired differences S+G - S and S+G - S+B (houses resampled jointly for both conditions),
-with bootstrap p. An ablation (``<agent>@<setting>=<value>``, trained, or scored at inference
+the paired differences S+G - S, S+G - S+B and those of the controls (``PAIRS``; houses resampled
+jointly for both conditions), with bootstrap p. An ablation (``<agent>@<setting>=<value>``, trained, or scored at inference
 on the full agent's weights) is a row of its own and is compared with the full agent on the
 same condition ("ablated - full"). The verdict sentence says whether S+G beat S on val_unseen
 by intervals that exclude 0 (docs/validation.md section 5). Each entry also lists its runs'
@@ -19,7 +19,10 @@ from schemas.layout import Dataset
 from stages.nav.metrics import METRICS, hierarchical_bootstrap, paired_difference, seed_t_interval
 
 SPLITS = ("val_seen", "val_unseen")
-PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"))
+PAIRS = (("S+G", "S"), ("S+G", "S+B"), ("S+B", "S"), ("S+Gf", "S+G"), ("S+Gf", "S"),
+         # The controls (docs/validation.md section 5): the positive control (what half the train
+         # houses add), a perfect dreamer, perfect language, and the amount at S+B's size.
+         ("S", "S-R"), ("S+T", "S+G"), ("S+Go", "S+G"), ("S+Gs", "S+B"), ("S+G", "S+Gs"))
 
 
 def _metrics(run: dict, split: str) -> list[str]:

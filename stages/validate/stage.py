@@ -21,6 +21,16 @@ Conditions:
 * ``S+Gf`` source + the generated pairs the ``filter`` stage's follower kept (the data flywheel;
   read from ``annotations/R2R_generated_filtered.json``).
 
+Controls, opt-in (docs/validation.md section 5), each saying why S+G does or does not help:
+
+* ``S+T``  a perfect dreamer: S+G's paths and speaker instructions on the ground-truth re-renders
+  of the dreamt houses (the ``truth`` stage's ``features/clip-truth.hdf5``);
+* ``S+Go`` perfect language: S+G's paths with the world's seed instructions, written from the
+  truth of the dreamt houses (``stages.nav.data.seed_instruction_episodes``);
+* ``S+Gs`` the amount: S+G's pool subsampled to the S+B pool's size;
+* ``S-R``  the positive control as a scaling curve: S on half of the train houses (S - S-R is
+  what R more source houses with seed instructions add).
+
 Every task writes its per-episode scores, so ``finish`` can bootstrap over seeds and houses:
 ``validate/metrics.json`` (``results``), the learning curves figure, and the sanity rows (random
 walk, stop at the start). The stage is opt-in (``make validate``): ``envdream run`` without
@@ -43,7 +53,7 @@ from stages.nav import data as vdata
 from stages.nav.agents import ABLATIONS, AGENTS, INFERENCE_SWITCHES, agent_config, switch_overrides
 from stages.nav.episodes import ObjectGoalConfig
 
-Condition = Literal["S", "S+G", "S+B", "S+Gf"]
+Condition = Literal["S", "S+G", "S+B", "S+Gf", "S+T", "S+Go", "S+Gs", "S-R"]
 
 
 class ValidateConfig(BaseModel):
@@ -51,7 +61,8 @@ class ValidateConfig(BaseModel):
 
     agents: list[Literal["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"]] = Field(
         ["envdrop", "vlnbert", "cnngru", "kimnet", "ssr", "khvr"], description="Agents to train (stages.nav.agents).")
-    conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first).")
+    conditions: list[Condition] = Field(["S", "S+B", "S+G"], description="Training data conditions (S first); the "
+                                        "controls S+T, S+Go, S+Gs, S-R are opt-in (module docstring).")
     agent_conditions: dict[str, list[Condition]] = Field(
         {"cnngru": ["S", "S+G"], "kimnet": ["S", "S+G"]},
         description="An agent's own conditions, where not ``conditions`` (run only those also in "
@@ -131,9 +142,10 @@ OBJECTGOAL_CONDITIONS = ("S", "S+G")
 
 class ValidateStage(Stage):
     name = "validate"
-    needs = ("train-speaker", "caption", "features", "filter", "export", "views")
+    needs = ("train-speaker", "caption", "features", "filter", "export", "views", "truth")
     config_key = "validation"
-    reads = "features/clip.hdf5, annotations/, shards/, connectivity/, checkpoints/speaker.pt"
+    reads = ("features/clip.hdf5, annotations/, shards/, connectivity/, checkpoints/speaker.pt; S+T "
+             "features/clip-truth.hdf5, S+Go houses/ and manifest.json")
     writes = (f"{LAYOUT.validate_run_path('<agent>_<condition>_seed<k>')}, {LAYOUT.validate_metrics_path}, "
               f"{LAYOUT.validate_curves_path}")
     threads = 1  # one single-threaded run per core (docs/validation.md 3.7)
@@ -164,7 +176,7 @@ class ValidateStage(Stage):
         files = list(vdata.run_inputs(ds, condition)) + [ds.connectivity_path(s) for s in ds.scans()]
         if AGENTS[agent][1].views:
             files += [ds.view_table_path(s) for s in ds.scans()]
-        if AGENTS[agent][1].objectgoal:
+        if AGENTS[agent][1].objectgoal or condition == "S+Go":
             files += [ds.house_path(s) for s in ds.scans()]
         if AGENTS[agent][1].text:
             files.append(ds.checkpoint_path("clip"))
