@@ -23,8 +23,9 @@ The graph is kept exactly (positions, edges); everything else is built around it
 - Floors, ceilings and walls get the procedural houses' materials by room type; lights hang in
   each room above its viewpoints.
 
-Camera checks (the caller's tests): every camera has its floor ``height`` below it and a ceiling
-above; no edge is cut by a wall or slab (the builder's own check, ``blocked_edges``).
+Checks: every camera has its floor ``height`` below it and a ceiling above, and no edge is cut
+by a wall or slab; the twin source ray-casts both (``sources.twin.blocked``, ``column_hits``) and
+counts what remains (``edges_blocked``, ``cameras_blocked``).
 """
 from __future__ import annotations
 
@@ -296,12 +297,21 @@ def cut_stairwells(graph: TwinGraph, geo_cells: list[Cells], origin: np.ndarray,
             oh = o.held.reshape(-1)
             above |= oh & (o.floor.reshape(-1) >= ce - HEADROOM - 1.0) & (o.floor.reshape(-1) > fl)
             below |= oh & (o.ceiling.reshape(-1) <= fl + 1.0) & (o.ceiling.reshape(-1) < ce)
-        up = np.isfinite(need_ceiling[k]) & ~hc & ~above
+        up = np.isfinite(need_ceiling[k]) & ~hc & ~above & ~_inside_another(others, need_ceiling[k])
         ce[up] = need_ceiling[k][up]
         hc[up] = True
-        down = np.isfinite(need_floor[k]) & ~hf & ~below
+        down = np.isfinite(need_floor[k]) & ~hf & ~below & ~_inside_another(others, need_floor[k])
         fl[down] = need_floor[k][down]
         hf[down] = True
+
+
+def _inside_another(others: list[Cells], z: np.ndarray) -> np.ndarray:
+    """(cells,) whether height ``z`` lies inside the space another level holds at each cell: a
+    moved slab may not end up in a room of another level."""
+    out = np.zeros(len(z), bool)
+    for o in others:
+        out |= o.held.reshape(-1) & (z > o.floor.reshape(-1) - 0.05) & (z < o.ceiling.reshape(-1) + 0.05)
+    return out
 
 
 class SoupParts:
@@ -510,10 +520,12 @@ def stair_meshes(graph: TwinGraph, e: int) -> tuple[list[trimesh.Trimesh], list[
 
 
 def build(graph: TwinGraph, rng: np.random.Generator, bank: MaterialBank, room_types: "callable", key_fraction: float = 0.1):
-    """The geometry of a twin: levels, rooms, cells, walls, slabs and stairs as soup chunks.
+    """(geometry with the structure's soup chunks, room types, room materials, the stairs' pieces).
 
-    ``room_types(rooms)`` is called with each room's viewpoint indices and level and returns its
-    type (the caller knows the objects); it must return one type per room."""
+    ``room_types(members, landings, corridors)`` gets, per room, its viewpoint indices, whether
+    it is a landing and whether it is made of key nodes, and returns one type per room (the caller
+    knows the objects). The stairs' pieces (treads and railings) are returned apart, so that the
+    caller's edge check can drop one that cuts another edge."""
     from stages.world.house import _materials
 
     ceiling_height = float(np.round(rng.uniform(2.5, 2.9), 2))
