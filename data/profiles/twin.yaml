@@ -43,6 +43,9 @@ features:
   dtype: float16
 export:
   shard_episodes: 2000
+validation:
+  # scored on R2R's own val_seen (in the train houses) and val_unseen (the held-out houses)
+  val_seen_r2r: ../shared/data/r2r/R2R_val_seen.json
 qa:
   panorama_houses: 6
   bleu_hypotheses: 5000

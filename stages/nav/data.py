@@ -82,6 +82,27 @@ def check_dataset(root: Path, conditions: Sequence[str], source: str, views: boo
                                              f"(envdream run --stages ...,{stage},... or make augment)")
 
 
+def r2r_val_seen(ds: Dataset, path: str | Path) -> list[R2REpisode]:
+    """The episodes of R2R file ``path`` that lie in the dataset's train houses, each checked
+    against its house's graph (``validation.val_seen_r2r``: the twins' R2R val_seen)."""
+    from schemas.r2r import load_r2r, path_problem
+    from stages.lib.graphlib import dataset_graph
+
+    houses = set(ds.houses(["train"]))
+    out, graphs = [], {}
+    for e in load_r2r(path):
+        if e.scan not in houses:
+            continue
+        graph = graphs.setdefault(e.scan, dataset_graph(ds, e.scan))
+        problem = path_problem(e, graph)
+        if problem is not None:
+            raise DataError(path, f"path_id {e.path_id}", *problem)
+        out.append(e)
+    if not out:
+        raise DataError(path, "-", "scan", "no episode in the dataset's train houses (validation.val_seen_r2r)")
+    return out
+
+
 def split_val_seen(train: Sequence[R2REpisode], per_house: int) -> tuple[list[R2REpisode], list[R2REpisode]]:
     """(training paths, val_seen paths): ``per_house`` paths of each house, by a fixed seed."""
     rng = np.random.default_rng(VAL_SEEN_SEED)

@@ -58,9 +58,12 @@ def instruction_run(ds: Dataset, p, agent: str, condition: str, cfg, seed: int, 
     """R2R-style episodes: the source instructions (less val_seen) and the condition's pool,
     scored on val_seen and val_unseen by the R2R metrics."""
     kind = AGENTS[agent][1]
-    _, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
+    if p.val_seen_r2r:  # an R2R file's episodes in the train houses (twins: R2R's own val_seen)
+        val_seen_r2r, held = vdata.r2r_val_seen(ds, p.val_seen_r2r), set()
+    else:
+        _, val_seen_r2r = vdata.split_val_seen(ds.episodes("train"), p.val_seen_paths)
+        held = {e.path_id for e in val_seen_r2r}
     unseen_r2r = ds.episodes("heldout")
-    held = {e.path_id for e in val_seen_r2r}
     source = [e for e in vdata.training_episodes(ds.root, "train", p.episodes_from)
               if int(e.instr_id.rsplit("_", 1)[0]) not in held]
     if condition == "S-R":  # the scaling curve: the source episodes of half the train houses

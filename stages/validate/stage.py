@@ -106,6 +106,8 @@ class ValidateConfig(BaseModel):
                            "/episode records; the same episodes, tests/stages/nav/test_validate_stage.py). "
                            "The JSON reads in 0.2 s, the shards in 10-20 s per split of the validation-sized dataset.")
     val_seen_paths: int = Field(4, description="Paths of each train house held out as val_seen.")
+    val_seen_r2r: str = Field("", description="An R2R file whose episodes in the train houses are val_seen instead "
+                                              "(nothing is then held out of training; the twin profile: R2R_val_seen.json).")
     backtranslate_paths: int = Field(3000, description="New paths in the train houses the speaker captions (S+B).")
     backtranslate_dropout: float = Field(0.4, description="Environmental dropout of the S+B speaker and follower.")
     bootstrap: int = Field(10_000, description="Bootstrap replicates of the intervals.")
@@ -174,6 +176,8 @@ class ValidateStage(Stage):
         ds = Dataset(root)
         agent, condition, _, _ = parse_task(task)
         files = list(vdata.run_inputs(ds, condition)) + [ds.connectivity_path(s) for s in ds.scans()]
+        if self.params.val_seen_r2r:
+            files.append(Path(self.params.val_seen_r2r))
         if AGENTS[agent][1].views:
             files += [ds.view_table_path(s) for s in ds.scans()]
         if AGENTS[agent][1].objectgoal or condition == "S+Go":

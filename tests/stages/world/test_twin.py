@@ -228,3 +228,16 @@ def test_qa_twins_section(twins):
     m = r.metrics["twins"]
     assert m["built"]["twins"] == len(SCANS) and m["built"]["edges_blocked"] == 0
     assert m["fidelity"]["r2r_distance_ok"] == m["fidelity"]["r2r_paths"] > 0
+
+
+def test_r2r_val_seen_on_the_twins(twins, shared_data):
+    """validation.val_seen_r2r: R2R val_seen's episodes of the twins' train houses, checked on
+    their graphs; a file with none of them stops naming it."""
+    from schemas.layout import Dataset
+    from stages.nav.data import r2r_val_seen
+
+    eps = r2r_val_seen(Dataset(twins), shared_data / "r2r" / "R2R_val_seen.json")
+    assert eps and {e.scan for e in eps} <= set(SCANS)
+    with pytest.raises(DataError) as err:
+        r2r_val_seen(Dataset(twins), shared_data / "r2r" / "R2R_val_unseen.json")
+    assert "val_seen_r2r" in str(err.value)
