@@ -279,7 +279,9 @@ def cut_stairwells(graph: TwinGraph, geo_cells: list[Cells], origin: np.ndarray,
             hc = c.has_ceiling.reshape(-1)
             # a pad's ceiling too low for the line leaving it up a steep stair is raised over it
             low = c.held.reshape(-1)[near] & pad & c.has_ceiling.reshape(-1)[near] & (ce[near] > ramp + 0.2) & (ce[near] < eye + 0.1)
-            ce[near[low]] = np.maximum(ce[near[low]], eye[low] + HEADROOM + 0.05)
+            raised = eye + HEADROOM + 0.05
+            low &= ~_inside_another([o for o in geo_cells if o is not c], _scatter(len(centres), near, raised))[near]
+            ce[near[low]] = np.maximum(ce[near[low]], raised[low])
             cut_f = held & (fl[near] > ramp + 0.2) & (fl[near] < eye + HEADROOM)
             cut_c = held & (ce[near] > ramp + 0.2) & (ce[near] < eye + 0.1)
             hf[near[cut_f]] = False
@@ -303,6 +305,12 @@ def cut_stairwells(graph: TwinGraph, geo_cells: list[Cells], origin: np.ndarray,
         down = np.isfinite(need_floor[k]) & ~hf & ~below & ~_inside_another(others, need_floor[k])
         fl[down] = need_floor[k][down]
         hf[down] = True
+
+
+def _scatter(n: int, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    out = np.full(n, np.nan)
+    out[index] = values
+    return out
 
 
 def _inside_another(others: list[Cells], z: np.ndarray) -> np.ndarray:
