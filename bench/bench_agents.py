@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -65,9 +66,14 @@ def run() -> list[dict]:
             if hasattr(cfg, "pretrain_updates"):
                 cfg = dataclasses.replace(cfg, pretrain_updates=0)
             text = lambda texts: torch.nn.functional.normalize(torch.randn(len(texts), 128), dim=1)  # noqa: E731
+            cpu = time.process_time()
             s = seconds_per_update(lambda: make_policy(name, cfg, len(tok), 128, 4 * env.tile, text_encoder=text),
                                    cfg, env, episodes, 32, n=UPDATES)
+            cpu = (time.process_time() - cpu) / UPDATES  # one thread: the wall time a free core gives
             rows.append({"name": f"{name} update ({cfg.recipe}), batch 32, 1 thread", "value": s, "unit": "s",
                          "target": None, "note": f"{int(240 / s)} updates fit 240 s; mean of {UPDATES} "
                          f"(load {os.getloadavg()[0]:.1f})"})
+            rows.append({"name": f"{name} update, CPU seconds", "value": cpu, "unit": "s", "target": None,
+                         "note": "process CPU time per update (with the policy's construction): "
+                         "comparable between runs on a loaded machine, where the wall time is not"})
     return rows

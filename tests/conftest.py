@@ -26,7 +26,7 @@ GROUPS = {
     "models": ("stages/clip/test_train.py", "stages/speaker/test_train.py", "stages/test_sample_caption.py"),
     "validate": ("stages/nav/test_seed_agents.py", "stages/nav/test_agents.py",
                  "stages/nav/test_validate_stage.py", "stages/nav/test_flywheel.py",
-                 "stages/nav/test_evaluate.py", "stages/nav/test_knowledge.py"),
+                 "stages/nav/test_evaluate.py", "stages/nav/test_knowledge.py", "stages/nav/test_precision.py"),
     "ray": ("pipeline/test_runner.py", "pipeline/test_stage_graph.py"),
 }
 # The slowest groups first (`make test --durations` on a 2-core machine: validate 13 min, the tiny

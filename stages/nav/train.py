@@ -50,6 +50,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from stages.lib.precision import autocast
 from stages.nav.agents.common import Policy, feature_mask, rollout
 from stages.nav.env import NavEnv, NavEpisode
 
@@ -184,7 +185,9 @@ def train(policy: Policy, cfg, env: NavEnv, source: Sequence[NavEpisode], pool: 
             il = rollout(policy, env, batch, "teacher", mask)
             loss = il.il_loss + il.aux_loss
             if rl:
-                sampled = rollout(policy, env, batch, "sample", mask, generator=g)
+                # The instructions encoded once for both rollouts (one encoder pass and one
+                # backward through it; EnvDrop encodes per rollout): docs/validation.md 3.7.
+                sampled = rollout(policy, env, batch, "sample", mask, generator=g, start=il.start)
                 loss = il_scale * cfg.il_weight * loss + sampled.rl_loss
                 reward = sampled.reward
         elif cfg.recipe == "scheduled":
@@ -203,11 +206,15 @@ def train(policy: Policy, cfg, env: NavEnv, source: Sequence[NavEpisode], pool: 
             raise ValueError(f"unknown training recipe {cfg.recipe!r} (il+a2c, scheduled, student or a2c)")
         return loss, il, reward
 
+    # bf16 matrix products where the device multiplies them natively (stages.lib.precision); the
+    # recurrent layers, losses and weights stay fp32.
+    device = next(policy.parameters()).device
     opt.zero_grad(set_to_none=True)
     for u in range(getattr(cfg, "pretrain_updates", 0)):  # KIM-Net and SSR pre-train
         batch, mask, _ = draw("pretrain")
         matching = cfg.pretrain == "matching"
-        out = rollout(policy, env, batch, "student" if matching and u % 2 else "teacher", mask, generator=gen)
+        with autocast(device):
+            out = rollout(policy, env, batch, "student" if matching and u % 2 else "teacher", mask, generator=gen)
         loss = out.aux_loss if matching else out.il_loss
         loss.backward()
         step()
@@ -223,7 +230,8 @@ def train(policy: Policy, cfg, env: NavEnv, source: Sequence[NavEpisode], pool: 
             kinds = ["source"]
         for i, kind in enumerate(kinds):
             batch, mask, g = draw(kind)
-            loss, il, reward = batch_loss(batch, mask, g, u, pool_il_scale if kind == "pool" else 1.0)
+            with autocast(device):
+                loss, il, reward = batch_loss(batch, mask, g, u, pool_il_scale if kind == "pool" else 1.0)
             loss.backward()  # summed with the batch before it: EnvDrop's accumulated self.loss
             if i == 0:  # the curve follows the update's first batch (accumulate: the source batch)
                 decisions = max(1, il.decisions)  # IL per decision: comparable across path lengths

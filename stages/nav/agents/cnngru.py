@@ -113,9 +113,10 @@ class CNNGRUPolicy(Policy):
 
     def start(self, obs: Observation, info: EnvInfo, sup: Supervision | None = None):
         tokens, lengths = obs.instr, obs.instr_len
-        packed = nn.utils.rnn.pack_padded_sequence(self.drop(self.embed(tokens)), lengths.cpu(), batch_first=True,
-                                                   enforce_sorted=False)
-        _, last = self.encoder(packed)
+        packed = nn.utils.rnn.pack_padded_sequence(self.drop(self.embed(tokens)).float(), lengths.cpu(),
+                                                   batch_first=True, enforce_sorted=False)
+        with torch.autocast(tokens.device.type, enabled=False):  # oneDNN's RNNs are fp32 on most CPUs
+            _, last = self.encoder(packed)
         S = (last[0] if isinstance(last, tuple) else last)[-1]
         A, H = len(tokens), self.cfg.hidden
         state = {"S": S, "h": torch.zeros(A, H, device=S.device),
@@ -152,7 +153,7 @@ class CNNGRUPolicy(Policy):
         else:
             new["h"] = self.cell(x, state["h"])
         logits = torch.full((A, N_LOW), float("-inf"), device=S.device)
-        logits[:, self.actions] = self.logits(self.drop(new["h"]))
+        logits[:, self.actions] = self.logits(self.drop(new["h"])).float()  # fp32 under autocast
         if sup is not None:
             # The progress monitor: the fraction of the start's distance to the goal covered so far.
             done = (1.0 - sup.dist_to_goal().float() / state["d0"]).clamp(0.0, 1.0)

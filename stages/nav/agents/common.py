@@ -38,6 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from stages.lib.precision import autocast
 from stages.nav.env import STOP, EnvInfo, NavEnv, NavEpisode, Observation, Space, Supervision
 from stages.nav.metrics import MetricOptions
 
@@ -116,6 +117,7 @@ class Rollout:
     aux_loss: torch.Tensor       # the states' summed auxiliary losses / episodes
     decisions: int               # decisions taken by all episodes together
     reward: float                # mean return per episode (sample feedback)
+    start: dict                  # the state the rollout began from (the encoded instructions)
 
 
 Reward = Literal["envdrop", "ssr"]
@@ -136,14 +138,17 @@ def _ssr_rewards(success: torch.Tensor, stop: torch.Tensor) -> torch.Tensor:
 def rollout(policy: Policy, env: NavEnv, episodes: Sequence[NavEpisode], feedback: Feedback,
             mask: torch.Tensor | None = None, gamma: float = 0.9, entropy_weight: float = 0.01,
             critic_weight: float = 0.5, generator: torch.Generator | None = None,
-            teacher_prob: float = 1.0, reward: Reward = "envdrop") -> Rollout:
-    """Run one batch of episodes to the end (see the module docstring)."""
+            teacher_prob: float = 1.0, reward: Reward = "envdrop", start: dict | None = None) -> Rollout:
+    """Run one batch of episodes to the end (see the module docstring); ``start``: the state
+    another rollout of the same episodes began from (``Rollout.start``), reused instead of
+    encoding the instructions again."""
     obs = env.reset(episodes)
     B = len(episodes)
     # What training may read: the teacher and distances for the losses, and for the policy's
     # auxiliary labels; greedy evaluation sees observations only.
     sup = None if feedback == "argmax" else env.supervision()
-    state = policy.start(obs, env.info, sup)
+    state = policy.start(obs, env.info, sup) if start is None else start
+    first = state
     walk = getattr(env, "walk", None)
     device = obs.node.device
     il = torch.zeros((), device=device)
@@ -208,7 +213,7 @@ def rollout(policy: Policy, env: NavEnv, episodes: Sequence[NavEpisode], feedbac
         mean_return = float(ret.mean())
     # EnvDrop's normalize_loss='total': the A2C loss per decision, so that long sampled walks
     # do not outweigh the imitation term.
-    return Rollout(il / B, rl / max(1, decisions), aux / B, decisions, mean_return)
+    return Rollout(il / B, rl / max(1, decisions), aux / B, decisions, mean_return, first)
 
 
 @torch.no_grad()
@@ -228,7 +233,8 @@ def predict(policy: Policy, env: NavEnv, episodes: Sequence[NavEpisode], batch_s
     batches = range(0, len(episodes), batch_size)
     for b in (step_range(0, len(batches), desc, unit="batch") if desc else range(len(batches))):
         lo = batches[b]
-        rollout(policy, env, episodes[lo:lo + batch_size], "argmax")
+        with autocast(next(policy.parameters()).device):  # bf16 where native, as in training
+            rollout(policy, env, episodes[lo:lo + batch_size], "argmax")
         parts.append((*env.paths(), env.final_views(), env.stopped.copy(), env.steps.copy()))
     policy.train(was)
     if not parts:

@@ -37,6 +37,9 @@ class EnvDropConfig:
     recipe: str = "il+a2c"       # stages.nav.train
 
 
+_UNI_NAMES = ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0")
+
+
 class InstructionEncoder(nn.Module):
     """EnvDrop's ``EncoderLSTM``: word embeddings, a bidirectional LSTM, and the decoder's first
     state, tanh(W max-pool ctx). KIM-Net reads its anonymised words with it."""
@@ -52,12 +55,40 @@ class InstructionEncoder(nn.Module):
         """(ctx (A, L, 2 enc_hidden), ctx_mask (A, L), h, c) of PAD-padded ``tokens``; ``drop`` is
         the policy's dropout on the word embeddings (the caller drops ctx where it keeps it)."""
         words = drop(self.embed(tokens))
-        packed = nn.utils.rnn.pack_padded_sequence(words, lengths.cpu(), batch_first=True, enforce_sorted=False)
-        out, _ = self.lstm(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True, total_length=tokens.shape[1])
         ctx_mask = tokens != PAD_ID
+        ctx = self._bidirectional(words, ctx_mask, lengths.to(tokens.device))
         pooled = ctx.masked_fill(~ctx_mask[..., None], float("-inf")).max(dim=1).values
         return ctx, ctx_mask, torch.tanh(self.init_h(pooled)), torch.tanh(self.init_c(pooled))
+
+    def _bidirectional(self, words: torch.Tensor, valid: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """The bidirectional LSTM over each row's first ``lengths`` words, 0 past them: what a
+        packed sequence gives, but as two padded passes (the reverse one over each row's words
+        flipped in place), since on a CPU the packed LSTM's backward zero-fills its whole input
+        once per time step (a third of the encoder's time, ``bench/bench_agents.py``). The
+        parameters stay ``self.lstm``'s, so checkpoints are unchanged."""
+        L = words.shape[1]
+        t = torch.arange(L, device=words.device)
+        flip = torch.where(valid, lengths[:, None] - 1 - t[None], t[None])[..., None]  # (A, L, 1)
+        out = []
+        words = words.float()
+        for suffix, x in (("", words), ("_reverse", words.gather(1, flip.expand_as(words)))):
+            weights = {name: getattr(self.lstm, name + suffix) for name in _UNI_NAMES}
+            # fp32 under a bf16 autocast (stages.lib.precision): oneDNN has no bf16 LSTM on
+            # CPUs without bf16 instructions, and a bf16 state would drift over 80 words.
+            with torch.autocast(x.device.type, enabled=False):
+                y, _ = torch.func.functional_call(self._uni, weights, (x,))
+            out.append(y if not suffix else y.gather(1, flip.expand_as(y)))
+        return torch.cat(out, dim=2) * valid[..., None]
+
+    @property
+    def _uni(self) -> nn.LSTM:
+        """A one-direction LSTM of ``self.lstm``'s sizes, outside the module (no parameters of
+        its own in the state_dict): ``_bidirectional`` runs it with either direction's weights."""
+        uni = self.__dict__.get("_uni_lstm")
+        if uni is None:
+            uni = nn.LSTM(self.lstm.input_size, self.lstm.hidden_size, batch_first=True)
+            self.__dict__["_uni_lstm"] = uni
+        return uni
 
 
 class PanoramicDecoder(nn.Module):

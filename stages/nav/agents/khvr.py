@@ -171,7 +171,7 @@ class KHVRPolicy(Policy):
         A = len(obs)
         ar = torch.arange(A, device=obs.node.device)
         node_feat = state["node_feat"].clone()
-        node_feat[ar, obs.map.current] = self._khvr(state, obs, mask)
+        node_feat[ar, obs.map.current] = self._khvr(state, obs, mask).to(node_feat.dtype)
         M1 = obs.map.node.shape[1]
         seen = self.unvisited(masked(obs.map.feats, mask, obs.rows).float())
         feat = torch.where(obs.map.visited[..., None], node_feat[:, :M1], seen)

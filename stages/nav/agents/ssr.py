@@ -37,6 +37,7 @@ from stages.nav.env import EnvInfo, Observation
 from stages.nav.spaces import Low
 from stages.nav.knowledge import load_graph
 
+DEPTH_DIM = 12  # stages.nav.viewstats.DEPTH_STATS
 ACTIONS = (Low.STOP, Low.LEFT, Low.RIGHT, Low.UP, Low.DOWN, Low.FORWARD)
 N_LOW = len(Low)
 
@@ -88,6 +89,8 @@ class SSRConfig:
     pretrain: str = "imitation"
     envdrop: DropMode = "none"
     feature_dropout: float = 0.0
+    depth: bool = False            # the current view's 12 depth statistics into the FC (a deviation)
+    sample_eval: bool = False      # greedy evaluation samples from the policy (A3C agents' test-time sampling)
 
 
 class SSRPolicy(Policy):
@@ -119,7 +122,8 @@ class SSRPolicy(Policy):
         self.view_proj = nn.Sequential(nn.Linear(feat_dim, cfg.view_dim), nn.ReLU())
         self.gcn = GCN(torch.from_numpy(kg.normalized()), (cfg.view_dim + E, cfg.gcn_hidden, cfg.gcn_hidden, 1))
         self.target = nn.Sequential(nn.Linear(E, cfg.target_dim), nn.ReLU())
-        self.fc = nn.Sequential(nn.Linear(V + 5 * V + cfg.target_dim + cfg.view_dim, cfg.hidden), nn.ReLU())
+        extra = DEPTH_DIM if cfg.depth else 0
+        self.fc = nn.Sequential(nn.Linear(V + 5 * V + cfg.target_dim + cfg.view_dim + extra, cfg.hidden), nn.ReLU())
         self.cell = nn.LSTMCell(cfg.hidden, cfg.hidden)
         self.policy = nn.Linear(cfg.hidden, len(ACTIONS))
         self.value = nn.Linear(cfg.hidden, 1)
@@ -145,10 +149,13 @@ class SSRPolicy(Policy):
             scene = self.gcn(nodes)
         else:
             scene = torch.zeros(A, V, device=view.device)
-        x = self.fc(torch.cat([scene, loc.flatten(1), self.target(state["target"]), view], dim=1))
+        parts = [scene, loc.flatten(1), self.target(state["target"]), view]
+        if self.cfg.depth:
+            parts.append(obs.depth[ar, obs.view].float())
+        x = self.fc(torch.cat(parts, dim=1))
         h, c = self.cell(x, (state["h"], state["c"]))
         logits = torch.full((A, N_LOW), float("-inf"), device=h.device)
-        logits[:, self.actions] = self.policy(h)
+        logits[:, self.actions] = self.policy(h).float()  # fp32 under autocast
         return logits, self.value(h).squeeze(1), {**state, "h": h, "c": c}
 
     def remember(self, state, obs: Observation, action: torch.Tensor):
