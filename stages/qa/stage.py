@@ -8,6 +8,7 @@ and ``envdream qa`` exit non-zero naming the check, on every rerun until the dat
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -58,6 +59,18 @@ class QAStage(Stage):
                                 (ds.houses_dir, "*.json"), (ds.checkpoints_dir, ds.train_metrics_path("*").name)):
             files += sorted(folder.glob(pattern))
         return files
+
+    def task_fingerprint(self, task: str, leave_out: frozenset[str] = frozenset()) -> str:
+        """The stage's fingerprint and the contents of the reference figures the repo ships (R2R's
+        language, Matterport3D's and R2R's statistics): a regenerated one redoes the report. By
+        content, not path, so that a dataset keeps its key when the checkout moves."""
+        from stages.qa.metrics import R2R_LANGUAGE
+        from stages.qa.sections.realism import REFERENCE
+
+        h = hashlib.sha256(super().task_fingerprint(task, leave_out).encode())
+        for path in (R2R_LANGUAGE, REFERENCE):
+            h.update(path.read_bytes())
+        return h.hexdigest()
 
     def run(self, ctx: TaskContext) -> dict:
         encoder = feature_name(self.setting("features.encoder"))

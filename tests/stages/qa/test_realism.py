@@ -176,3 +176,19 @@ def test_the_script_reproduces_the_shipped_reference(shared_data):
     assert round(r2["mentions"]["stairs"] / r2["instructions"], 3) == 0.416
     assert (r2["path_nodes_min"], r2["path_nodes_max"], round(r2["path_m_mean"], 1), round(r2["words_mean"], 1)) == (4, 7, 9.9, 26.3)
     assert (computed["reverie"]["object_names"], computed["reverie"]["objects"], mp["region_codes"]) == (1325, 21863, 31)
+
+
+def test_a_changed_reference_file_redoes_the_report(tmp_path, monkeypatch):
+    """The QA stage's key covers the shipped reference figures by content."""
+    from pipeline.config import load_config
+    from stages.qa.stage import QAStage
+    from stages.qa.sections import realism
+
+    stage = QAStage(load_config("tiny"))
+    before = stage.task_fingerprint("report")
+    copy = tmp_path / "mp3d_r2r.json"
+    copy.write_bytes(realism.REFERENCE.read_bytes())
+    monkeypatch.setattr(realism, "REFERENCE", copy)
+    assert stage.task_fingerprint("report") == before  # the same content, another path
+    copy.write_text(copy.read_text().replace("\"script\"", "\"script \"", 1))
+    assert stage.task_fingerprint("report") != before
