@@ -69,9 +69,14 @@ def rebuild_house(ds: Dataset, scan: str, world: dict, threads: int = 0) -> Rebu
     if record.source != "procedural":
         raise DataError(path, scan, "source", f"{record.source!r} houses cannot be rebuilt (only procedural ones)")
     rng = np.random.default_rng(record.seed)
-    house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
-    graph = build_graph(house, Renderer(house, nthreads=threads), rng, float(world["viewpoint_spacing"]),
-                        float(world["max_edge_length"]), float(world["prune_beta"]))
+    if int(world.get("max_levels", 1)) > 1:
+        from stages.world.levels import procedural_house
+
+        house, _, graph = procedural_house(rng, world, threads=threads)
+    else:
+        house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
+        graph = build_graph(house, Renderer(house, nthreads=threads), rng, float(world["viewpoint_spacing"]),
+                            float(world["max_edge_length"]), float(world["prune_beta"]))
     recorded = [vp.id for vp in record.viewpoints]
     if graph.ids != recorded:
         raise DataError(path, scan, "seed", "the house rebuilt from its seed and the run's world settings has other "

@@ -231,6 +231,7 @@ def rebuild_world_house(ds: Dataset, scan: str, world: dict, with_graph: bool = 
     and the run's world settings as the world stage made it (``stages.dreamer.truth.rebuild_house``'s
     rule; a rebuild whose viewpoints differ from the record stops)."""
     from stages.world.house import generate_house
+    from stages.world.levels import procedural_house
     from stages.world.navgraph import build_graph
     from stages.world.render import Renderer
 
@@ -239,11 +240,16 @@ def rebuild_world_house(ds: Dataset, scan: str, world: dict, with_graph: bool = 
         raise DataError(ds.house_path(scan), scan, "source",
                         f"{record.source!r} houses have no seed-instruction generator (only procedural ones)")
     rng = np.random.default_rng(record.seed)
-    house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
-    if not with_graph:
-        return house, None
-    graph = build_graph(house, Renderer(house, nthreads=1), rng, float(world["viewpoint_spacing"]),
-                        float(world["max_edge_length"]), float(world["prune_beta"]))
+    if int(world.get("max_levels", 1)) > 1:  # houses of several levels need their graphs to be built
+        house, _, graph = procedural_house(rng, world, threads=1)
+        if not with_graph:
+            return house, None
+    else:
+        house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
+        if not with_graph:
+            return house, None
+        graph = build_graph(house, Renderer(house, nthreads=1), rng, float(world["viewpoint_spacing"]),
+                            float(world["max_edge_length"]), float(world["prune_beta"]))
     if graph.ids != [vp.id for vp in record.viewpoints]:
         raise DataError(ds.house_path(scan), scan, "seed", "the house rebuilt from its seed and the run's world "
                         "settings has other viewpoints than the record")

@@ -44,6 +44,9 @@ class House:
     room_materials: dict[int, dict[str, int]]
     lights: np.ndarray  # (R, MAX_LIGHTS, 4): x, y, z, intensity (0 = no light)
     soup: Soup
+    # houses of several levels (stages.world.levels): each room's level and each level's floor (m)
+    room_level: list[int] | None = None
+    level_floor: list[float] | None = None
 
     @property
     def rooms(self) -> list[Room]:
@@ -259,8 +262,14 @@ def _lights(rooms: list[Room], objects: list[Placed], rng) -> np.ndarray:
 def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12) -> House:
     """A furnished, textured house of ``min_rooms``..``max_rooms`` rooms drawn from ``rng``."""
     n_rooms = int(rng.integers(min_rooms, max_rooms + 1))
-    layout = make_layout(rng, n_rooms)
-    height = float(np.round(rng.uniform(2.5, 2.9), 2))
+    return house_from_layout(rng, make_layout(rng, n_rooms))
+
+
+def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | None = None) -> House:
+    """The furnished, textured house of a floor plan (``generate_house`` less the plan's drawing);
+    its ceiling height drawn from ``rng`` unless given."""
+    if height is None:
+        height = float(np.round(rng.uniform(2.5, 2.9), 2))
     bank = MaterialBank()
     room_mats = _materials(rng, layout.rooms, bank)
     hue = float(rng.uniform(0, 1))
@@ -325,4 +334,4 @@ def export_glb(house: House) -> bytes:
     return buf.getvalue()
 
 
-__all__ = ["House", "Soup", "generate_house", "export_glb", "CATEGORIES"]
+__all__ = ["House", "Soup", "generate_house", "house_from_layout", "export_glb", "CATEGORIES"]

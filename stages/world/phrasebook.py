@@ -63,7 +63,7 @@ class Phrasebook:
             options = [(w, c) for k in said for w, c in zip(*self.adjectives[k])]
             counts = np.array([c for _, c in options], dtype=np.float64)
             return f"{self._draw(rng, [w for w, _ in options], counts)} {name}"
-        if slot in self.synonyms:
+        if slot in self.synonyms and value in self.synonyms[slot]:
             words, counts = self.synonyms[slot][value]
             return self._draw(rng, words, counts)
         return str(value)

@@ -13,9 +13,10 @@ import numpy as np
 from pipeline.stage import TaskContext
 from schemas.house import EQUIRECT_CONVENTION, DoorRecord, HouseFile, ObjectRecord, PanoInfo, RoomRecord, ViewpointRecord
 from stages.world.catalog import CATEGORIES, mpcat40_index
-from stages.world.house import House, export_glb, generate_house
+from stages.world.house import House, export_glb
 from stages.world.instructions import make_episodes
-from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, build_graph, line_of_sight
+from stages.world.levels import procedural_house, visibility
+from stages.world.navgraph import CAMERA_HEIGHT, NavGraph, line_of_sight
 from stages.world.render import Renderer
 from stages.world.views import visible_instances
 
@@ -38,6 +39,9 @@ def connectivity(graph: NavGraph, visible: np.ndarray) -> list[dict]:
 def house_record(house: House, graph: NavGraph, scan: str, split: str, seed: int, views: list, width: int, height: int) -> HouseFile:
     rooms = [RoomRecord(id=r.id, type=r.type, bbox=[r.x0, r.y0, r.x1, r.y1],
                         polygon=[[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]]) for r in house.rooms]
+    if house.room_level is not None:  # several levels: each room's level and floor, as the twins have them
+        for rec, lv in zip(rooms, house.room_level):
+            rec.level, rec.floor = int(lv), round(float(house.level_floor[lv]), 4)
     doors = [DoorRecord(id=d.id, rooms=list(d.rooms), center=[round(c, 4) for c in d.center], width=round(d.width, 4), kind=d.kind)
              for d in house.doors]
     objects = [ObjectRecord(id=o.id, category=o.category, mpcat40=CATEGORIES[o.category][0], mpcat40_index=mpcat40_index(o.category),
@@ -86,10 +90,12 @@ class ProceduralSource:
     def build(self, ctx: TaskContext, scan: str, split: str) -> dict[str, float]:
         p = self.p
         rng = np.random.default_rng(ctx.seed)
-        house = generate_house(rng, p.min_rooms, p.max_rooms)
-        renderer = Renderer(house, nthreads=ctx.threads)  # one core per worker when workers = cores
-        graph = build_graph(house, renderer, rng, p.viewpoint_spacing, p.max_edge_length, p.prune_beta)
-        visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
+        # one core per worker when workers = cores
+        house, renderer, graph = procedural_house(rng, p, threads=ctx.threads)
+        if house.level_floor is None:
+            visible = line_of_sight(renderer, graph.positions, VISIBLE_RANGE, heights=(CAMERA_HEIGHT,)) | graph.adjacency
+        else:  # several levels: the line between the two cameras, wherever they stand
+            visible = visibility(renderer, graph.positions, VISIBLE_RANGE) | graph.adjacency
         ctx.write_json(ctx.out.connectivity_path(scan), connectivity(graph, visible))
         views = render_panoramas(ctx, renderer, scan, graph.ids, graph.positions, p)
         record = house_record(house, graph, scan, split, ctx.seed, views, p.pano_width, p.pano_height)
@@ -99,6 +105,12 @@ class ProceduralSource:
         episodes = make_episodes(house, graph, scan, rng, p.episodes_per_house, p.instructions_per_path)
         ctx.write_json(ctx.out.source_episodes_path(scan), episodes)
         n_edges = int(graph.adjacency.sum() // 2)
-        return {"houses": 1, "rooms": len(house.rooms), "objects": len(house.objects), "viewpoints": len(graph.ids),
+        extra = {}
+        if house.level_floor is not None:
+            e = graph.edges()
+            floor = graph.positions[:, 2] - CAMERA_HEIGHT
+            extra = {"levels": len(house.level_floor), "multi_level_houses": 1,
+                     "stair_edges": int((np.abs(floor[e[:, 0]] - floor[e[:, 1]]) > 0.5).sum())}
+        return {**extra, "houses": 1, "rooms": len(house.rooms), "objects": len(house.objects), "viewpoints": len(graph.ids),
                 "edges": n_edges, "edge_length_sum": float(graph.lengths().sum()), "episodes": len(episodes),
                 "instructions": sum(len(e["instructions"]) for e in episodes)}
