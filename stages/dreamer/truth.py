@@ -31,6 +31,9 @@ from stages.world.render import Frame, Renderer
 
 SURFACES = {MPCAT40_INDEX["floor"]: "floor", MPCAT40_INDEX["wall"]: "wall", MPCAT40_INDEX["ceiling"]: "ceiling"}
 """Class of a wall, floor or ceiling triangle (instance 0) -> its key in ``House.room_materials``."""
+STRUCTURE = {**SURFACES, MPCAT40_INDEX["stairs"]: "floor", MPCAT40_INDEX["railing"]: "wall"}
+"""Every structural class -> the room material it takes in a swap: a stair hall's treads take the
+floor's (the world stage makes them of a floor material), its railings the wall's."""
 GRAPH_SETTINGS = ("viewpoint_spacing", "max_edge_length", "prune_beta")
 
 
@@ -94,9 +97,9 @@ def swapped_house(a: House, b: House, b_room: int) -> House:
     soup = a.soup
     new = soup.material.copy()
     structural = soup.inst == 0
-    for cls, key in SURFACES.items():
+    for cls, key in STRUCTURE.items():
         new[structural & (soup.sem == cls)] = offset + b.room_materials[b_room][key]
-    unknown = structural & ~np.isin(soup.sem, list(SURFACES))
+    unknown = structural & ~np.isin(soup.sem, list(STRUCTURE))
     if unknown.any():
         raise ValueError(f"structural triangles of class {sorted(set(soup.sem[unknown].tolist()))} have no room material")
     for m in np.unique(soup.material[~structural]):

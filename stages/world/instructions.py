@@ -10,6 +10,14 @@ object now and then with a colour or material word true of it), and the clauses 
 R2R's connectives. Every slot is filled from the path, so what an
 instruction says is true of it; the three instructions of a path differ in wording and in which
 optional events they mention.
+
+Stairs (houses of several levels, ``stages/world/levels.py``): a segment whose floor changes by
+more than ``lexicon.STAIR_CLIMB_M``, or that moves up or down inside a stair hall, is an "up" or
+"down" event ("go up the stairs", "head downstairs") where the flight starts; a stair hall is
+never entered or named as a room; a turn on the landing at the end of a flight may say "at the top
+of the stairs", and a goal on a landing or tread is a "stop_stairs" event ("wait at the bottom of
+the stairs", "stop at the top"). These templates and their R2R counts are
+``lexicon.STAIRS_PATTERNS``; a path with no stairs draws exactly what it drew before them.
 """
 from __future__ import annotations
 
@@ -190,6 +198,28 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     goal_room = rooms[-1]
     goal = _nearest_landmark(landmarks, pos[path[-1]], goal_room if doors[-1] < 0 else -2, set())
     named = {goal.id} if goal is not None else set()
+    # Stairs (houses of several levels): a segment whose floor changes by more than
+    # STAIR_CLIMB_M, or that moves up or down inside a stair hall, goes up or down the flight.
+    z = graph.positions[:, 2]
+    dz = [float(z[path[s + 1]] - z[path[s]]) for s in range(len(path) - 1)]
+    is_hall = lambda r: 0 <= r < len(house.rooms) and rtype(r) == lx.STAIRS_ROOM  # noqa: E731
+    stair_seg = [abs(d) > lx.STAIR_CLIMB_M or (is_hall(rooms[s]) and rooms[s + 1] == rooms[s] and abs(d) > 0.05)
+                 for s, d in enumerate(dz)]
+    hall_z = {}
+    if any(is_hall(graph.rooms[k]) for k in path):
+        for k, r in enumerate(graph.rooms):
+            if is_hall(r):
+                lo, hi = hall_z.get(r, (np.inf, -np.inf))
+                hall_z[r] = (min(lo, float(z[k])), max(hi, float(z[k])))
+
+    def landing(k: int) -> str | None:
+        """Where viewpoint k stands on a stair hall's flight: "bottom", "top", "on" (a tread), or None."""
+        r = graph.rooms[k]
+        if r not in hall_z or graph.doorways[k] >= 0:
+            return None
+        lo, hi = hall_z[r]
+        return "bottom" if z[k] - lo < 0.05 else "top" if hi - z[k] < 0.05 else "on"
+
     ev: list[Event] = []
 
     start = _turn_word(float(wrap(headings[0] - heading)), np.radians(30))
@@ -212,14 +242,24 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
                 if at is not None:
                     turn.fill[("obj", "at")] = thing(at)
                     named.add(at.id)
+                end = landing(path[s]) if stair_seg[s - 1] and not stair_seg[s] else None
+                if end in ("top", "bottom"):  # "at the top of the stairs turn left"
+                    turn.fill[("stairs", end)] = "stairs"
+                    if ev and ev[-1].kind in ("up", "down"):
+                        turn.fill[("end", "after")] = end
                 ev.append(turn)
+        if stair_seg[s] and (s == 0 or not stair_seg[s - 1] or (dz[s] > 0) != (dz[s - 1] > 0)):
+            if run >= 2 * lx.STEP_M:
+                ev.append(_straight(run, rtype(current), None))
+            way = "up" if dz[s] > 0 else "down"
+            ev.append(Event(way, {("stairs", way): "stairs"}))
         passed = _nearest_landmark(landmarks, here, current, named)
         if passed is not None and s > 0:
             named.add(passed.id)
             side = _side(move, np.array([passed.x, passed.y]) - here)
             ev.append(Event("pass", {("obj", "pass"): thing(passed), ("dir", "side"): side,
                                      ("room", "in"): rtype(current)}, optional=True))
-        run += float(np.linalg.norm(move))
+        run = 0.0 if stair_seg[s] else run + float(np.linalg.norm(move))
         nxt_room = rooms[s + 1]
         if doors[s + 1] >= 0 and s + 1 < len(path) - 1:
             kind = house.doors[doors[s + 1]].kind
@@ -230,6 +270,15 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             if run >= 2 * lx.STEP_M and ev and ev[-1].kind not in ("door", "exit"):
                 ev.append(_straight(run, rtype(current), None))
             run = 0.0
+            if is_hall(nxt_room):
+                # a stair hall is not entered but climbed ("up"/"down" at its first step), or passed
+                j = s + 1
+                while j + 1 < len(path) and rooms[j + 1] == nxt_room:
+                    j += 1
+                if j < len(path) - 1 and not any(stair_seg[s + 1 : j + 1]):
+                    ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}, optional=True))
+                current = nxt_room
+                continue
             ev.append(Event("enter", {("room", "enter"): rtype(nxt_room)}))
             stay = sum(1 for r in rooms[s + 1 :] if r == nxt_room)
             if stay >= 2 and rtype(nxt_room) == "hallway":
@@ -242,20 +291,29 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     elif ahead:
         ev.append(Event("approach", {("obj", "approach"): thing(goal), ("room", "in"): rtype(current)}, optional=True))
     stop = Event("stop", {})
-    if goal is not None:
+    end = landing(path[-1])
+    if end is not None:  # "stop at the top of the stairs", "go down the steps and wait at the bottom"
+        stop = Event("stop_stairs", {("stairs", end): "stairs"})
+        if end in ("top", "bottom") and ev and ev[-1].kind in ("up", "down"):
+            stop.fill[("end", "after")] = end
+    elif goal is not None:
         stop.fill[("obj", "at")] = thing(goal)
         if ahead:
             stop.fill[("obj", "approach")] = thing(goal)
         to_goal = np.array([goal.x, goal.y]) - pos[path[-1]]
         if _angle_between(moves[-1], to_goal) > np.radians(45) and np.linalg.norm(to_goal) > 0.3:
             stop.fill[("dir", "side")] = _side(moves[-1], to_goal)
-    if doors[-1] >= 0:
+    if end is not None:
+        pass
+    elif doors[-1] >= 0:
         stop.fill[("door", "at")] = house.doors[doors[-1]].kind
     else:
         stop.fill[("room", "in")] = rtype(goal_room)
         if goal_room != rooms[0]:
             stop.fill[("room", "enter")] = rtype(goal_room)
     ev.append(stop)
+    if hall_z:
+        ev = _unname_halls(ev)
     # A turn straight before an entering or a doorway may say both in one clause.
     for i, e in enumerate(ev[:-1]):
         nxt = ev[i + 1]
@@ -272,6 +330,24 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             e.fill[("room", "enter")] = nxt.fill[("room", "enter")]
             e.joins[("room", "enter")] = i + 1
     return ev
+
+
+ROOM_EVENTS = frozenset({"exit", "enter", "along", "straight", "approach"})
+"""Events that are about their room: said of a stair hall, they are dropped."""
+
+
+def _unname_halls(ev: list[Event]) -> list[Event]:
+    """``ev`` with no stair hall named as a room: the events about one dropped, the others
+    without their room slot (the flight is said by the "up", "down" and stairs events)."""
+    out = []
+    for e in ev:
+        hall = [k for k, v in e.fill.items() if k[0] == "room" and v == lx.STAIRS_ROOM]
+        if hall and e.kind in ROOM_EVENTS:
+            continue
+        for k in hall:
+            del e.fill[k]
+        out.append(e)
+    return out
 
 
 def _straight(metres: float, room: str, towards: Thing | None) -> Event:
@@ -316,8 +392,9 @@ OPTIONAL_SKIP = 0.3
 """Chance that an optional event (a landmark passed, a straight stretch) goes unsaid."""
 MAX_CLAUSES = 7
 PRIORITY = {"exit": 0, "along": 0, "straight": 0, "approach": 1, "pass": 1, "door": 2, "enter": 3, "turn": 4,
-            "around": 4, "stop": 5}
-"""Which clauses a long instruction keeps: the highest; an exit is implied by the next doorway."""
+            "around": 4, "stop": 5, "stairs_pass": 1, "up": 4.5, "down": 4.5, "stop_stairs": 5}
+"""Which clauses a long instruction keeps: the highest; an exit is implied by the next doorway, and
+going up or down stairs outranks a turn ("stop at the top" needs the climb said)."""
 
 
 def make_episodes(house: House, graph: NavGraph, scan: str, rng: np.random.Generator, count: int, per_path: int) -> list[dict]:

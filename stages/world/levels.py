@@ -227,11 +227,12 @@ def _compose(rng, houses: list[House], floors: list[float], flights: list[Flight
         soups.append(Soup(s.tris + np.array([0, 0, dz], np.float32), s.uvs, mat_maps[lv][s.material], s.sem,
                           inst.astype(np.uint16), (s.room.astype(np.int64) + ro).astype(np.int16)))
     builder = SoupBuilder(bank)
+    hall_mats = {}
     for k, f in enumerate(flights):
         rooms.append(_hall_room(hall_ids[k], f))
         room_level.append(f.lower)
         lights.append(_hall_lights(f, floors, [h.height for h in houses])[None])
-        _hall_geometry(rng, builder, bank, f, hall_ids[k], k)
+        hall_mats[hall_ids[k]] = _hall_geometry(rng, builder, bank, f, hall_ids[k], k)
     if builder.chunks:
         soups.append(builder.build())
     soup = Soup(*(np.concatenate([getattr(s, name) for s in soups]) for name in ("tris", "uvs", "material", "sem", "inst", "room")))
@@ -241,6 +242,7 @@ def _compose(rng, houses: list[House], floors: list[float], flights: list[Flight
     for lv, h in enumerate(houses):
         for r, mats in h.room_materials.items():
             room_mats[r + room_off[lv]] = {key: int(mat_maps[lv][m]) for key, m in mats.items()}
+    room_mats.update(hall_mats)  # a hall's wall, floor and ceiling, as any room's (the dreamer's truth swaps)
     return House(Layout(width, depth, rooms, doors), houses[0].height, objects, bank, room_mats,
                  np.concatenate(lights).astype(np.float32), soup, room_level=room_level, level_floor=list(floors))
 
@@ -291,9 +293,10 @@ def _box(builder: SoupBuilder, axis: str, s0, s1, n0, n1, z0, z1, mat: int, sem:
                 mat, MPCAT40_INDEX[sem], 0, room, SURFACE_EDGE)
 
 
-def _hall_geometry(rng, builder: SoupBuilder, bank: MaterialBank, f: Flight, room: int, k: int) -> None:
+def _hall_geometry(rng, builder: SoupBuilder, bank: MaterialBank, f: Flight, room: int, k: int) -> dict[str, int]:
     """The hall's floor, ceiling, walls (doorways at the flight's two ends), the top landing, and
-    the flight's treads and railings (``twin.stair_meshes``)."""
+    the flight's treads and railings (``twin.stair_meshes``); returns the hall's room materials
+    ({"wall", "floor", "ceiling"}: material index, as ``House.room_materials``)."""
     wall = bank.add(surface_material(rng, f"hall{k}-wall", "paint", "wall"))
     floor = bank.add(surface_material(rng, f"hall{k}-floor", "planks", "floor"))
     ceiling = bank.add(surface_material(rng, f"hall{k}-ceiling", "paint", "ceiling"))
@@ -329,6 +332,7 @@ def _hall_geometry(rng, builder: SoupBuilder, bank: MaterialBank, f: Flight, roo
         builder.add(m, tread, MPCAT40_INDEX["stairs"], 0, room)
     for m in rails:
         builder.add(m, rail, MPCAT40_INDEX["railing"], 0, room)
+    return {"wall": wall, "floor": floor, "ceiling": ceiling}
 
 
 # ---------------------------------------------------------------- the stacked graph

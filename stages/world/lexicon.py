@@ -172,3 +172,50 @@ EVENT_ROLES: dict[str, dict[str, tuple[str, ...]]] = {
     "stop": {"obj": ("at", "approach"), "room": ("in", "enter"), "door": ("at",), "dir": ("side",)},
 }
 STOP_VERBS = frozenset({"stop", "wait", "stand", "stopping", "waiting", "standing", "stops", "waits"})
+
+# ---------------------------------------------------------------- stairs (houses of several levels)
+# The mined table (data/language/r2r_phrases.json) has no stairs: the one-level houses had none,
+# so the miner leaves "stairs" out of FRAME_WORDS. Houses with levels (stages/world/levels.py)
+# get these hand-written clause templates, R2R's common forms of going up and down and of
+# stopping or turning at the top or bottom of a flight. Each count is the number of R2R
+# training instructions (R2R_train.json, sha256 f640b790..., 14,039 instructions, lowercased)
+# that contain the form with {stairs} any of stairs / steps / staircase / stairway, e.g.
+# re.search(r"\bgo up the (stairs|steps|staircase|stairway)\b", instruction); "at the {end}"
+# forms count "at the top" / "at the bottom" not followed by "of". The counts weigh the draws
+# as the mined ones do (phrasebook.FLATTEN, SLOT_WEIGHT); forms seen fewer than 5 times are out.
+# Slots: {stairs} (role up, down, top, bottom, on, pass: where the path is on the flight),
+# {end} (role after: "top" or "bottom", the end of the flight just climbed or descended) and
+# {dir}. 41.3% of R2R's training instructions mention stairs, steps, upstairs or downstairs.
+STAIRS_SYNONYMS: dict[str, tuple[tuple[str, int], ...]] = {
+    # "{up|down|of|on} the X" in R2R_train.json
+    "stairs": (("stairs", 3667), ("steps", 418), ("staircase", 196), ("stairway", 38)),
+}
+STAIRS_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
+    "up": (("go up the {stairs}", 698, {"stairs": "up"}), ("walk up the {stairs}", 457, {"stairs": "up"}),
+           ("head up the {stairs}", 43, {"stairs": "up"}), ("climb the {stairs}", 28, {"stairs": "up"}),
+           ("go upstairs", 43, {"stairs": "up"}), ("walk upstairs", 20, {"stairs": "up"}),
+           ("head upstairs", 8, {"stairs": "up"})),
+    "down": (("go down the {stairs}", 631, {"stairs": "down"}), ("walk down the {stairs}", 436, {"stairs": "down"}),
+             ("head down the {stairs}", 26, {"stairs": "down"}), ("descend the {stairs}", 25, {"stairs": "down"}),
+             ("go downstairs", 53, {"stairs": "down"}), ("walk downstairs", 17, {"stairs": "down"}),
+             ("head downstairs", 11, {"stairs": "down"})),
+    "turn": (("at the top of the {stairs} turn {dir}", 21, {"stairs": "top", "dir": "turn"}),
+             ("turn {dir} at the top of the {stairs}", 19, {"stairs": "top", "dir": "turn"}),
+             ("at the bottom of the {stairs} turn {dir}", 21, {"stairs": "bottom", "dir": "turn"}),
+             ("turn {dir} at the bottom of the {stairs}", 21, {"stairs": "bottom", "dir": "turn"}),
+             ("at the {end} turn {dir}", 58, {"end": "after", "dir": "turn"})),
+    "stop_stairs": (("stop at the top of the {stairs}", 167, {"stairs": "top"}),
+                    ("wait at the top of the {stairs}", 100, {"stairs": "top"}),
+                    ("stand at the top of the {stairs}", 5, {"stairs": "top"}),
+                    ("stop at the bottom of the {stairs}", 105, {"stairs": "bottom"}),
+                    ("wait at the bottom of the {stairs}", 65, {"stairs": "bottom"}),
+                    ("stand at the bottom of the {stairs}", 5, {"stairs": "bottom"}),
+                    ("stop at the {end}", 72, {"end": "after"}), ("wait at the {end}", 41, {"end": "after"}),
+                    ("stop on the {stairs}", 16, {"stairs": "on"}), ("wait on the {stairs}", 25, {"stairs": "on"})),
+    "stairs_pass": (("walk past the {stairs}", 139, {"stairs": "pass"}), ("go past the {stairs}", 40, {"stairs": "pass"})),
+}
+STAIRS_ROOM = "stairs"
+"""The room type of a stair hall: never named as a room ("enter the stairs"); its flight is said
+with the patterns above instead."""
+STAIR_CLIMB_M = 0.5
+"""A segment whose floor changes by more than this (metres) goes up or down stairs."""

@@ -39,6 +39,14 @@ class Phrasebook:
             for kind, entries in table["patterns"].items()}
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
+        # stairs: hand-written templates with R2R counts (lexicon.STAIRS_PATTERNS), appended after
+        # the mined ones; they need slots no other event fills, so they change no other draw
+        for kind, entries in lx.STAIRS_PATTERNS.items():
+            self.patterns.setdefault(kind, []).extend(
+                Pattern(text, count ** FLATTEN * SLOT_WEIGHT ** len(roles), frozenset(roles.items()))
+                for text, count, roles in entries)
+        self.synonyms["stairs"] = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
+                                   for key, ws in lx.STAIRS_SYNONYMS.items()}
         self.joins = ([j for j, _ in table["joins"]], np.array([c for _, c in table["joins"]], dtype=np.float64))
         adj = table.get("adjectives", {})
         self.adjective_rate = float(adj.get("rate", 0.0))

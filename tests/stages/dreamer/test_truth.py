@@ -101,3 +101,36 @@ def test_a_house_that_is_not_its_seed_is_refused(world, tmp_path):
     ds.house_path(scan).write_text(json.dumps(record))
     with pytest.raises(DataError, match="seed"):
         GroundTruth(tmp_path / "ds").house(scan)
+
+
+@pytest.fixture(scope="module")
+def two_level_world(tmp_path_factory):
+    root = tmp_path_factory.mktemp("truth_levels")
+    run_pipeline(load_config("tiny", overrides=WORLD + ["world.max_levels=2", "world.level_shares=[0.0,1.0,0.0]"]),
+                 root, ["world"], RunOptions(progress=False, workers=1), echo=lambda *_: None)
+    return root
+
+
+def test_a_swap_of_two_level_houses_renders_their_stairs(two_level_world):
+    """Houses of two levels rebuild from their seeds, and a swap dresses their stair halls (treads,
+    railings) too, from a texture source that stands in a stair hall or anywhere else."""
+    ds = Dataset(two_level_world)
+    scan_a, scan_b = ds.houses(["train"])
+    truth = GroundTruth(two_level_world)
+    a, b = truth.house(scan_a), truth.house(scan_b)
+    halls_a = {r.id for r in a.house.rooms if r.type == "stairs"}
+    halls_b = {r.id for r in b.house.rooms if r.type == "stairs"}
+    assert halls_a and halls_b and halls_b <= set(b.house.room_materials)
+    stair_a = [vp for vp, r in a.rooms.items() if r in halls_a]
+    stair_b = [vp for vp, r in b.rooms.items() if r in halls_b]
+    other_b = next(vp for vp, r in b.rooms.items() if r not in halls_b)
+    source = {stair_a[0]: stair_b[0], stair_a[1]: other_b}
+    frames = truth.swaps(scan_a, scan_b, source)
+    assert set(frames) == set(source)
+    for vp, frame in frames.items():
+        assert np.array_equal(frame.depth, png16(ds.pano_path(scan_a, vp, "depth")))
+        assert np.array_equal(frame.sem, png16(ds.pano_path(scan_a, vp, "sem")))
+    swapped = swapped_house(a.house, b.house, b.rooms[stair_b[0]])
+    treads = (swapped.soup.inst == 0) & (swapped.soup.sem == MPCAT40_INDEX["stairs"])
+    floor_b = b.house.bank.materials[b.house.room_materials[b.rooms[stair_b[0]]]["floor"]]
+    assert treads.any() and {swapped.bank.materials[m].name for m in np.unique(swapped.soup.material[treads])} == {floor_b.name}
