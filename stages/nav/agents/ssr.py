@@ -18,6 +18,18 @@ The paper's three modules, small:
 
 Switch: ``gcn = False`` drops the semantic-scene module (its |V| values become zeros).
 
+Options, off by default (docs/validation.md 3.5 has their measurements):
+
+* ``depth``: the current view's 12 depth statistics (``stages.nav.viewstats``) join the FC
+  input, a stand-in for the free-space cues the paper's ResNet-18 RGB features carry (40% of
+  views here have no FORWARD move, and FORWARD is then a no-op); a deviation, the paper's input
+  is RGB only;
+* ``sample_eval``: evaluation (the module in eval mode) draws each action from the policy
+  instead of taking the argmax, as the AI2-THOR actor-critic code SSR compares with does at test
+  time (SAVN's ``agents/agent.py``, ``ThorAgent.action``: ``prob.multinomial(1)`` whether
+  training or not). Done as argmax(logits + Gumbel noise), since ``rollout``'s greedy feedback
+  takes the argmax; the noise comes from torch's global generator.
+
 * ``location_vectors``: per node of the knowledge graph, [t, x, y, b, CS] from the current view's
   detections (SSR s3.3): t = 1 when an object of the node's class is detected, x, y the centre
   and b the area of the largest such detection (0 when none), CS the cosine similarity of the
@@ -155,7 +167,12 @@ class SSRPolicy(Policy):
         x = self.fc(torch.cat(parts, dim=1))
         h, c = self.cell(x, (state["h"], state["c"]))
         logits = torch.full((A, N_LOW), float("-inf"), device=h.device)
-        logits[:, self.actions] = self.policy(h).float()  # fp32 under autocast
+        scores = self.policy(h).float()  # fp32 under autocast
+        if self.cfg.sample_eval and not self.training:
+            # argmax(logits + Gumbel noise) is a draw from softmax(logits): the greedy walk samples.
+            u = torch.rand(scores.shape, device=scores.device).clamp(1e-9, 1 - 1e-9)
+            scores = scores - torch.log(-torch.log(u))
+        logits[:, self.actions] = scores
         return logits, self.value(h).squeeze(1), {**state, "h": h, "c": c}
 
     def remember(self, state, obs: Observation, action: torch.Tensor):
