@@ -119,6 +119,7 @@ ALLOWED = {
     ("stages/export/mcap_shards.py", "{}.json"): "the repository's MCAP schemas (schemas/mcap/)",
     ("stages/world/phrasebook.py", "r2r_phrases.json"): "the repository's data/language/",
     ("stages/qa/metrics.py", "r2r_reference.json"): "the repository's data/language/",
+    ("stages/qa/sections/realism.py", "data/reference/mp3d_r2r.json"): "the repository's data/reference/",
     ("stages/nav/knowledge.py", "graph.json"): "the repository's data/knowledge/",
     ("stages/nav/knowledge.py", "sentences.json"): "the repository's data/knowledge/",
     # Not under the dataset's layout: the runner's and the tasks' own files.
