@@ -1,8 +1,8 @@
 """Ground-truth swaps: house A's geometry rendered with the materials of house B.
 
 A procedural house is a function of its seed (``houses/<scan>.json`` records ``seed`` and
-``source``) and of the world settings of the run (``manifest.json``): ``generate_house`` gives
-its geometry, materials and lights, and ``build_graph`` with the same generator its viewpoints,
+``source``) and of the world settings of the run (``manifest.json``): ``procedural_house`` gives
+its geometry, materials and lights, and with the same generator its viewpoints,
 down to their ids, which are checked against the record, so the rebuild is known to be the
 house the world stage rendered.
 
@@ -26,7 +26,8 @@ from schemas.layout import Dataset
 from stages.world.catalog import MPCAT40_INDEX
 from stages.world.house import House, generate_house
 from stages.world.materials import MaterialBank
-from stages.world.navgraph import build_graph
+from stages.world.levels import procedural_house
+from stages.world.navgraph import NavGraph
 from stages.world.render import Frame, Renderer
 
 SURFACES = {MPCAT40_INDEX["floor"]: "floor", MPCAT40_INDEX["wall"]: "wall", MPCAT40_INDEX["ceiling"]: "ceiling"}
@@ -65,25 +66,30 @@ def is_procedural(ds: Dataset, scan: str) -> bool:
     return ds.house(scan).source == "procedural"
 
 
-def rebuild_house(ds: Dataset, scan: str, world: dict, threads: int = 0) -> RebuiltHouse:
-    """House ``scan`` and its viewpoints from its seed; a rebuild that differs from the record stops."""
+def rebuild_procedural(ds: Dataset, scan: str, world: dict, threads: int = 0,
+                       with_graph: bool = True) -> tuple[House, NavGraph | None]:
+    """(House, NavGraph or None) of procedural house ``scan``, regenerated from its seed and the
+    run's world settings as the world stage made it (``stages.world.levels.procedural_house``); a
+    rebuild whose viewpoints differ from the record stops. Without ``with_graph`` a one-level
+    house is drawn alone: its graph comes after it from the same generator, so it need not be built."""
     record = ds.house(scan)
     path = ds.house_path(scan)
     if record.source != "procedural":
         raise DataError(path, scan, "source", f"{record.source!r} houses cannot be rebuilt (only procedural ones)")
     rng = np.random.default_rng(record.seed)
-    if int(world.get("max_levels", 1)) > 1:
-        from stages.world.levels import procedural_house
-
-        house, _, graph = procedural_house(rng, world, threads=threads)
-    else:
-        house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
-        graph = build_graph(house, Renderer(house, nthreads=threads), rng, float(world["viewpoint_spacing"]),
-                            float(world["max_edge_length"]), float(world["prune_beta"]))
-    recorded = [vp.id for vp in record.viewpoints]
-    if graph.ids != recorded:
+    if not with_graph and int(world.get("max_levels", 1)) <= 1:
+        return generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"])), None
+    house, _, graph = procedural_house(rng, world, threads=threads)
+    if graph.ids != [vp.id for vp in record.viewpoints]:
         raise DataError(path, scan, "seed", "the house rebuilt from its seed and the run's world settings has other "
                         "viewpoints than the record (was it made by another version of the world stage?)")
+    return house, graph if with_graph else None
+
+
+def rebuild_house(ds: Dataset, scan: str, world: dict, threads: int = 0) -> RebuiltHouse:
+    """House ``scan`` and its viewpoints from its seed (``rebuild_procedural``)."""
+    record = ds.house(scan)
+    house, graph = rebuild_procedural(ds, scan, world, threads)
     return RebuiltHouse(scan, house, {vp: graph.positions[i] for i, vp in enumerate(graph.ids)},
                         dict(zip(graph.ids, graph.rooms)), (record.pano.height, record.pano.width))
 

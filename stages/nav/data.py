@@ -226,36 +226,6 @@ def half_houses(houses: Sequence[str], seed: int = CONTROL_SEED) -> list[str]:
     return sorted(houses[i] for i in np.random.default_rng(seed).choice(len(houses), size=k, replace=False))
 
 
-def rebuild_world_house(ds: Dataset, scan: str, world: dict, with_graph: bool = True):
-    """(House, NavGraph or None) of procedural source house ``scan``, regenerated from its seed
-    and the run's world settings as the world stage made it (``stages.dreamer.truth.rebuild_house``'s
-    rule; a rebuild whose viewpoints differ from the record stops)."""
-    from stages.world.house import generate_house
-    from stages.world.levels import procedural_house
-    from stages.world.navgraph import build_graph
-    from stages.world.render import Renderer
-
-    record = ds.house(scan)
-    if record.source != "procedural":
-        raise DataError(ds.house_path(scan), scan, "source",
-                        f"{record.source!r} houses have no seed-instruction generator (only procedural ones)")
-    rng = np.random.default_rng(record.seed)
-    if int(world.get("max_levels", 1)) > 1:  # houses of several levels need their graphs to be built
-        house, _, graph = procedural_house(rng, world, threads=1)
-        if not with_graph:
-            return house, None
-    else:
-        house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
-        if not with_graph:
-            return house, None
-        graph = build_graph(house, Renderer(house, nthreads=1), rng, float(world["viewpoint_spacing"]),
-                            float(world["max_edge_length"]), float(world["prune_beta"]))
-    if graph.ids != [vp.id for vp in record.viewpoints]:
-        raise DataError(ds.house_path(scan), scan, "seed", "the house rebuilt from its seed and the run's world "
-                        "settings has other viewpoints than the record")
-    return house, graph
-
-
 def seed_instruction_episodes(ds: Dataset, episodes: Sequence[R2REpisode],
                               seed: int = CONTROL_SEED) -> list[R2REpisode]:
     """``episodes`` of dreamt houses with their instructions rewritten by the world's own
@@ -268,7 +238,7 @@ def seed_instruction_episodes(ds: Dataset, episodes: Sequence[R2REpisode],
     ``path_events`` reads of the materials (an object's colour word)."""
     import dataclasses
 
-    from stages.dreamer.truth import world_settings
+    from stages.dreamer.truth import rebuild_procedural, world_settings
     from stages.world.instructions import path_events, realise
 
     world = world_settings(ds)
@@ -280,9 +250,9 @@ def seed_instruction_episodes(ds: Dataset, episodes: Sequence[R2REpisode],
         if meta is None:
             raise DataError(ds.house_path(e.scan), e.scan, "dream", "not a dreamt house (no dream record)")
         if meta.house_a not in built:
-            built[meta.house_a] = rebuild_world_house(ds, meta.house_a, world)
+            built[meta.house_a] = rebuild_procedural(ds, meta.house_a, world, threads=1)
         if meta.house_b not in banks:
-            banks[meta.house_b] = rebuild_world_house(ds, meta.house_b, world, with_graph=False)[0].bank
+            banks[meta.house_b] = rebuild_procedural(ds, meta.house_b, world, threads=1, with_graph=False)[0].bank
         house_a, graph = built[meta.house_a]
         truth = dataclasses.replace(house_a, bank=banks[meta.house_b])
         index = {vp: i for i, vp in enumerate(graph.ids)}

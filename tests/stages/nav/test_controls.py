@@ -53,7 +53,7 @@ def test_subsampled_pool_has_the_sb_pools_size(tiny):
 
 
 def test_seed_instructions_come_from_the_world_generator(tiny):
-    from stages.dreamer.truth import world_settings
+    from stages.dreamer.truth import rebuild_procedural, world_settings
     from stages.world.instructions import make_episodes, path_events, realise
     from stages.world.house import generate_house
     from stages.world.navgraph import build_graph
@@ -68,7 +68,7 @@ def test_seed_instructions_come_from_the_world_generator(tiny):
     house = generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]))
     graph = build_graph(house, Renderer(house, nthreads=1), rng, float(world["viewpoint_spacing"]),
                         float(world["max_edge_length"]), float(world["prune_beta"]))
-    assert graph.ids == vdata.rebuild_world_house(ds, scan, world)[1].ids
+    assert graph.ids == rebuild_procedural(ds, scan, world)[1].ids
     want = read_json(ds.source_episodes_path(scan))
     got = make_episodes(house, graph, scan, rng, len(want), len(want[0]["instructions"]))
     assert [e["instructions"] for e in got] == [e["instructions"] for e in want]
@@ -83,8 +83,8 @@ def test_seed_instructions_come_from_the_world_generator(tiny):
     assert not {t for e in seeded for t in e.instructions} & {t for e in generated for t in e.instructions}
     e = seeded[0]
     meta = ds.house(e.scan).dream
-    a_house, a_graph = vdata.rebuild_world_house(ds, meta.house_a, world)
-    b_house, _ = vdata.rebuild_world_house(ds, meta.house_b, world, with_graph=False)
+    a_house, a_graph = rebuild_procedural(ds, meta.house_a, world)
+    b_house, _ = rebuild_procedural(ds, meta.house_b, world, with_graph=False)
     truth = dataclasses.replace(a_house, bank=b_house.bank)
     path = [a_graph.ids.index(meta.vp_mapping[vp]) for vp in e.path]
     events = path_events(truth, a_graph, path, e.heading)
