@@ -38,7 +38,7 @@ from stages.world.furnish import DOOR_H, WALL_T
 from stages.world.house import SURFACE_EDGE, House, Soup, SoupBuilder, generate_house, house_from_layout
 from stages.world.layout import DOOR_MARGIN, EPS, Door, Layout, Room, make_layout
 from stages.world.materials import MaterialBank, surface_material
-from stages.world.navgraph import CAMERA_HEIGHT, CLEAR_HEIGHTS, NavGraph, build_graph, prune
+from stages.world.navgraph import CAMERA_HEIGHT, CLEAR_HEIGHTS, NavGraph, build_graph, pairs_where, prune
 from stages.world.render import Renderer
 
 SLAB = 0.25  # metres between a level's ceiling and the next level's floor
@@ -338,25 +338,18 @@ def _hall_geometry(rng, builder: SoupBuilder, bank: MaterialBank, f: Flight, roo
 # ---------------------------------------------------------------- the stacked graph
 
 
-def clear_lines(scene, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def clear_lines(renderer: Renderer, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K,) bool: the straight line from a[k] to b[k] meets no triangle."""
     d = b - a
     length = np.linalg.norm(d, axis=1)
     rays = np.c_[a, d / np.maximum(length, 1e-9)[:, None]].astype(np.float32)
-    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    t = renderer.scene.cast_rays(o3d.core.Tensor(rays), nthreads=renderer.nthreads)["t_hit"].numpy()
     return t >= length - 1e-3
 
 
 def visibility(renderer: Renderer, pos: np.ndarray, max_dist: float) -> np.ndarray:
     """(N, N) bool: cameras within ``max_dist`` with a clear line between them (any levels)."""
-    n = len(pos)
-    ii, jj = np.triu_indices(n, 1)
-    near = np.linalg.norm(pos[jj] - pos[ii], axis=1) <= max_dist
-    ii, jj = ii[near], jj[near]
-    ok = clear_lines(renderer.scene, pos[ii], pos[jj])
-    out = np.zeros((n, n), bool)
-    out[ii[ok], jj[ok]] = True
-    return out | out.T
+    return pairs_where(pos, max_dist, lambda a, b: clear_lines(renderer, a, b), dims=3)
 
 
 def _compose_graph(rng, house: House, renderer: Renderer, graphs: list[NavGraph], floors, flights, max_dist, beta):
@@ -398,7 +391,7 @@ def _compose_graph(rng, house: House, renderer: Renderer, graphs: list[NavGraph]
             ok = np.ones(len(cand), bool)
             for h in CLEAR_HEIGHTS:
                 drop = np.array([0.0, 0.0, CAMERA_HEIGHT - h])
-                ok &= clear_lines(renderer.scene, np.repeat((pos[end] - drop)[None], len(cand), 0), pos[cand] - drop)
+                ok &= clear_lines(renderer, np.repeat((pos[end] - drop)[None], len(cand), 0), pos[cand] - drop)
             adj[end, cand[ok]] = adj[cand[ok], end] = True
     adj = prune(adj, pos, beta)
     n_comp, _ = connected_components(csr_matrix(adj), directed=False)

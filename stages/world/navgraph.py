@@ -107,16 +107,22 @@ def clear_segments(renderer, a: np.ndarray, b: np.ndarray, heights=CLEAR_HEIGHTS
     return clear
 
 
-def line_of_sight(renderer, pos: np.ndarray, max_dist: float, heights=CLEAR_HEIGHTS) -> np.ndarray:
-    """(N, N) bool: the segment between two viewpoints is clear at every one of ``heights``."""
+def pairs_where(pos: np.ndarray, max_dist: float, clear, dims: int = 2) -> np.ndarray:
+    """(N, N) bool, symmetric: the viewpoint pairs within ``max_dist`` of each other (over the
+    first ``dims`` coordinates) for which ``clear(a, b)`` ((K, 3) ends -> (K,) bool) holds."""
     n = len(pos)
     ii, jj = np.triu_indices(n, 1)
-    near = np.linalg.norm(pos[jj, :2] - pos[ii, :2], axis=1) <= max_dist
+    near = np.linalg.norm(pos[jj, :dims] - pos[ii, :dims], axis=1) <= max_dist
     ii, jj = ii[near], jj[near]
-    clear = clear_segments(renderer, pos[ii], pos[jj], heights)
+    ok = clear(pos[ii], pos[jj])
     adj = np.zeros((n, n), dtype=bool)
-    adj[ii[clear], jj[clear]] = True
+    adj[ii[ok], jj[ok]] = True
     return adj | adj.T
+
+
+def line_of_sight(renderer, pos: np.ndarray, max_dist: float, heights=CLEAR_HEIGHTS) -> np.ndarray:
+    """(N, N) bool: the segment between two viewpoints is clear at every one of ``heights``."""
+    return pairs_where(pos, max_dist, lambda a, b: clear_segments(renderer, a, b, heights))
 
 
 def prune(adj: np.ndarray, pos: np.ndarray, beta: float) -> np.ndarray:
