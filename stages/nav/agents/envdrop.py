@@ -50,6 +50,10 @@ class InstructionEncoder(nn.Module):
         self.lstm = nn.LSTM(word_dim, enc_hidden, batch_first=True, bidirectional=True)
         self.init_h = nn.Linear(2 * enc_hidden, hidden)
         self.init_c = nn.Linear(2 * enc_hidden, hidden)
+        # A one-direction LSTM of the same sizes that ``_bidirectional`` runs with either
+        # direction's weights of self.lstm: on the meta device and not registered, so it holds no
+        # weights, draws no random numbers and is not in the state_dict.
+        self.__dict__["_uni"] = nn.LSTM(word_dim, enc_hidden, batch_first=True, device="meta")
 
     def forward(self, tokens: torch.Tensor, lengths: torch.Tensor, drop: nn.Module):
         """(ctx (A, L, 2 enc_hidden), ctx_mask (A, L), h, c) of PAD-padded ``tokens``; ``drop`` is
@@ -79,16 +83,6 @@ class InstructionEncoder(nn.Module):
                 y, _ = torch.func.functional_call(self._uni, weights, (x,))
             out.append(y if not suffix else y.gather(1, flip.expand_as(y)))
         return torch.cat(out, dim=2) * valid[..., None]
-
-    @property
-    def _uni(self) -> nn.LSTM:
-        """A one-direction LSTM of ``self.lstm``'s sizes, outside the module (no parameters of
-        its own in the state_dict): ``_bidirectional`` runs it with either direction's weights."""
-        uni = self.__dict__.get("_uni_lstm")
-        if uni is None:
-            uni = nn.LSTM(self.lstm.input_size, self.lstm.hidden_size, batch_first=True)
-            self.__dict__["_uni_lstm"] = uni
-        return uni
 
 
 class PanoramicDecoder(nn.Module):
