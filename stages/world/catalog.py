@@ -24,7 +24,15 @@ MPCAT40_INDEX: dict[str, int] = {name: i for i, (name, _) in enumerate(MPCAT40)}
 ROOM_TYPES: tuple[str, ...] = (
     "living room", "kitchen", "dining room", "bedroom", "bathroom", "hallway", "office",
     "laundry room", "entryway", "closet", "family room",
+    # stair halls of houses of several levels (stages/world/levels.py)
+    "stairs",
+    # more of Matterport3D's region types (knowledge/matterport_metadata/region_labels.json):
+    # indoor rooms (furnish.RULES) ...
+    "library", "lounge", "rec room", "toilet", "utility room", "tv room", "gym", "bar", "spa",
+    # ... and outdoor or semi-outdoor places (stages/world/outdoor.py)
+    "porch", "patio", "balcony", "garage", "yard",
 )
+"""Appended only, so the index of a type (KIM-Net's entity embedding) stays what it was."""
 
 # Fine object category -> (mpcat40 class, the words an instruction uses for it).
 CATEGORIES: dict[str, tuple[str, str]] = {
