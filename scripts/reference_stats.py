@@ -116,7 +116,7 @@ def compute(data: Path) -> dict:
     r2r_file = data / "r2r" / "R2R_train.json"
     episodes = load_r2r(r2r_file)
     texts = [t for e in episodes for t in e.instructions]
-    paths = rs.path_statistics(episodes)
+    paths = {**rs.path_statistics(episodes), **rs.climbing_paths(graphs, episodes)}
     curve = rs.vocabulary_curve(texts, rs.VOCAB_SIZES, np.random.default_rng(SEED))
 
     sources = [_source(data, listed, [conn / "scans.txt"]),

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/world_probe.py [--houses 40] [--workers 2] [--set world.max_levels=3 ...]
 
-Builds ``--houses`` train houses of the default profile's world (``--set`` overrides it, as the
+Builds the first ``--houses`` train houses of the default profile's world (the same seeds as a run) (``--set`` overrides it, as the
 pipeline's CLI does) with their graphs and seed instructions, as the world stage does, but
 renders no panoramas, and prints the realism statistics beside the shipped Matterport3D / R2R
 reference. For tuning the generator; the QA report of a real run is the measurement to quote.
@@ -22,6 +22,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from pipeline.config import load_config  # noqa: E402
+from pipeline.runner import task_seed  # noqa: E402
 from schemas.r2r import R2REpisode  # noqa: E402
 from stages.lib.graphlib import Graph  # noqa: E402
 from stages.qa.sections import realism  # noqa: E402
@@ -30,10 +31,10 @@ from stages.world.levels import procedural_house  # noqa: E402
 
 
 def _house(args):
-    world, seed = args
+    world, scan, seed = args
     rng = np.random.default_rng(seed)
     house, _, graph = procedural_house(rng, world, threads=1)
-    episodes = make_episodes(house, graph, f"probe{seed:04d}", rng, world["episodes_per_house"], world["instructions_per_path"])
+    episodes = make_episodes(house, graph, scan, rng, world["episodes_per_house"], world["instructions_per_path"])
     record = {"rooms": [{"type": r.type} for r in house.rooms], "objects": [{"category": o.category} for o in house.objects]}
     return graph.ids, graph.positions, graph.adjacency, record, episodes
 
@@ -43,7 +44,7 @@ def main() -> None:
     ap.add_argument("--houses", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--profile", default="default")
-    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--first", type=int, default=0, help="the first house's number (scan <prefix>NNNN)")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     ap.add_argument("--json", type=Path, help="also write the statistics here")
     a = ap.parse_args()
@@ -53,7 +54,10 @@ def main() -> None:
     if "instructions_per_path" not in world:
         world["instructions_per_path"] = 3
     t0 = time.time()
-    jobs = [(world, a.seed + i) for i in range(a.houses)]
+    # the world stage's own task seeds: these are the run's houses <prefix>NNNN, drawn alike
+    scans = [f"{world['scan_prefix']}{i:04d}" for i in range(a.first, a.first + a.houses)]
+    seed = cfg["seed"] if isinstance(cfg, dict) else cfg.seed
+    jobs = [(world, scan, task_seed(seed, "world", scan)) for scan in scans]
     with ProcessPoolExecutor(a.workers) as pool:
         built = list(pool.map(_house, jobs))
     graphs = [Graph.from_arrays(ids, pos, np.ones(len(ids), dtype=bool), adj) for ids, pos, adj, _, _ in built]

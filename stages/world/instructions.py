@@ -48,8 +48,22 @@ def heading_of(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arctan2(b[0] - a[0], b[1] - a[1]))
 
 
+CLIMB_M = 0.5
+"""An edge whose ends differ by more than this in height climbs (QA's realism section's rule)."""
+CLIMBING_SHARE = 0.362
+"""Share of paths with a climbing edge in a house that has one: R2R train's, 1,274 of its 3,519
+paths in the houses spanning more than 2 m (``data/reference/mp3d_r2r.json``,
+``r2r_train.paths_climbing_in_spanning`` / ``paths_in_spanning``). Drawing paths uniformly, a
+procedural house's flights, one stair hall among many rooms, are on far fewer."""
+
+
 def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[list[int]]:
-    """Up to ``count`` R2R-like shortest paths (node indices), in a random order of (start, goal)."""
+    """Up to ``count`` R2R-like shortest paths (node indices), in a random order of (start, goal).
+
+    In a house with stairs, ``CLIMBING_SHARE`` of them climb (where it has that many): the candidates
+    are taken in the same random order, climbing ones until their quota is full, flat ones until
+    theirs is; either quota left unfilled goes to the other kind. A house without stairs draws
+    exactly what it drew before stairs existed."""
     g = Graph.from_arrays(graph.ids, graph.positions, np.ones(len(graph.ids), dtype=bool), graph.adjacency)
     dist = g.distances()
     cand = []
@@ -59,15 +73,31 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
             if a != b and MIN_DIST <= dist[a, b] <= MAX_DIST:
                 cand.append((a, b))
     rng.shuffle(cand)
-    paths = []
-    for a, b in cand:
+    z = graph.positions[:, 2]
+    e = graph.edges()
+    stairs = bool(len(e)) and bool((np.abs(z[e[:, 0]] - z[e[:, 1]]) > CLIMB_M).any())
+    quota = {True: int(round(count * CLIMBING_SHARE)), False: count - int(round(count * CLIMBING_SHARE))}
+    kept: list[tuple[int, bool]] = []  # (candidate index, climbs)
+    spare: dict[bool, list[int]] = {True: [], False: []}
+    paths: dict[int, list[int]] = {}
+    for k, (a, b) in enumerate(cand):
         p = [g.index[vp] for vp in g.shortest_path(g.ids[a], g.ids[b])]
-        if MIN_NODES <= len(p) <= MAX_NODES:
-            paths.append(p)
-            if len(paths) >= count:
-                break
-    return paths
-
+        if not MIN_NODES <= len(p) <= MAX_NODES:
+            continue
+        climbs = stairs and bool((np.abs(np.diff(z[p])) > CLIMB_M).any())
+        paths[k] = p
+        if not stairs or quota[climbs] > 0:
+            kept.append((k, climbs))
+            quota[climbs] -= 1
+        else:
+            spare[climbs].append(k)
+        if len(kept) >= count:
+            break
+    # a quota the house could not fill: the other kind's next candidates, in their order
+    for climbs in (True, False):
+        while len(kept) < count and spare[climbs]:
+            kept.append((spare[climbs].pop(0), climbs))
+    return [paths[k] for k, _ in sorted(kept)]
 
 
 # ---------------------------------------------------------------- what an object looks like

@@ -15,7 +15,8 @@ With ``max_levels`` 1 (the default) a house is ``house.generate_house`` and its 
   into rooms of the plans before they are furnished. The treads and railings are the twins'
   (``twin.stair_meshes``: ``twin.STEP_RISE`` risers, here ``RUN`` deep); ``STAIR_STOPS``
   viewpoints stand on treads of the flight, each camera ``CAMERA_HEIGHT`` above its tread, so the
-  flight is a chain of navigable edges climbing about a metre each. The hall has its own floor,
+  flight is a chain of navigable edges climbing about 0.6 m each, and each of its viewpoints is
+  also joined to the next but one (``SKIP``). The hall has its own floor,
   walls (doorways at both ends) and ceiling above the upper doorway; nothing of a level lies over
   the flight, so no slab is cut. The hall is a room of type ``stairs`` on the lower level.
 - The landing viewpoints are joined to their level's viewpoints in clear sight at knee, hip and eye
@@ -47,7 +48,14 @@ RUN = 0.27  # going of a step
 END = 0.7  # the hall reaches this far past each landing viewpoint
 DOOR_W = 0.9
 SIDES = ("y", "x")  # flight k stands against the wall line y = 0 (k = 0) or x = 0 (k = 1)
-STAIR_STOPS = 2  # viewpoints on the treads of a flight
+STAIR_STOPS = 4
+"""Viewpoints on the treads of a flight. Four split a storey's 2.75-3.15 m rise into five climbs of
+0.52-0.65 m (three or four steps each), as Matterport3D's stairs have a camera every metre or so."""
+SKIP = 2
+"""A flight's viewpoints are also joined to the one ``SKIP`` along (a camera on the stairs sees the
+next but one in a straight flight, as Matterport3D's stair viewpoints link to several): these edges
+are kept whatever the pruning rule, which only looks at floor-plan distances and so would drop
+them, and a shortest path crosses a storey in 3 edges (4 viewpoints of R2R's 4-7)."""
 ATTEMPTS = 6
 DEFAULT_SHARES = (0.34, 0.45, 0.21)
 
@@ -394,6 +402,9 @@ def _compose_graph(rng, house: House, renderer: Renderer, graphs: list[NavGraph]
                 ok &= clear_lines(renderer, np.repeat((pos[end] - drop)[None], len(cand), 0), pos[cand] - drop)
             adj[end, cand[ok]] = adj[cand[ok], end] = True
     adj = prune(adj, pos, beta)
+    for chain in chains:
+        for a, b in zip(chain[:-SKIP], chain[SKIP:]):
+            adj[a, b] = adj[b, a] = True
     n_comp, _ = connected_components(csr_matrix(adj), directed=False)
     if n_comp != 1:
         return None

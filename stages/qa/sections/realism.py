@@ -154,6 +154,27 @@ def path_statistics(episodes: Sequence) -> dict:
             "path_m_mean": float(dist.mean()), "words_mean": float(np.mean(words)) if words else None}
 
 
+def climbing_paths(graphs: Sequence, episodes: Sequence) -> dict:
+    """Paths with an edge climbing more than ``CLIMB_M``, over all paths and over the paths in
+    houses spanning more than ``SPAN_M`` (viewpoint heights from the graphs, by viewpoint id)."""
+    z: dict[str, float] = {}
+    spanning: set[str] = set()
+    for g in graphs:
+        heights = np.asarray(g.positions, dtype=np.float64)[:, 2] if g.n else np.zeros(0)
+        z.update(zip(g.ids, heights.tolist()))
+        if len(heights) and heights.max() - heights.min() > SPAN_M:
+            spanning.update(g.ids)
+    climbing = in_spanning = climbing_in_spanning = 0
+    for e in episodes:
+        dz = np.abs(np.diff([z[v] for v in e.path]))
+        climbs = bool(len(dz) and dz.max() > CLIMB_M)
+        inside = e.path[0] in spanning
+        climbing += climbs
+        in_spanning += inside
+        climbing_in_spanning += climbs and inside
+    return {"paths_climbing": climbing, "paths_in_spanning": in_spanning, "paths_climbing_in_spanning": climbing_in_spanning}
+
+
 # ---------------------------------------------------------------- houses
 
 
@@ -185,7 +206,7 @@ def run_statistics(graphs: Sequence, houses: Sequence[dict], episodes: Sequence,
     r2r_at_n = vocabulary_at(ref["vocabulary_at"], n) if n else None
     return {
         **height_statistics(graphs), **shape_statistics(graphs), **world_statistics(houses),
-        **path_statistics(episodes),
+        **path_statistics(episodes), **climbing_paths(graphs, episodes),
         "mentions": mentions(texts), "vocabulary": vocabulary(texts),
         "same_size": {"n": n, "run": vocabulary(sample), "r2r": r2r_at_n},
     }
@@ -215,6 +236,9 @@ def build(r: Report) -> dict:
          _of(mp["houses_spanning"], mp["houses"])],
         [f"navigable edges climbing more than {CLIMB_M:g} m", _of(run["edges_climbing"], run["edges"]),
          _of(mp["edges_climbing"], mp["edges"])],
+        [f"paths with an edge climbing more than {CLIMB_M:g} m (in houses spanning more than {SPAN_M:g} m)",
+         f"{_share(run['paths_climbing'], run['paths'])} ({_share(run['paths_climbing_in_spanning'], run['paths_in_spanning'])})",
+         f"{_share(r2['paths_climbing'], r2['paths'])} ({_share(r2['paths_climbing_in_spanning'], r2['paths_in_spanning'])})"],
         *[[f"instructions mentioning {'stairs or steps' if k == 'stairs' else k}", _share(run["mentions"][k], ins),
            _share(r2["mentions"][k], ref_ins)] for k in MENTIONS],
         ["room types", f"{run['room_types']} ({', '.join(run['room_type_names'])})",
