@@ -47,7 +47,10 @@ NOT_OBJECTS = {"void", "wall", "floor", "ceiling", "door", "window", "stairs", "
 REGION_ROOMS = {"bathroom": "bathroom", "bedroom": "bedroom", "closet": "closet", "dining room": "dining room",
                 "entryway/foyer/lobby": "entryway", "familyroom": "family room", "hallway": "hallway",
                 "laundryroom/mudroom": "laundry room", "kitchen": "kitchen", "living room": "living room",
-                "office": "office"}
+                "office": "office", "library": "library", "lounge": "lounge", "rec/game": "rec room", "toilet": "toilet",
+                "utilityroom/toolroom": "utility room", "tv": "tv room", "workout/gym/exercise": "gym", "bar": "bar",
+                "spa/sauna": "spa", "stairs": "stairs", "garage": "garage", "porch/terrace/deck/driveway": "porch",
+                "balcony": "balcony", "outdoor areas containing grass, plants, bushes, trees, etc.": "yard"}
 """Matterport3D region names -> the procedural houses' room types (the other regions have none)."""
 
 

@@ -46,7 +46,8 @@ SIZES = (100, 300, 1000, 3000, 10000)
 SUBSETS = 5
 OUT = REPO / "data" / "language"
 
-SLOT_KINDS = (("door", lx.DOOR_SYNONYMS), ("room", lx.ROOM_SYNONYMS), ("obj", lx.OBJECT_SYNONYMS))
+# Objects: every landmark of the catalogue, by its synonyms or else its catalogue words.
+SLOT_KINDS = (("door", lx.DOOR_SYNONYMS), ("room", lx.ROOM_SYNONYMS), ("obj", lx.object_table()))
 # One alternation over every phrase, longest first, so "dining table" is an object and not a
 # "dining" room, and "front door" is a door.
 _PHRASES = sorted({(w, kind) for kind, table in SLOT_KINDS for ws in table.values() for w in ws},
@@ -59,6 +60,9 @@ SLOT_RE = re.compile(r"\b(" + "|".join(re.escape(w) for w, _ in _PHRASES) + r")s
 # pattern and counted, since the realiser says it only where it is true of the object.
 ADJ_RE = re.compile(r"\b(" + "|".join(re.escape(w) for w in sorted(lx.ADJECTIVES)) + r") (?=("
                     + "|".join(re.escape(w) for w, k in _PHRASES if k == "obj") + r")s?\b)")
+# A size word just before a room's name ("the large bedroom"): dropped and counted likewise.
+SIZE_RE = re.compile(r"\b(" + "|".join(w for ws in lx.SIZE_SYNONYMS.values() for w in ws) + r") (?=("
+                     + "|".join(re.escape(w) for w, k in _PHRASES if k == "room") + r")s?\b)")
 STEPS_RE = re.compile(r"\b(two|three|four|five|six|[2-6]) steps\b")
 DIR_RE = re.compile(r"\b(left|right)\b")
 SEPARATORS = frozenset({".", ",", ";", "!", "?", "and", "then"})
@@ -78,7 +82,12 @@ def abstract(text: str) -> tuple[str, Counter]:
         named[("adj", m.group(1))] += 1
         return ""
 
+    def size(m: re.Match) -> str:
+        named[("size", m.group(1))] += 1
+        return ""
+
     s = ADJ_RE.sub(adjective, s)
+    s = SIZE_RE.sub(size, s)
     s = SLOT_RE.sub(slot, s)
     s = STEPS_RE.sub("{steps} steps", s)
     s = DIR_RE.sub("{dir}", s)
@@ -139,6 +148,8 @@ def event_kind(tokens: list[str], roles: dict[str, str]) -> str | None:
         kind = "pass"
     elif roles.get("door") == "through":
         kind = "door"
+    elif roles.get("room") == "onto":
+        kind = "outside"
     elif roles.get("room") == "exit":
         kind = "exit"
     elif roles.get("room") == "enter":
@@ -175,7 +186,9 @@ def mine(instructions: list[str]) -> dict:
                 seen.setdefault(" ".join(toks), set()).add(n)
     patterns: dict[str, list] = {k: [] for k in lx.EVENT_ROLES}
     for text, where in seen.items():
-        if len(where) < MIN_COUNT:
+        # "{room} room" is a room word the lexicon lacks ("the exercise room"), not a pattern;
+        # a bare "outside" ("wait outside") is true only outdoors: lexicon.OUTDOOR_PATTERNS say it
+        if len(where) < MIN_COUNT or "{room} room" in text or re.search(r"\boutside\b(?! the \{)", text):
             continue
         toks = text.split()
         roles = roles_of(toks)
@@ -194,6 +207,8 @@ def mine(instructions: list[str]) -> dict:
 
     said = sum(c for (kind, _), c in named.items() if kind == "adj")
     objects = sum(c for (kind, _), c in named.items() if kind == "obj")
+    sized = sum(c for (kind, _), c in named.items() if kind == "size")
+    rooms = sum(c for (kind, _), c in named.items() if kind == "room")
     return {
         "min_count": MIN_COUNT,
         "instructions": len(instructions),
@@ -202,11 +217,14 @@ def mine(instructions: list[str]) -> dict:
         "joins": sorted(([j, c] for j, c in joins.items() if c >= MIN_COUNT and len(set(j.split())) == len(j.split())),
                         key=lambda x: (-x[1], x[0])),
         "clauses_per_instruction": sorted([k, c] for k, c in per_instruction.items()),
-        "synonyms": {"room": synonyms("room", lx.ROOM_SYNONYMS), "obj": synonyms("obj", lx.OBJECT_SYNONYMS),
+        "synonyms": {"room": synonyms("room", lx.ROOM_SYNONYMS), "obj": synonyms("obj", lx.object_table()),
                      "door": synonyms("door", lx.DOOR_SYNONYMS)},
         # How often an object's name has a colour or material word, and each word's count.
         "adjectives": {"rate": said / objects if objects else 0.0, "colour": adjectives(lx.COLOUR_SYNONYMS),
                        "material": adjectives(lx.MATERIAL_SYNONYMS)},
+        # How often a room's name has a size word ("the large bedroom"), and each word's count.
+        "room_sizes": {"rate": sized / rooms if rooms else 0.0,
+                       "size": {key: [[w, max(1, named[("size", w)])] for w in ws] for key, ws in lx.SIZE_SYNONYMS.items()}},
         "clause_first_words": [[w, c] for w, c in first_words.most_common(40) if not w.startswith("{")],
     }
 

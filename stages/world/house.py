@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from stages.world import outdoor as outdoors
 from stages.world import shapes
 from stages.world.catalog import CATEGORIES, MPCAT40_INDEX, mpcat40_index
 from stages.world.furnish import DOOR_H, NO_FLOOR, RULES, WALL_T, Placed, RoomFurnisher, yaw_facing
@@ -177,6 +178,8 @@ def furnish(rng, layout: Layout, height: float) -> list[Placed]:
         objects.append(Placed(new_id(), "door", d.rooms[0], parts, cx, cy, 0.0, yaw, -1, lo, hi))
     for room in layout.rooms:
         f = RoomFurnisher(room, layout.doors, height, layout.width, layout.depth, rng)
+        for k in outdoors.covered_sides(room, layout):
+            f.exterior[k] = False  # against a garage
         for d in f.doors:
             if d.kind == "front":
                 k = f.side_of(d)
@@ -184,7 +187,10 @@ def furnish(rng, layout: Layout, height: float) -> list[Placed]:
                 cx, cy = d.center
                 parts = shapes.front_door(rng, d.width)
                 f._commit(new_id(), "front_door", parts, cx, cy, 0.0, yaw_facing(n), side=-1, floor=False)
-        if room.type not in ("closet", "hallway"):
+        open_air = room.type in outdoors.OUTDOOR_TYPES
+        if open_air or room.type == "garage":
+            outdoors.fixtures(rng, f, layout, height, new_id)
+        if room.type not in ("closet", "hallway", "garage") and not open_air:
             for k in range(4):
                 if not f.exterior[k] or rng.random() < 0.35:
                     continue
@@ -201,7 +207,7 @@ def furnish(rng, layout: Layout, height: float) -> list[Placed]:
                 if win and rng.random() < 0.6:
                     for i in range(2):
                         f.place_related(new_id(), "curtain", shapes.curtain(rng), "flank", win, index=i)
-        for cat, lo_n, hi_n, how in RULES[room.type]:
+        for cat, lo_n, hi_n, how in (RULES[room.type] if room.type in RULES else outdoors.RULES[room.type]):
             count = int(rng.integers(lo_n, hi_n + 1))
             for i in range(count):
                 oid = next_id[0]
@@ -232,7 +238,10 @@ def furnish(rng, layout: Layout, height: float) -> list[Placed]:
                     if cat == "counter":
                         p.length = float(shapes.footprint(parts)[1][0] * 2)
                     next_id[0] += 1
-        # ceiling lights: one per ~12 m2, spread along the room's long axis
+        # ceiling lights: one per ~12 m2, spread along the room's long axis (the sky lights the rest)
+        if open_air and room.type not in outdoors.LIT_TYPES:
+            objects.extend(f.placed)
+            continue
         n_lights = int(np.clip(round(room.area / 12.0), 1, MAX_LIGHTS))
         long_x = room.x1 - room.x0 >= room.y1 - room.y0
         for k in range(n_lights):
@@ -259,30 +268,46 @@ def _lights(rooms: list[Room], objects: list[Placed], rng) -> np.ndarray:
     return lights
 
 
-def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12) -> House:
-    """A furnished, textured house of ``min_rooms``..``max_rooms`` rooms drawn from ``rng``."""
+def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12, outdoor: bool = False) -> House:
+    """A furnished, textured house of ``min_rooms``..``max_rooms`` rooms drawn from ``rng``; with
+    ``outdoor``, outdoor places too (``house_from_layout``)."""
     n_rooms = int(rng.integers(min_rooms, max_rooms + 1))
-    return house_from_layout(rng, make_layout(rng, n_rooms))
+    return house_from_layout(rng, make_layout(rng, n_rooms), outdoor=outdoor)
 
 
-def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | None = None) -> House:
+def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | None = None,
+                      outdoor: bool = False, level: int = 0) -> House:
     """The furnished, textured house of a floor plan (``generate_house`` less the plan's drawing);
-    its ceiling height drawn from ``rng`` unless given."""
+    its ceiling height drawn from ``rng`` unless given. With ``outdoor``, the plan first gets its
+    outdoor places (``outdoor.attach``: on an upper ``level`` a balcony at most) and, on level 0,
+    the ground plane round the house; without, the same seed gives the same house as before."""
+    if outdoor:
+        outdoors.attach(rng, layout, level)
     if height is None:
         height = float(np.round(rng.uniform(2.5, 2.9), 2))
     bank = MaterialBank()
     room_mats = _materials(rng, layout.rooms, bank)
     hue = float(rng.uniform(0, 1))
     slots = {slot: bank.add(object_material(rng, slot, hue)) for slot in OBJECT_SLOTS}
+    if outdoor:
+        outdoors.materials(rng, layout, bank, room_mats)
+        slots.update(outdoors.extra_slots(rng, bank))
     objects = furnish(rng, layout, height)
     builder = SoupBuilder(bank)
     for r in layout.rooms:
         mats = room_mats[r.id]
         builder.add(shapes.box(*r.center, -0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["floor"], MPCAT40_INDEX["floor"], 0, r.id, SURFACE_EDGE)
+        if r.type in outdoors.OPEN_TYPES:
+            continue  # no ceiling, no walls: the sky and the ground show
         builder.add(shapes.box(*r.center, height + 0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["ceiling"], MPCAT40_INDEX["ceiling"], 0, r.id, SURFACE_EDGE)
+        if r.type in outdoors.OUTDOOR_TYPES:
+            continue  # a porch: its roof on posts (``outdoor.fixtures``)
         for lo, hi in _wall_pieces(r, layout.doors, height):
             builder.add(trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2)),
                         mats["wall"], MPCAT40_INDEX["wall"], 0, r.id, SURFACE_EDGE)
+    if outdoor and level == 0:
+        # not subdivided: lit by the sky alone, it needs no per-vertex falloff
+        builder.add(outdoors.ground_mesh(layout), outdoors.ground_material(rng, bank), MPCAT40_INDEX["floor"], 0, -1)
     for o in objects:
         main = mpcat40_index(o.category)
         for sub, mesh, slot in o.parts:

@@ -16,8 +16,20 @@ more than ``lexicon.STAIR_CLIMB_M``, or that moves up or down inside a stair hal
 "down" event ("go up the stairs", "head downstairs") where the flight starts; a stair hall is
 never entered or named as a room; a turn on the landing at the end of a flight may say "at the top
 of the stairs", and a goal on a landing or tread is a "stop_stairs" event ("wait at the bottom of
-the stairs", "stop at the top"). These templates and their R2R counts are
-``lexicon.STAIRS_PATTERNS``; a path with no stairs draws exactly what it drew before them.
+the stairs", "stop at the top"). A climb or descent of the whole flight may be "all the way up the
+stairs" or "to the top", and a climb "to the second floor" (``lexicon.FLOOR_SYNONYMS``); the top of a
+flight is also "the landing". These templates and their R2R counts are ``lexicon.STAIRS_PATTERNS``.
+
+Outdoors (``lexicon.OUTDOOR``: porch, patio, balcony, yard, through a door in the outer wall):
+going out to one is an "outside" event ("go outside", "walk out onto the patio"), coming back an
+"inside" one ("go indoors", "enter the house"); one is *on* a porch, patio or balcony
+(``lexicon.ON_PLACES``: "stop on the balcony", never "in" it), and a goal outdoors may be "wait
+outside". The garage is entered like a room. A room type or object category with no hand-written
+words is named by its type or its catalogue words (``lexicon.room_words``, ``object_words``).
+
+A room may be "large" or "small" (``Place``: by its floor area); a hallway walked lengthwise to its
+far wall has an end ("walk to the end of the hallway", ``lexicon.HALLWAY_PATTERNS``); a goal with
+no landmark near it may be named by a smaller thing right beside it (``GOAL_NEAR_M``).
 """
 from __future__ import annotations
 
@@ -39,6 +51,10 @@ MIN_NODES, MAX_NODES = 4, 7
 MIN_DIST, MAX_DIST = 5.0, 20.0
 LANDMARK_RADIUS = 2.0
 """Metres: an object this close to a viewpoint is passed there, or is where the path stops."""
+GOAL_NEAR_M = 1.0
+"""Metres: an object that is not a landmark names the goal only this close to it."""
+UNNAMED = frozenset({"door", "ceiling_light", "cushion", "clothes", "box", "toilet_paper", "tissue_box"})
+"""Categories never named: doorways are said as doors, the rest is out of sight or clutter."""
 TURN_ANGLE = np.radians(40)
 """A change of heading above this at a viewpoint is a turn; below it the path goes straight."""
 
@@ -137,6 +153,23 @@ def colour_name(rgb) -> str:
     return "pink"
 
 
+class Place(str):
+    """A room type as an instruction may name it: the type (it compares as the type) and its
+    size word, "large" or "small" (a key of ``lexicon.SIZE_SYNONYMS``), where one is true."""
+
+    size: str | None
+
+    def __new__(cls, room_type: str, size: str | None = None):
+        place = super().__new__(cls, room_type)
+        place.size = size
+        return place
+
+
+def room_place(room) -> Place:
+    size = "large" if room.area >= lx.ROOM_LARGE_M2 else "small" if room.area <= lx.ROOM_SMALL_M2 else None
+    return Place(room.type, size)
+
+
 NO_COLOUR_SLOTS = frozenset({"mirror", "glass"})
 """Material slots whose colour is what is seen through or in them, not the object's own."""
 
@@ -197,12 +230,21 @@ def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arccos(np.clip(np.dot(a, b) / (na * nb), -1.0, 1.0)))
 
 
+def _reach(o, p) -> float:
+    """Metres from p to the object's footprint (its centre where it has no bounding box): a pool
+    or a long counter is passed from beside its edge, not its middle."""
+    lo, hi = np.asarray(o.lo, dtype=np.float64), np.asarray(o.hi, dtype=np.float64)
+    if not (hi[:2] > lo[:2]).all():
+        return float(np.hypot(o.x - p[0], o.y - p[1]))
+    return float(np.hypot(max(lo[0] - p[0], 0.0, p[0] - hi[0]), max(lo[1] - p[1], 0.0, p[1] - hi[1])))
+
+
 def _nearest_landmark(objs, p, room, exclude, radius=LANDMARK_RADIUS):
     best, bd = None, radius
     for o in objs:
         if o.room != room or o.id in exclude:
             continue
-        d = float(np.hypot(o.x - p[0], o.y - p[1]))
+        d = _reach(o, p)
         if d < bd:
             best, bd = o, d
     return best
@@ -220,13 +262,16 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         else:
             nxt = next((graph.rooms[path[j]] for j in range(s + 1, len(path)) if doors[j] < 0), None)
             rooms.append(nxt if nxt is not None else rooms[-1] if rooms else graph.rooms[k])
-    rtype = lambda r: house.rooms[r].type  # noqa: E731
+    rtype = lambda r: room_place(house.rooms[r])  # noqa: E731
     thing = lambda o: object_thing(house, o)  # noqa: E731
     landmarks = [o for o in house.objects if o.category in LANDMARKS]
     moves = [pos[path[s + 1]] - pos[path[s]] for s in range(len(path) - 1)]
     headings = [float(np.arctan2(m[0], m[1])) for m in moves]
     goal_room = rooms[-1]
     goal = _nearest_landmark(landmarks, pos[path[-1]], goal_room if doors[-1] < 0 else -2, set())
+    if goal is None:  # no landmark near the goal: a smaller thing right beside it ("stop next to the sink")
+        near = [o for o in house.objects if o.category not in LANDMARKS and o.category not in UNNAMED]
+        goal = _nearest_landmark(near, pos[path[-1]], goal_room if doors[-1] < 0 else -2, set(), radius=GOAL_NEAR_M)
     named = {goal.id} if goal is not None else set()
     # Stairs (houses of several levels): a segment whose floor changes by more than
     # STAIR_CLIMB_M, or that moves up or down inside a stair hall, goes up or down the flight.
@@ -250,6 +295,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         lo, hi = hall_z[r]
         return "bottom" if z[k] - lo < 0.05 else "top" if hi - z[k] < 0.05 else "on"
 
+    ends = _hallway_ends(house, pos, path, rooms)
     ev: list[Event] = []
 
     start = _turn_word(float(wrap(headings[0] - heading)), np.radians(30))
@@ -268,6 +314,8 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
                     ev.append(_straight(run, rtype(current), None))
                 run = 0.0
                 turn = Event("turn", {("dir", "turn"): word, ("room", "in"): rtype(current)})
+                if s in ends:  # "at the end of the hallway turn left"
+                    turn.fill[("room", "end")] = rtype(current)
                 at = _nearest_landmark(landmarks, here, current, named, radius=1.5)
                 if at is not None:
                     turn.fill[("obj", "at")] = thing(at)
@@ -281,8 +329,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         if stair_seg[s] and (s == 0 or not stair_seg[s - 1] or (dz[s] > 0) != (dz[s - 1] > 0)):
             if run >= 2 * lx.STEP_M:
                 ev.append(_straight(run, rtype(current), None))
-            way = "up" if dz[s] > 0 else "down"
-            ev.append(Event(way, {("stairs", way): "stairs"}))
+            ev.append(_flight(house, graph, path, s, stair_seg, dz, landing))
         passed = _nearest_landmark(landmarks, here, current, named)
         if passed is not None and s > 0:
             named.add(passed.id)
@@ -309,10 +356,25 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
                     ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}, optional=True))
                 current = nxt_room
                 continue
-            ev.append(Event("enter", {("room", "enter"): rtype(nxt_room)}))
+            if rtype(nxt_room) in lx.OUTDOOR:  # "go outside", "step out onto the patio"
+                out = Event("outside", {("out", "to"): rtype(nxt_room)} if rtype(current) not in lx.OUTDOOR else {})
+                if rtype(nxt_room) in lx.ON_PLACES:
+                    out.fill[("room", "onto")] = rtype(nxt_room)
+                if out.fill:
+                    ev.append(out)
+            elif rtype(current) in lx.OUTDOOR:  # "go inside", "enter the house"
+                ev.append(Event("inside", {("in", "from"): rtype(current)}))
+            if rtype(nxt_room) not in lx.ON_PLACES:  # one is on a patio, not in it
+                ev.append(Event("enter", {("room", "enter"): rtype(nxt_room)}))
             stay = sum(1 for r in rooms[s + 1 :] if r == nxt_room)
             if stay >= 2 and rtype(nxt_room) == "hallway":
-                ev.append(Event("along", {("room", "along"): rtype(nxt_room)}, optional=True))
+                along = Event("along", {("room", "along"): rtype(nxt_room)}, optional=True)
+                j = s + 1
+                while j + 1 < len(path) and rooms[j + 1] == nxt_room:
+                    j += 1
+                if j in ends:  # "walk to the end of the hallway"
+                    along.fill[("room", "end")] = rtype(nxt_room)
+                ev.append(along)
             current = nxt_room
     # The stretch before the goal: straight on, towards the goal's landmark if it lies ahead.
     ahead = goal is not None and _angle_between(moves[-1], np.array([goal.x, goal.y]) - pos[path[-2]]) < np.radians(45)
@@ -339,11 +401,18 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         stop.fill[("door", "at")] = house.doors[doors[-1]].kind
     else:
         stop.fill[("room", "in")] = rtype(goal_room)
-        if goal_room != rooms[0]:
+        if len(path) - 1 in ends:
+            stop.fill[("room", "end")] = rtype(goal_room)
+        if goal_room != rooms[0] and rtype(goal_room) not in lx.ON_PLACES:
             stop.fill[("room", "enter")] = rtype(goal_room)
+        if rtype(goal_room) in lx.OUTDOOR:
+            stop.fill[("out", "at")] = rtype(goal_room)
     ev.append(stop)
     if hall_z:
         ev = _unname_halls(ev)
+    for e in ev:  # "walk across the patio", "stop on the balcony": an on-place is not "in"
+        if e.fill.get(("room", "in")) in lx.ON_PLACES:
+            e.fill[("room", "on")] = e.fill.pop(("room", "in"))
     # A turn straight before an entering or a doorway may say both in one clause.
     for i, e in enumerate(ev[:-1]):
         nxt = ev[i + 1]
@@ -362,6 +431,31 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     return ev
 
 
+HALL_END_M = 1.5
+"""Metres: a viewpoint this close to a hallway's end wall is at the end of the hallway."""
+
+
+def _hallway_ends(house: House, pos: np.ndarray, path: list[int], rooms: list[int]) -> set[int]:
+    """Positions on ``path`` where it has walked a hallway lengthwise (2 m or more) to its far end:
+    the last viewpoint of such a stretch, within ``HALL_END_M`` of the end wall it walked towards."""
+    out = set()
+    i = 0
+    while i < len(path):
+        j = i
+        while j + 1 < len(path) and rooms[j + 1] == rooms[i]:
+            j += 1
+        r = rooms[i]
+        if 0 <= r < len(house.rooms) and house.rooms[r].type == "hallway" and j > i:
+            room = house.rooms[r]
+            ax = 0 if room.x1 - room.x0 >= room.y1 - room.y0 else 1
+            lo, hi = (room.x0, room.x1) if ax == 0 else (room.y0, room.y1)
+            a, b = pos[path[i]][ax], pos[path[j]][ax]
+            if abs(b - a) >= 2.0 and ((b > a and hi - b <= HALL_END_M) or (b < a and b - lo <= HALL_END_M)):
+                out.add(j)
+        i = j + 1
+    return out
+
+
 ROOM_EVENTS = frozenset({"exit", "enter", "along", "straight", "approach"})
 """Events that are about their room: said of a stair hall, they are dropped."""
 
@@ -378,6 +472,29 @@ def _unname_halls(ev: list[Event]) -> list[Event]:
             del e.fill[k]
         out.append(e)
     return out
+
+
+def _flight(house: House, graph: NavGraph, path: list[int], s: int, stair_seg, dz, landing) -> Event:
+    """The "up" or "down" event of the flight whose first segment is ``s``: whether it covers the
+    whole flight ("all the way up", "to the top") and, for a climb, which floor it reaches."""
+    way = "up" if dz[s] > 0 else "down"
+    e = Event(way, {("stairs", way): "stairs"})
+    j = s
+    while j + 1 < len(dz) and stair_seg[j + 1] and (dz[j + 1] > 0) == (dz[s] > 0):
+        j += 1
+    first, last = ("bottom", "top") if way == "up" else ("top", "bottom")
+    if landing(path[s]) in (None, first) and landing(path[j + 1]) in (None, last):
+        e.fill[("flight", "full")] = True
+        floors = house.level_floor
+        if way == "up" and floors and len(floors) > 1:
+            z = graph.positions[:, 2] - graph.positions[:, 2].min()  # viewpoints stand above the floor
+            level = lambda k: max(i for i, f in enumerate(floors) if f - floors[0] <= z[k] + 0.1)  # noqa: E731
+            lo, hi = level(path[s]), level(path[j + 1])
+            keys = tuple(k for k, true in (("next", hi == lo + 1), ("second", hi == 1), ("top", hi == len(floors) - 1))
+                         if true)
+            if keys and hi > lo:
+                e.fill[("floor", "to")] = keys
+    return e
 
 
 def _straight(metres: float, room: str, towards: Thing | None) -> Event:
@@ -422,7 +539,8 @@ OPTIONAL_SKIP = 0.3
 """Chance that an optional event (a landmark passed, a straight stretch) goes unsaid."""
 MAX_CLAUSES = 7
 PRIORITY = {"exit": 0, "along": 0, "straight": 0, "approach": 1, "pass": 1, "door": 2, "enter": 3, "turn": 4,
-            "around": 4, "stop": 5, "stairs_pass": 1, "up": 4.5, "down": 4.5, "stop_stairs": 5}
+            "around": 4, "stop": 5, "stairs_pass": 1, "up": 4.5, "down": 4.5, "stop_stairs": 5,
+            "outside": 3.5, "inside": 3.5}
 """Which clauses a long instruction keeps: the highest; an exit is implied by the next doorway, and
 going up or down stairs outranks a turn ("stop at the top" needs the climb said)."""
 

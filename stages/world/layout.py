@@ -102,10 +102,23 @@ def _partition(rng, rects: list, n: int) -> list:
     return rects
 
 
-BIG_TYPES = ("living room", "kitchen", "bedroom", "dining room", "bedroom", "office",
-             "family room", "bedroom", "office")
-SMALL_TYPES = ("bathroom", "entryway", "laundry room", "closet", "bathroom", "closet")
-PUBLIC = {"living room", "kitchen", "dining room", "family room", "hallway", "entryway"}
+BIG_TYPES = ("living room", "kitchen", "bedroom")  # the three largest rooms, in this order
+SMALL_TYPES = ("bathroom",)  # the first small room
+# The other rooms' types are drawn by these weights, each type at most once a house but
+# bedrooms and bathrooms. A house of eight rooms or more has one to three more big rooms (fewer
+# have none) and up to four more small ones: the weights give a dining room to about one house in
+# five, and each of Matterport3D's rarer region types to about one in seven (a home gym or a sauna
+# fits a small room as well), so that 40 houses hold each of them a few times.
+EXTRA_TYPES = {"dining room": 3.0, "bedroom": 2.0, "office": 0.8, "family room": 0.6, "library": 1.8,
+               "lounge": 1.8, "rec room": 1.8, "tv room": 1.5, "bar": 1.8, "gym": 0.8, "spa": 0.8}
+SMALL_EXTRA_TYPES = {"entryway": 3.0, "laundry room": 3.0, "closet": 3.0, "toilet": 2.0, "utility room": 2.0,
+                     "bathroom": 1.0, "gym": 0.7, "spa": 0.7}
+REPEATABLE = {"bedroom", "bathroom"}
+PUBLIC = {"living room", "kitchen", "dining room", "family room", "hallway", "entryway", "lounge", "bar",
+          "rec room", "tv room"}
+SOCIAL = {"living room", "kitchen", "dining room", "entryway", "family room"}
+LEISURE = {"lounge", "tv room", "rec room", "bar", "library"}  # family rooms of other names
+WET = {"bathroom", "toilet", "spa"}
 
 
 def _n_small(n: int) -> int:
@@ -141,15 +154,28 @@ def _carve_small(rng, rects: list, n_small: int, keep: int | None) -> list:
 def _assign_types(rng, rects: list, hallway_index: int | None, n_small: int) -> list[str]:
     """Types by size: the last ``n_small`` rects are the carved small rooms."""
     others = [i for i in range(len(rects)) if i != hallway_index]
-    small_order = [SMALL_TYPES[0]] + [str(t) for t in rng.permutation(SMALL_TYPES[1:4])] + list(SMALL_TYPES[4:])
     big = [i for i in others if i < len(rects) - n_small]
     areas = {i: (rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1]) for i in big}
     types = ["hallway"] * len(rects)
+    big_types = list(BIG_TYPES) + _draw_types(rng, EXTRA_TYPES, max(0, len(big) - len(BIG_TYPES)))
+    small_types = list(SMALL_TYPES) + _draw_types(rng, SMALL_EXTRA_TYPES, max(0, n_small - len(SMALL_TYPES)), set(big_types))
     for k, i in enumerate(sorted(big, key=lambda i: (-areas[i], i))):
-        types[i] = BIG_TYPES[k % len(BIG_TYPES)]
+        types[i] = big_types[k]
     for k in range(n_small):
-        types[len(rects) - n_small + k] = small_order[k % len(small_order)]
+        types[len(rects) - n_small + k] = small_types[k]
     return types
+
+
+def _draw_types(rng, weights: dict[str, float], n: int, taken=frozenset()) -> list[str]:
+    names = list(weights)
+    w = np.array([0.0 if t in taken - REPEATABLE else weights[t] for t in names])
+    out = []
+    for _ in range(n):
+        k = int(rng.choice(len(names), p=w / w.sum()))
+        out.append(names[k])
+        if names[k] not in REPEATABLE:
+            w[k] = 0.0
+    return out
 
 
 def _shared_wall(a: Room, b: Room):
@@ -171,13 +197,16 @@ def _pair_cost(ta: str, tb: str) -> float:
     pair = {ta, tb}
     if "hallway" in pair:
         return 0.0
-    if pair <= {"living room", "kitchen", "dining room", "entryway", "family room"}:
+    if pair <= SOCIAL:
         return 0.2
-    if pair == {"bedroom", "closet"} or pair == {"kitchen", "laundry room"}:
+    if pair <= SOCIAL | LEISURE:
+        return 0.5
+    if pair == {"bedroom", "closet"} or pair in ({"kitchen", "laundry room"}, {"kitchen", "utility room"},
+                                                 {"laundry room", "utility room"}):
         return 0.3
-    if pair == {"bedroom", "bathroom"}:
+    if pair in ({"bedroom", "bathroom"}, {"gym", "spa"}, {"spa", "bathroom"}):
         return 0.6
-    if "closet" in pair or ("bathroom" in pair and pair & {"kitchen", "dining room"}):
+    if "closet" in pair or (pair & WET and pair & {"kitchen", "dining room", "bar"}):
         return 3.0
     return 1.5
 

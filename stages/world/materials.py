@@ -182,3 +182,30 @@ def object_material(rng: np.random.Generator, slot: str, hue: float) -> Material
         "lampshade": (0.12, 0.2, 0.97), "mirror": (0.58, 0.1, 0.8), "bright": (0.6, 0.2, 0.98),
     }[slot]
     return Material(name, "paint", paint(rng, _hsv(*fixed)), 2.0)
+
+
+def outdoor_material(rng: np.random.Generator, name: str, kind: str, hue: float = 0.0) -> Material:
+    """Materials of outdoor places (``stages/world/outdoor.py``): grass, paving, decking, concrete,
+    water, and a car's paint (``hue``)."""
+    if kind == "grass":
+        rgb = _hsv(rng.uniform(0.22, 0.3), rng.uniform(0.45, 0.65), rng.uniform(0.45, 0.6))
+        blades = rng.uniform(-1, 1, (TEXTURE_SIZE, TEXTURE_SIZE))
+        patches = periodic_noise(rng, TEXTURE_SIZE, 4.0) - 0.5
+        return Material(name, "grass", _to_u8(rgb[None, None, :] * (1 + 0.18 * blades + 0.3 * patches)[..., None]), 2.0)
+    if kind == "paving":
+        rgb = _hsv(rng.uniform(0.05, 0.12), rng.uniform(0.05, 0.3), rng.uniform(0.5, 0.75))
+        n = int(rng.integers(2, 4))
+        return Material(name, "paving", tiles(rng, rgb, n_tiles=n, grout=(0.45, 0.44, 0.4)), float(n * rng.uniform(0.3, 0.45)))
+    if kind == "decking":
+        rgb = _hsv(rng.uniform(0.04, 0.09), rng.uniform(0.3, 0.55), rng.uniform(0.35, 0.6))
+        return Material(name, "decking", planks(rng, rgb, n_planks=int(rng.integers(6, 9))), float(rng.uniform(0.9, 1.2)))
+    if kind == "concrete":
+        rgb = _hsv(0.1, rng.uniform(0.0, 0.06), rng.uniform(0.5, 0.65))
+        return Material(name, "concrete", stone(rng, rgb), float(rng.uniform(1.5, 2.5)))
+    if kind == "water":
+        ripple = periodic_noise(rng, TEXTURE_SIZE, 8.0)
+        rgb = _hsv(rng.uniform(0.5, 0.56), rng.uniform(0.55, 0.75), rng.uniform(0.7, 0.85))
+        return Material(name, "water", _to_u8(rgb[None, None, :] * (0.85 + 0.3 * ripple)[..., None]), 1.5)
+    if kind == "car":
+        return Material(name, "paint", paint(rng, _hsv(hue, rng.uniform(0.0, 0.7), rng.uniform(0.3, 0.85))), 2.0)
+    raise ValueError(f"unknown outdoor material {kind!r}")

@@ -39,12 +39,15 @@ class Phrasebook:
             for kind, entries in table["patterns"].items()}
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
-        # stairs: hand-written templates with R2R counts (lexicon.STAIRS_PATTERNS), appended after
-        # the mined ones; they need slots no other event fills, so they change no other draw
-        for kind, entries in lx.STAIRS_PATTERNS.items():
-            self.patterns.setdefault(kind, []).extend(
-                Pattern(text, count ** FLATTEN * SLOT_WEIGHT ** len(roles), frozenset(roles.items()))
-                for text, count, roles in entries)
+        # stairs, outdoors, the end of a hallway: hand-written templates with R2R counts
+        # (lexicon.STAIRS_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS), appended after the mined
+        # ones, for what the miner cannot make true. Only the slots said in the text weigh: a
+        # condition ("go outside" needs the path to go out) names nothing.
+        for table_ in (lx.STAIRS_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS):
+            for kind, entries in table_.items():
+                self.patterns.setdefault(kind, []).extend(
+                    Pattern(text, count ** FLATTEN * SLOT_WEIGHT ** len(_SLOT.findall(text)), frozenset(roles.items()))
+                    for text, count, roles in entries)
         self.synonyms["stairs"] = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                    for key, ws in lx.STAIRS_SYNONYMS.items()}
         self.joins = ([j for j, _ in table["joins"]], np.array([c for _, c in table["joins"]], dtype=np.float64))
@@ -52,6 +55,10 @@ class Phrasebook:
         self.adjective_rate = float(adj.get("rate", 0.0))
         self.adjectives = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                            for kind in ("colour", "material") for key, ws in adj.get(kind, {}).items()}
+        sizes = table.get("room_sizes", {})
+        self.size_rate = float(sizes.get("rate", 0.0))
+        self.sizes = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
+                      for key, ws in sizes.get("size", {}).items()}
 
     @staticmethod
     def _draw(rng: np.random.Generator, items: list, weights: np.ndarray):
@@ -61,7 +68,8 @@ class Phrasebook:
         """How to say a slot's value: a synonym drawn by its R2R count (sides, paces as they are).
 
         An object (``instructions.Thing``) gets one of its true adjectives as often as R2R gives
-        an object's name one, the adjective drawn by R2R's counts of the words for it.
+        an object's name one, the adjective drawn by R2R's counts of the words for it; a room
+        (``instructions.Place``) its size word likewise.
         """
         if slot == "obj" and hasattr(value, "category"):
             name = self.word(rng, slot, value.category)
@@ -71,9 +79,22 @@ class Phrasebook:
             options = [(w, c) for k in said for w, c in zip(*self.adjectives[k])]
             counts = np.array([c for _, c in options], dtype=np.float64)
             return f"{self._draw(rng, [w for w, _ in options], counts)} {name}"
+        if slot == "room" and getattr(value, "size", None) in self.sizes:  # "the large bedroom"
+            name = self.word(rng, slot, str(value))
+            if rng.random() >= self.size_rate:
+                return name
+            return f"{self._draw(rng, *self.sizes[value.size])} {name}"
+        if slot == "floor":  # the keys of lexicon.FLOOR_SYNONYMS true of the floor reached
+            options = [wc for key in value for wc in lx.FLOOR_SYNONYMS[key]]
+            return self._draw(rng, [w for w, _ in options], np.array([c for _, c in options], dtype=np.float64))
         if slot in self.synonyms and value in self.synonyms[slot]:
             words, counts = self.synonyms[slot][value]
             return self._draw(rng, words, counts)
+        # a room type or category the shipped table predates: the lexicon's words, drawn evenly
+        fallback = {"room": lx.room_words, "obj": lx.object_words}.get(slot)
+        if fallback is not None:
+            words = fallback(value)
+            return words[int(rng.integers(len(words)))]
         return str(value)
 
     def say(self, rng: np.random.Generator, kind: str, fill: dict[tuple[str, str], object]):

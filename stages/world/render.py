@@ -5,7 +5,9 @@ Equirectangular convention (also in schemas/house.py): column u of W has heading
 to the right, clockwise seen from above, heading = atan2(dx, dy)); row v of H has elevation
 ``(0.5 - (v + 0.5) / H) * pi`` (top row looks up). Panoramas are world-aligned: the rotation in a
 viewpoint's pose is the camera that looks at heading 0, elevation 0.
-Depth is the distance along the ray in millimetres (0 = nothing hit).
+Depth is the distance along the ray in millimetres (0 = nothing hit). A ray that hits nothing
+reads the sky (``sky_colour``: a gradient from horizon to zenith with a glow round the sun), with
+class and instance 0 (void) and depth 0, as Matterport3D's depth has no return there.
 """
 from __future__ import annotations
 
@@ -22,8 +24,16 @@ import numpy as np
 import open3d as o3d
 
 from stages.world.house import House
+from stages.world.outdoor import OUTDOOR_TYPES
 
 AMBIENT = 0.42
+# the sun: direction (heading 135 deg, elevation 40 deg) and, on outdoor surfaces, its Lambert
+# weight and the sky's fill light on top of AMBIENT
+SUN = np.array([np.sin(0.75 * np.pi) * np.cos(0.7), np.cos(0.75 * np.pi) * np.cos(0.7), np.sin(0.7)], np.float32)
+SUN_LIGHT = 0.45
+SKY_LIGHT = 0.22
+HORIZON = np.array([212.0, 224.0, 236.0], np.float32)
+ZENITH = np.array([78.0, 128.0, 204.0], np.float32)
 
 
 @lru_cache(maxsize=8)
@@ -71,11 +81,18 @@ class Renderer:
         self.texels = rgbx.view(np.uint32).reshape(-1)
         n_tri = len(soup.tris)
         # Shade capped at 1 so texel * shade never overflows a byte (no clamp per pixel).
-        shade = np.minimum(vertex_shading(soup.tris, house.lights[np.maximum(soup.room, 0)]), 1.0)
+        lights = house.lights[np.maximum(soup.room, 0)]
+        outdoor = outdoor_triangles(house)
+        if outdoor is not None:  # the ground (room -1) has no lamps
+            lights = np.where((soup.room < 0)[:, None, None], np.float32(0.0), lights)
+        shade = vertex_shading(soup.tris, lights)
+        if outdoor is not None:
+            shade += (outdoor * sun_shading(soup.tris))[:, None]
+        shade = np.minimum(shade, 1.0)
         # Per triangle, one contiguous row (a ray reads one cache line): (u, v, shade) at vertex 0
         # and the differences to vertices 1 and 2. u, v are in texels, v negated so that
         # floor(v) & (ts - 1) is the image row (rows run down, v runs up). Row n_tri is the
-        # sentinel a missed ray reads (black).
+        # sentinel a missed ray reads (its colour is the sky's, drawn by direction).
         val = np.concatenate([soup.uvs * np.array([ts, -ts], np.float32), shade[..., None]], axis=-1)  # (T, 3, 3)
         attr = np.stack([val[:, 0], val[:, 1] - val[:, 0], val[:, 2] - val[:, 0]], axis=1)
         self.attr = np.concatenate([attr, np.zeros((1, 3, 3))]).astype(np.float32)  # (T + 1, 3, 3)
@@ -125,24 +142,25 @@ class Renderer:
         prim = out["primitive_ids"].numpy().reshape(-1)
         bary = out["primitive_uvs"].numpy().reshape(-1, 2)
         n = len(t)
+        flat = np.ascontiguousarray(dirs.reshape(-1, 3), dtype=np.float32)
         rgb = np.empty((n, 3), np.uint8)
         depth, sem, inst = (np.empty(n, np.uint16) for _ in range(3))
         pool = self._executor()
         # Chunks of at least 16k rays, so small casts (views, line of sight) skip the pool.
         chunks = min(self.workers, n // 16384) if pool else 1
         if chunks <= 1:
-            self._shade(slice(0, n), t, prim, bary, rgb, depth, sem, inst)
+            self._shade(slice(0, n), flat, t, prim, bary, rgb, depth, sem, inst)
         else:
             bounds = np.linspace(0, n, chunks + 1).astype(int)
-            jobs = [pool.submit(self._shade, slice(a, b), t, prim, bary, rgb, depth, sem, inst)
+            jobs = [pool.submit(self._shade, slice(a, b), flat, t, prim, bary, rgb, depth, sem, inst)
                     for a, b in zip(bounds[:-1], bounds[1:])]
             for j in jobs:
                 j.result()
         return Frame(rgb.reshape(*shape, 3), depth.reshape(shape), sem.reshape(shape), inst.reshape(shape))
 
-    def _shade(self, s: slice, t, prim, bary, rgb, depth, sem, inst) -> None:
+    def _shade(self, s: slice, dirs, t, prim, bary, rgb, depth, sem, inst) -> None:
         """Shades rays s of one cast into the output arrays (per ray, so chunks are independent)."""
-        _shade_rays(s.start, s.stop, t, prim, bary, self.attr, self.mat_base,
+        _shade_rays(s.start, s.stop, dirs, t, prim, bary, self.attr, self.mat_base,
                     self.texels, self.labels, self.n_tri, self.tex_size - 1, self.row_shift, rgb, depth, sem, inst)
 
     def encode(self, frame: Frame, jpeg_quality: int) -> dict[str, bytes]:
@@ -154,15 +172,22 @@ class Renderer:
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _shade_rays(start, stop, t, prim, bary, attr, mat_base, texels, labels, n_tri, mask, row_shift,
+def _shade_rays(start, stop, dirs, t, prim, bary, attr, mat_base, texels, labels, n_tri, mask, row_shift,
                 rgb, depth, sem, inst):
     """Everything a ray needs after the cast, in one pass (numpy took nine gathers and a dozen
     array passes for the same): (u, v, shade) interpolated with the hit's barycentrics, the
-    texel, the shaded colour, depth in millimetres and the two labels. Float32 throughout, in the
-    order the arrays would compute it. No GIL, so the renderer's threads shade chunks at once."""
+    texel, the shaded colour, depth in millimetres and the two labels; a miss, the sky's colour
+    in its direction. Float32 throughout, in the order the arrays would compute it. No GIL, so
+    the renderer's threads shade chunks at once."""
     thousand, half, top = np.float32(1000.0), np.float32(0.5), np.float32(65535.0)
     for i in range(start, stop):
-        p = min(np.int64(prim[i]), n_tri)  # a miss (0xFFFFFFFF) reads the black sentinel row
+        p = min(np.int64(prim[i]), n_tri)  # a miss (0xFFFFFFFF) reads the sentinel row (void labels)
+        if p == n_tri:
+            _sky(dirs[i, 0], dirs[i, 1], dirs[i, 2], rgb, i)
+            depth[i] = 0
+            sem[i] = 0
+            inst[i] = 0
+            continue
         b0, b1 = bary[i, 0], bary[i, 1]
         a = attr[p]
         u = a[0, 0] + a[1, 0] * b0 + a[2, 0] * b1
@@ -172,10 +197,70 @@ def _shade_rays(start, stop, t, prim, bary, attr, mat_base, texels, labels, n_tr
         texel = texels[index]
         for c in range(3):  # truncated to a byte; shade <= 1 so it never overflows
             rgb[i, c] = np.uint8(np.float32((texel >> (8 * c)) & 0xFF) * shade)
-        depth[i] = 0 if p == n_tri else np.uint16(min(t[i] * thousand + half, top))
+        depth[i] = np.uint16(min(t[i] * thousand + half, top))
         label = labels[p]
         sem[i] = label & 0xFFFF
         inst[i] = label >> 16
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sky(dx, dy, dz, rgb, i):
+    """The sky in direction d: horizon to zenith by the square root of the elevation's sine (a
+    paler haze just below the horizon, where the ground plane ends), and a glow round the sun."""
+    w = np.float32(np.sqrt(dz)) if dz > 0 else np.float32(0.0)
+    dim = np.float32(1.0) + np.float32(0.25) * dz if dz < 0 else np.float32(1.0)
+    c = dx * SUN[0] + dy * SUN[1] + dz * SUN[2]
+    glow = np.float32(0.0)
+    if c > 0:
+        c2 = c * c
+        c8 = c2 * c2 * c2 * c2
+        c64 = c8 * c8 * c8 * c8 * c8 * c8 * c8 * c8
+        glow = np.float32(0.12) * c8 + np.float32(0.6) * c64
+    for k in range(3):
+        v = (HORIZON[k] * (np.float32(1.0) - w) + ZENITH[k] * w) * dim
+        v = v + (np.float32(255.0) - v) * glow
+        rgb[i, k] = np.uint8(min(v, np.float32(255.0)))
+
+
+def sky_colour(dirs: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8: what rays in directions ``dirs`` (..., 3) that hit nothing read."""
+    flat = np.ascontiguousarray(dirs.reshape(-1, 3), dtype=np.float32)
+    out = np.empty((len(flat), 3), np.uint8)
+    _sky_all(flat, out)
+    return out.reshape(*dirs.shape[:-1], 3)
+
+
+@numba.njit(cache=True)
+def _sky_all(dirs, out):
+    for i in range(len(dirs)):
+        _sky(dirs[i, 0], dirs[i, 1], dirs[i, 2], out, i)
+
+
+def outdoor_triangles(house: House) -> np.ndarray | None:
+    """(T,) float32, 1 on surfaces under the open sky, or None for a house without outdoor places
+    (its render stays as it was): the ground (room -1), everything of an outdoor place's room,
+    and faces that look out of every indoor room (the house's outer walls, seen from a patio)."""
+    soup = house.soup
+    kinds = np.array([r.type in OUTDOOR_TYPES for r in house.rooms] + [True])  # last: room -1
+    if not kinds[:-1].any():
+        return None
+    out = kinds[soup.room]
+    tris = soup.tris.astype(np.float64)
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    probe = tris.mean(axis=1)[:, :2] + 0.02 * n[:, :2]
+    inside = np.zeros(len(tris), bool)
+    for r in house.rooms:
+        if r.type not in OUTDOOR_TYPES:
+            inside |= (r.x0 <= probe[:, 0]) & (probe[:, 0] <= r.x1) & (r.y0 <= probe[:, 1]) & (probe[:, 1] <= r.y1)
+    return (out | ~inside).astype(np.float32)
+
+
+def sun_shading(tris: np.ndarray) -> np.ndarray:
+    """(T,) float32: the sky's fill and the sun's Lambert term of each triangle (no shadows)."""
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return (SKY_LIGHT + SUN_LIGHT * np.maximum(n @ SUN, 0.0)).astype(np.float32)
 
 
 def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:

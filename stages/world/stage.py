@@ -42,6 +42,9 @@ class WorldConfig(BaseModel):
     level_shares: list[float] = Field([0.34, 0.45, 0.21], min_length=3, max_length=3,
                                       description="Procedural with max_levels above 1: the shares of houses of 1, 2 and 3 levels (the first "
                                                   "max_levels of them, renormalised; Matterport3D: 30 of its 90 houses span under 2 m of height).")
+    outdoor: bool = Field(False, description="Procedural: outdoor and semi-outdoor places (porch, patio or deck, yard with a pool "
+                                             "sometimes, garage; balconies upstairs) against the house's far outer walls, with the ground "
+                                             "round the house and the sky in the panoramas (stages/world/outdoor.py).")
     viewpoint_spacing: float = Field(2.0, gt=0.5, description="Procedural: grid spacing of viewpoints in a room (m).")
     max_edge_length: float = Field(4.0, gt=0.5, description="Procedural: longest navigation edge (m).")
     prune_beta: float = Field(0.6, gt=0.0, le=2.0, description="Procedural: edge pruning, drop ab if ac^2+cb^2 < beta*ab^2.")

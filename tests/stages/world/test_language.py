@@ -25,7 +25,7 @@ SENTENCES = [
     "Walk past the bed on your left and turn left into the hallway. Wait by the stairs.",
     "Walk past the desk on your right and turn right into the office. Stop next to the desk.",
     "walk past the table on your left and turn left into the dining room. stop next to the table.",
-    "Go up the stairs and walk past the pool table on your left.",
+    "Go up the stairs and walk past the marilyn statue on your left.",
 ]
 
 
@@ -35,7 +35,7 @@ def test_miner_abstracts_slots_and_keeps_frequent_generic_clauses(monkeypatch):
     out = miner.mine(SENTENCES)
     pats = {p["text"]: p for kind in out["patterns"].values() for p in kind}
     passing = pats["walk past the {obj} on your {dir}"]
-    # Five, not six: "past the pool table" has a word ("pool") that is not true of every house.
+    # Five, not six: "past the marilyn statue" has a word ("marilyn") that is not true of every house.
     assert passing["count"] == 5 and passing["roles"] == {"obj": "pass", "dir": "side"}
     assert passing in out["patterns"]["pass"]
     turn = pats["turn {dir} into the {room}"]

@@ -89,7 +89,10 @@ def test_heading_zero_looks_along_plus_y(mp3d_download, world):
                 col = int((heading / (2 * math.pi) + 0.5) * 128)
                 dirs = np.array([axis], np.float32)
                 truth = float(renderer.render_rays(position, dirs).depth[0])
-                assert abs(rows[:, col - 1:col + 1].mean() - truth) < 0.05 * truth, (h.scan, vp, heading)
+                # the ray lies between the two columns' centres: one of them sees what it hits
+                # (their mean would not where an edge of the house falls between them)
+                near = np.abs(rows[:, col - 1:col + 1] - truth).min()
+                assert near < 0.05 * truth, (h.scan, vp, heading)
 
 
 def _direct(h, vp: str, size=(64, 128)):

@@ -14,8 +14,8 @@ from stages.world.levels import procedural_house
 
 WORLD = dict(min_rooms=4, max_rooms=5, viewpoint_spacing=2.0, max_edge_length=4.0, prune_beta=0.6,
              max_levels=2, level_shares=[0.0, 1.0, 0.0])
-STAIRS = r"(stairs|steps|staircase|stairway)"
-UP = re.compile(rf"\b(up the {STAIRS}|upstairs|climb the {STAIRS})\b", re.I)
+STAIRS = r"(stairs|steps|staircase|stairway|stairwell|flight of stairs)"
+UP = re.compile(rf"\b(up the {STAIRS}|upstairs|(climb|ascend) the {STAIRS})\b", re.I)
 DOWN = re.compile(rf"\b(down the {STAIRS}|downstairs|descend the {STAIRS})\b", re.I)
 ANY_STAIRS = re.compile(r"\b(stairs?|staircase|stairway|upstairs|downstairs)\b", re.I)
 
@@ -78,7 +78,8 @@ def test_a_goal_on_a_landing_is_the_top_or_the_bottom_of_the_stairs(two_levels):
         assert events[-1].kind == "stop_stairs" and ("stairs", end) in events[-1].fill
         for text in _texts(events):
             last = text.rstrip(".").split(".")[-1]
-            assert re.search(rf"\bat the {end}\b", last), text
+            # the top of a flight is its landing
+            assert re.search(rf"\bat the {end}\b", last) or (end == "top" and " the landing" in last), text
             if way is not None:
                 assert way.search(text), text
 
