@@ -187,8 +187,9 @@ def mine(instructions: list[str]) -> dict:
     patterns: dict[str, list] = {k: [] for k in lx.EVENT_ROLES}
     for text, where in seen.items():
         # "{room} room" is a room word the lexicon lacks ("the exercise room"), not a pattern;
-        # a bare "outside" ("wait outside") is true only outdoors: lexicon.OUTDOOR_PATTERNS say it
-        if len(where) < MIN_COUNT or "{room} room" in text or re.search(r"\boutside\b(?! the \{)", text):
+        # a bare "outside" ("wait outside") is true only outdoors (lexicon.OUTDOOR_PATTERNS say it),
+        # a bare "inside" ("stop just inside") only by a doorway
+        if len(where) < MIN_COUNT or "{room} room" in text or re.search(r"\b(inside|outside)\b(?! the \{)", text):
             continue
         toks = text.split()
         roles = roles_of(toks)

@@ -205,6 +205,7 @@ class RoomFurnisher:
             lo, hi = (np.array([c0, a, 0]), np.array([c1, b, 3])) if ax == "x" else (np.array([a, c0, 0]), np.array([b, c1, 3]))
             self.floor.append((lo, hi, -1))
         self.placed: list[Placed] = []
+        self.on_top: dict[int, list[tuple[float, float]]] = {}  # parent id -> spans taken along its top
         self.blockers: list[tuple[np.ndarray, np.ndarray]] = []  # footprints of floor objects
         self._passable = self.passable(self.blockers)
 
@@ -343,11 +344,21 @@ class RoomFurnisher:
         fwd, tan = np.array([-s, c]), np.array([c, s])
         plo, phi = shapes.footprint(parent.parts)
         if how == "on":
-            off = 0.0
-            if parent.category == "counter":
-                off = float(self.rng.uniform(-max(parent.length / 2 - 0.45, 0), max(parent.length / 2 - 0.45, 0)))
+            # along the parent's top, clear of what already stands on it (a sink, a microwave and a
+            # toaster share a counter); a counter is tried at a few offsets, anything else centred
+            half, taken = self._span(parts) / 2, self.on_top.setdefault(parent.id, [])
+            reach = max(parent.length / 2 - 0.45, 0) if parent.category == "counter" else 0.0
+            for _ in range(8 if reach > 0 else 1):
+                off = float(self.rng.uniform(-reach, reach)) if reach > 0 else 0.0
+                if all(off + half <= a or b <= off - half for a, b in taken):
+                    break
+            else:
+                return None
             xy = np.array([parent.x, parent.y]) + tan * off + fwd * (0.0 if cat != "monitor" else 0.05)
-            return self._commit(oid, cat, parts, xy[0], xy[1], parent.hi[2], parent.yaw, floor=False)
+            p = self._commit(oid, cat, parts, xy[0], xy[1], parent.hi[2], parent.yaw, floor=False)
+            if p:
+                taken.append((off - half - 0.02, off + half + 0.02))
+            return p
         if how == "beside":
             w = self._span(parts)
             for sign in ([1, -1] if index % 2 == 0 else [-1, 1]):

@@ -159,6 +159,10 @@ def _to_world(mesh: trimesh.Trimesh, x, y, z, yaw) -> trimesh.Trimesh:
     return m
 
 
+MOUNTED_FLOOR_Z = 0.9
+"""A wall-mounted object whose bottom is below this stands in the way of floor furniture."""
+
+
 def furnish(rng, layout: Layout, height: float) -> list[Placed]:
     objects: list[Placed] = []
     next_id = [1]
@@ -229,11 +233,16 @@ def furnish(rng, layout: Layout, height: float) -> list[Placed]:
                 elif kind == "center":
                     p = f.place_center(oid, cat, parts, floor=floor)
                 elif kind == "mounted":
-                    p = f.place_wall(oid, cat, parts, z=float(arg), floor=False)
+                    # low on the wall (a radiator, a towel rack by the toilet) it takes floor space:
+                    # furniture placed later against that wall must not pass through it
+                    p = f.place_wall(oid, cat, parts, z=float(arg), floor=float(arg) < MOUNTED_FLOOR_Z)
                 else:
                     pcat, _, z = arg.partition(":")
                     parent = f.parent(pcat)
                     p = f.place_related(oid, cat, parts, kind, parent, z=float(z or 0.0), index=i) if parent else None
+                if p is not None and cat in shapes.HANGING:  # the rod on up to this room's ceiling
+                    p.parts.append((None, shapes.cyl(0, 0, (shapes.HANG_TOP + height) / 2, 0.012, height - shapes.HANG_TOP + 0.01,
+                                                     sections=6), "metal"))
                 if p is not None:
                     if cat == "counter":
                         p.length = float(shapes.footprint(parts)[1][0] * 2)
@@ -280,7 +289,8 @@ def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | 
     """The furnished, textured house of a floor plan (``generate_house`` less the plan's drawing);
     its ceiling height drawn from ``rng`` unless given. With ``outdoor``, the plan first gets its
     outdoor places (``outdoor.attach``: on an upper ``level`` a balcony at most) and, on level 0,
-    the ground plane round the house; without, the same seed gives the same house as before."""
+    the ground plane round the house; without, the house is the plan as drawn (no outdoor place, no
+    ground, no sun)."""
     if outdoor:
         outdoors.attach(rng, layout, level)
     if height is None:

@@ -18,7 +18,10 @@ never entered or named as a room; a turn on the landing at the end of a flight m
 of the stairs", and a goal on a landing or tread is a "stop_stairs" event ("wait at the bottom of
 the stairs", "stop at the top"). A climb or descent of the whole flight may be "all the way up the
 stairs" or "to the top", and a climb "to the second floor" (``lexicon.FLOOR_SYNONYMS``); the top of a
-flight is also "the landing". These templates and their R2R counts are ``lexicon.STAIRS_PATTERNS``.
+flight is also "the landing". A path that does not take the stairs but comes within
+``LANDMARK_RADIUS`` of a stair hall's doorway passes them ("walk past the stairs") or, ending
+there, stops "at the bottom" or "the top of the stairs" (``_by_stairs``). These templates and
+their R2R counts are ``lexicon.STAIRS_PATTERNS``.
 
 Outdoors (``lexicon.OUTDOOR``: porch, patio, balcony, yard, through a door in the outer wall):
 going out to one is an "outside" event ("go outside", "walk out onto the patio"), coming back an
@@ -45,7 +48,7 @@ from stages.world import lexicon as lx
 from stages.world import phrasebook
 from stages.world.catalog import LANDMARKS
 from stages.world.house import House
-from stages.world.navgraph import NavGraph
+from stages.world.navgraph import CAMERA_HEIGHT, NavGraph
 
 MIN_NODES, MAX_NODES = 4, 7
 MIN_DIST, MAX_DIST = 5.0, 20.0
@@ -64,8 +67,6 @@ def heading_of(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arctan2(b[0] - a[0], b[1] - a[1]))
 
 
-CLIMB_M = 0.5
-"""An edge whose ends differ by more than this in height climbs (QA's realism section's rule)."""
 CLIMBING_SHARE = 0.362
 """Share of paths with a climbing edge in a house that has one: R2R train's, 1,274 of its 3,519
 paths in the houses spanning more than 2 m (``data/reference/mp3d_r2r.json``,
@@ -91,7 +92,7 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
     rng.shuffle(cand)
     z = graph.positions[:, 2]
     e = graph.edges()
-    stairs = bool(len(e)) and bool((np.abs(z[e[:, 0]] - z[e[:, 1]]) > CLIMB_M).any())
+    stairs = bool(len(e)) and bool((np.abs(z[e[:, 0]] - z[e[:, 1]]) > lx.STAIR_CLIMB_M).any())
     quota = {True: int(round(count * CLIMBING_SHARE)), False: count - int(round(count * CLIMBING_SHARE))}
     kept: list[tuple[int, bool]] = []  # (candidate index, climbs)
     spare: dict[bool, list[int]] = {True: [], False: []}
@@ -100,7 +101,7 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
         p = [g.index[vp] for vp in g.shortest_path(g.ids[a], g.ids[b])]
         if not MIN_NODES <= len(p) <= MAX_NODES:
             continue
-        climbs = stairs and bool((np.abs(np.diff(z[p])) > CLIMB_M).any())
+        climbs = stairs and bool((np.abs(np.diff(z[p])) > lx.STAIR_CLIMB_M).any())
         paths[k] = p
         if not stairs or quota[climbs] > 0:
             kept.append((k, climbs))
@@ -296,6 +297,9 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         return "bottom" if z[k] - lo < 0.05 else "top" if hi - z[k] < 0.05 else "on"
 
     ends = _hallway_ends(house, pos, path, rooms)
+    # A path that does not take the stairs may still pass them or stop by them ("walk past the
+    # stairs", "wait at the bottom of the stairs"): a fifth of R2R's flat paths say so.
+    by_stairs = [] if hall_z else [_by_stairs(house, pos[k], float(z[k]) - CAMERA_HEIGHT) for k in path]
     ev: list[Event] = []
 
     start = _turn_word(float(wrap(headings[0] - heading)), np.radians(30))
@@ -330,6 +334,8 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             if run >= 2 * lx.STEP_M:
                 ev.append(_straight(run, rtype(current), None))
             ev.append(_flight(house, graph, path, s, stair_seg, dz, landing))
+        if 0 < s and by_stairs and by_stairs[s] and not any(e.kind == "stairs_pass" for e in ev):
+            ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}, optional=True))
         passed = _nearest_landmark(landmarks, here, current, named)
         if passed is not None and s > 0:
             named.add(passed.id)
@@ -383,7 +389,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     elif ahead:
         ev.append(Event("approach", {("obj", "approach"): thing(goal), ("room", "in"): rtype(current)}, optional=True))
     stop = Event("stop", {})
-    end = landing(path[-1])
+    end = landing(path[-1]) or (by_stairs[-1] if by_stairs else None)
     if end is not None:  # "stop at the top of the stairs", "go down the steps and wait at the bottom"
         stop = Event("stop_stairs", {("stairs", end): "stairs"})
         if end in ("top", "bottom") and ev and ev[-1].kind in ("up", "down"):
@@ -433,6 +439,22 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
 
 HALL_END_M = 1.5
 """Metres: a viewpoint this close to a hallway's end wall is at the end of the hallway."""
+
+
+def _by_stairs(house: House, xy: np.ndarray, floor: float) -> str | None:
+    """"bottom" or "top" where a viewpoint at ``xy`` on ``floor`` stands by the doorway of a stair
+    hall's foot or head (within ``LANDMARK_RADIUS``, as any landmark is passed), else None."""
+    if house.room_level is None:
+        return None
+    for d in house.doors:
+        hall = d.rooms[1]
+        if hall < 0 or house.rooms[hall].type != lx.STAIRS_ROOM:
+            continue
+        level = house.room_level[d.rooms[0]]
+        if abs(house.level_floor[level] - floor) > 0.5 or np.hypot(*(np.asarray(d.center) - xy)) > LANDMARK_RADIUS:
+            continue
+        return "bottom" if level == house.room_level[hall] else "top"
+    return None
 
 
 def _hallway_ends(house: House, pos: np.ndarray, path: list[int], rooms: list[int]) -> set[int]:

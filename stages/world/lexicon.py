@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 
+from stages.world.outdoor import OUTDOOR_TYPES
+
 # Room type (stages.world.catalog.ROOM_TYPES) -> the words R2R uses for such a room.
 ROOM_SYNONYMS: dict[str, tuple[str, ...]] = {
     "living room": ("living room", "sitting room"),
@@ -45,7 +47,7 @@ ROOM_SYNONYMS: dict[str, tuple[str, ...]] = {
     "garage": ("garage",),
     "yard": ("yard", "backyard", "garden", "lawn"),
 }
-OUTDOOR: frozenset[str] = frozenset({"porch", "patio", "balcony", "yard"})
+OUTDOOR: frozenset[str] = OUTDOOR_TYPES
 """Room types that are outside the house: going into one is going outside (the garage, also of
 catalog's outdoor places, is entered like a room)."""
 ON_PLACES: frozenset[str] = frozenset({"porch", "patio", "balcony"})

@@ -238,6 +238,16 @@ def _open_sides(room: Room, layout: Layout) -> list[int]:
     return [k for k in range(4) if k != house_side]
 
 
+POST_INSET = 0.16
+"""Metres from a porch's edges to its posts' centres: a 14 cm post stands inside the room's
+walkable floor (``RoomFurnisher.floor_free`` keeps ``WALL_T`` free at every edge)."""
+
+
+def _far_side(room: Room, layout: Layout) -> int:
+    """The side of ``room`` opposite the house wall it stands against."""
+    return 1 if room.x0 >= layout.width - EPS else 3
+
+
 def _side_line(room: Room, k: int) -> tuple[float, float, float, float, float]:
     """(cx, cy, length, yaw, inward offset sign) of side k: the object's local x runs along it."""
     if k < 2:
@@ -290,25 +300,22 @@ def fixtures(rng, f, layout: Layout, height: float, new_id) -> None:
             x, y = (cx + off, cy) if k < 2 else (cx, cy + off)
             f._commit(new_id(), cat, build(rng, length - 0.02), x, y, 0.0, yaw, floor=False)
     if room.type == "porch":
-        open_k = _open_sides(room, layout)
-        far = [k for k in open_k if k in (1, 3)]  # the side opposite the house
-        if far:
-            cx, cy, length, yaw, sign = _side_line(room, far[0])
-            n = 2 if length < 3.2 else 3
-            for j in range(n):
-                s = -length / 2 + 0.12 + j * (length - 0.24) / (n - 1)
-                x, y = (cx - 0.12, cy + s) if far[0] < 2 else (cx + s, cy - 0.12)
-                f._commit(new_id(), "porch_post", [(None, shapes.box(0, 0, height / 2, 0.14, 0.14, height), "white")],
-                          x, y, 0.0, 0.0, floor=False)
+        # posts along the edge opposite the house, on the floor so that nothing is placed through them
+        k = _far_side(room, layout)
+        cx, cy, length, yaw, sign = _side_line(room, k)
+        n = 2 if length < 3.2 else 3
+        for j in range(n):
+            s = -length / 2 + POST_INSET + j * (length - 2 * POST_INSET) / (n - 1)
+            x, y = (cx - POST_INSET, cy + s) if k < 2 else (cx + s, cy - POST_INSET)
+            f._commit(new_id(), "porch_post", [(None, shapes.box(0, 0, height / 2, 0.14, 0.14, height), "white")],
+                      x, y, 0.0, 0.0, floor=True)
     if room.type == "garage":
-        far = [k for k in _open_sides(room, layout) if k in (1, 3)]
-        if far:
-            k = far[0]
-            _, _, s0, s1, _, _ = f.sides[k]
-            w = min(2.6, s1 - s0 - 0.4)
-            parts = garage_door(rng, w)
-            x, y, z, yaw = f._against(k, parts, (s0 + s1) / 2)
-            f._commit(new_id(), "garage_door", parts, x, y, z, yaw, side=k, floor=False)
+        k = _far_side(room, layout)  # the garage door faces the car's nose
+        _, _, s0, s1, _, _ = f.sides[k]
+        w = min(2.6, s1 - s0 - 0.4)
+        parts = garage_door(rng, w)
+        x, y, z, yaw = f._against(k, parts, (s0 + s1) / 2)
+        f._commit(new_id(), "garage_door", parts, x, y, z, yaw, side=k, floor=False)
         # the car along the garage, nose to the garage door, clear of the floor kept at the house door
         parts = car(rng)
         lo, hi = shapes.footprint(parts)

@@ -449,7 +449,12 @@ def panel(w, h, face, frame=None, depth=0.03) -> list[Part]:
             (None, box(0, depth + 0.005, h / 2 + 0.025, w, 0.01, h), face)]
 
 
-def hanging(body: list[Part], drop=0.45, top=2.45) -> list[Part]:
+HANGING = frozenset({"ceiling_fan", "chandelier", "projector"})
+"""Categories built by ``hanging``: ``house.furnish`` runs their rod on up to the room's ceiling."""
+HANG_TOP = 2.45
+
+
+def hanging(body: list[Part], drop=0.45, top=HANG_TOP) -> list[Part]:
     """Parts made standing on z = 0, hung from a rod so that their top is ``drop`` below ``top``:
     ceiling-hung objects are placed like floor ones (at z = 0) but keep their geometry up where
     nothing walks into it (below the lowest ceiling, 2.5 m)."""

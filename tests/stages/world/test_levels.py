@@ -11,7 +11,8 @@ from scipy.sparse.csgraph import connected_components
 
 from schemas.house import HouseFile
 from stages.world.catalog import MPCAT40_INDEX
-from stages.world.instructions import CLIMB_M, CLIMBING_SHARE, MAX_NODES, MIN_NODES, sample_paths
+from stages.world.instructions import CLIMBING_SHARE, MAX_NODES, MIN_NODES, sample_paths
+from stages.world.lexicon import STAIR_CLIMB_M as CLIMB_M
 from stages.world.levels import SKIP, STAIR_STOPS, procedural_house
 from stages.world.navgraph import CAMERA_HEIGHT
 

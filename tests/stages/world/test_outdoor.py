@@ -100,13 +100,12 @@ def test_outdoor_places_have_viewpoints_joined_to_the_house(outdoor_house):
     _, _, other = _house_with({"porch", "garage"}, {k: 1.0 for k in outdoor.SHARES})
     for g in (graph, other):
         assert connected_components(csr_matrix(g.adjacency), directed=False)[0] == 1
-    for r in house.rooms:
-        if r.type in outdoor.OPEN_TYPES:  # no viewpoint on the water
-            pools = [o for o in house.objects if o.category == "pool" and o.room == r.id]
-            for o in pools:
-                on = (graph.positions[:, 0] > o.lo[0]) & (graph.positions[:, 0] < o.hi[0]) & \
-                     (graph.positions[:, 1] > o.lo[1]) & (graph.positions[:, 1] < o.hi[1])
-                assert not on.any()
+    pools = [o for o in house.objects if o.category == "pool"]
+    assert pools  # the fixture's yard has one
+    for o in pools:  # no viewpoint on the water
+        on = (graph.positions[:, 0] > o.lo[0]) & (graph.positions[:, 0] < o.hi[0]) & \
+             (graph.positions[:, 1] > o.lo[1]) & (graph.positions[:, 1] < o.hi[1])
+        assert not on.any()
 
 
 def test_closed_rooms_show_no_sky():
@@ -137,7 +136,7 @@ def test_the_same_seed_gives_the_same_outdoor_house():
     fa = Renderer(a, nthreads=1).pano((a.layout.width / 2, a.layout.depth / 2, 1.5), 64, 32)
     fb = Renderer(b, nthreads=1).pano((a.layout.width / 2, a.layout.depth / 2, 1.5), 64, 32)
     assert np.array_equal(fa.rgb, fb.rgb) and np.array_equal(fa.depth, fb.depth)
-    # without outdoor places nothing of the house changes but for what outdoor=True adds
+    # without outdoor places: no outdoor room and nothing outside the rooms (no ground plane)
     c = generate_house(np.random.default_rng(11), 5, 8)
     assert not any(r.type in PLACES for r in c.rooms) and (c.soup.room >= 0).all()
 

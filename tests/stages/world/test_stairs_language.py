@@ -112,3 +112,30 @@ def test_a_house_of_one_level_never_mentions_stairs():
         assert not {"up", "down", "stop_stairs", "stairs_pass"} & {e.kind for e in events}
         for text in _texts(events, n=3):
             assert not ANY_STAIRS.search(text), text
+
+
+def test_a_path_by_the_stairs_names_them(two_levels):
+    """A path that does not take the stairs but ends by the foot of the flight stops "at the bottom
+    of the stairs"; one that ends far from any stair doorway never names them."""
+    from stages.world.instructions import LANDMARK_RADIUS
+    house, graph = two_levels
+    on, off = _flight(house, graph)
+    hall = graph.rooms[on[0]]
+    foot = next(d for d in house.doors if d.rooms[1] == hall and house.room_level[d.rooms[0]] == house.room_level[hall])
+    z = graph.positions[:, 2]
+    ground = [k for k in off if abs(z[k] - z[on[0]]) < 0.1]
+    dist = {k: float(np.hypot(*(graph.positions[k, :2] - np.asarray(foot.center)))) for k in ground}
+    near = min(ground, key=dist.get)
+    assert dist[near] <= LANDMARK_RADIUS
+    start = max((k for k in ground if 5.0 <= np.linalg.norm(graph.positions[k] - graph.positions[near]) <= 12.0), key=dist.get)
+    path = _path(graph, start, near)
+    assert not any(graph.rooms[k] == hall for k in path)
+    events = path_events(house, graph, path, heading=0.0)
+    assert events[-1].kind == "stop_stairs" and events[-1].fill == {("stairs", "bottom"): "stairs"}
+    named = re.compile(rf"\b{STAIRS}\b", re.I)
+    for text in _texts(events):
+        assert named.search(text) and not UP.search(text) and not DOWN.search(text), text
+    far = [k for k in ground if dist[k] > 2 * LANDMARK_RADIUS + 1]
+    away = _path(graph, far[0], far[-1])
+    if all(dist.get(k, 99) > LANDMARK_RADIUS for k in away):
+        assert not any(named.search(t) for t in _texts(path_events(house, graph, away, heading=0.0)))
