@@ -47,7 +47,7 @@ NOT_OBJECTS = {"void", "wall", "floor", "ceiling", "door", "window", "stairs", "
 REGION_ROOMS = {"bathroom": "bathroom", "bedroom": "bedroom", "closet": "closet", "dining room": "dining room",
                 "entryway/foyer/lobby": "entryway", "familyroom": "family room", "hallway": "hallway",
                 "laundryroom/mudroom": "laundry room", "kitchen": "kitchen", "living room": "living room",
-                "office": "office", "library": "library", "lounge": "lounge", "rec/game": "rec room", "toilet": "toilet",
+                "office": "office", "library": "library", "lounge": "lounge", "rec/game": "rec room", "toilet": "half bath",
                 "utilityroom/toolroom": "utility room", "tv": "tv room", "workout/gym/exercise": "gym", "bar": "bar",
                 "spa/sauna": "spa", "stairs": "stairs", "garage": "garage", "porch/terrace/deck/driveway": "porch",
                 "balcony": "balcony", "outdoor areas containing grass, plants, bushes, trees, etc.": "yard"}
@@ -153,7 +153,20 @@ def build(ds: Dataset, regions: Path | None) -> tuple[dict, list[dict]]:
         else:
             sentences.append({"text": text, "objects": [f["category"]], "room": f["room"], "pmi": None,
                               "rooms": room_cat[(f["room"], f["category"])], "sources": [f["source"]]})
-    return graph, sentences
+    return graph, _merged(sentences)
+
+
+def _merged(sentences: list[dict]) -> list[dict]:
+    """One sentence per text: categories with the same spoken name ("sink": the sink and the
+    vanity) say the same sentence, kept once with both categories and the stronger counts."""
+    out: dict[str, dict] = {}
+    for x in sentences:
+        first = out.setdefault(x["text"], x)
+        if first is not x:
+            first["objects"] = sorted(set(first["objects"]) | set(x["objects"]))
+            if (x["pmi"] or 0) > (first["pmi"] or 0):
+                first["pmi"], first["rooms"] = x["pmi"], x["rooms"]
+    return list(out.values())
 
 
 def main() -> None:

@@ -28,11 +28,13 @@ ROOM_TYPES: tuple[str, ...] = (
     "stairs",
     # more of Matterport3D's region types (knowledge/matterport_metadata/region_labels.json):
     # indoor rooms (furnish.RULES) ...
-    "library", "lounge", "rec room", "toilet", "utility room", "tv room", "gym", "bar", "spa",
+    "library", "lounge", "rec room", "half bath", "utility room", "tv room", "gym", "bar", "spa",
     # ... and outdoor or semi-outdoor places (stages/world/outdoor.py)
     "porch", "patio", "balcony", "garage", "yard",
 )
-"""Appended only, so the index of a type (KIM-Net's entity embedding) stays what it was."""
+"""Appended only, so the index of a type (KIM-Net's entity embedding) stays what it was. Matterport's
+"toilet" region is the "half bath" here: "toilet" is an mpcat40 class, and one name for a room and
+an object would join them into one node of the seed agents' knowledge graph."""
 
 # Fine object category -> (mpcat40 class, the words an instruction uses for it).
 CATEGORIES: dict[str, tuple[str, str]] = {

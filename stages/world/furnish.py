@@ -116,7 +116,7 @@ RULES: dict[str, list[tuple[str, int, int, str]]] = {
                  ("bar_stool", 0, 2, "wall"), ("cue_rack", 0, 1, "mounted:0.3"), ("dartboard", 0, 1, "mounted:1.5"),
                  ("poster", 0, 2, "mounted:1.2"), ("blackboard", 0, 1, "mounted:1.0")],
     # a half bath; the wider of its two pieces first, so that a narrow one finds a wall for both
-    "toilet": [("vanity", 1, 1, "wall"), ("mirror", 1, 1, "above:vanity:1.15"), ("toilet", 1, 1, "wall"),
+    "half bath": [("vanity", 1, 1, "wall"), ("mirror", 1, 1, "above:vanity:1.15"), ("toilet", 1, 1, "wall"),
                ("toilet_paper", 0, 1, "mounted:0.6"), ("towel", 0, 1, "mounted:0.9"), ("trash_can", 0, 1, "corner")],
     "utility room": [("water_heater", 1, 1, "corner"), ("furnace", 1, 1, "wall"), ("shelving_unit", 0, 1, "wall"),
                      ("workbench", 0, 1, "wall"), ("toolbox", 0, 1, "on:workbench"), ("boiler", 0, 1, "wall"),

@@ -111,14 +111,14 @@ SMALL_TYPES = ("bathroom",)  # the first small room
 # fits a small room as well), so that 40 houses hold each of them a few times.
 EXTRA_TYPES = {"dining room": 3.0, "bedroom": 2.0, "office": 0.8, "family room": 0.6, "library": 1.8,
                "lounge": 1.8, "rec room": 1.8, "tv room": 1.5, "bar": 1.8, "gym": 0.8, "spa": 0.8}
-SMALL_EXTRA_TYPES = {"entryway": 3.0, "laundry room": 3.0, "closet": 3.0, "toilet": 2.0, "utility room": 2.0,
+SMALL_EXTRA_TYPES = {"entryway": 3.0, "laundry room": 3.0, "closet": 3.0, "half bath": 2.0, "utility room": 2.0,
                      "bathroom": 1.0, "gym": 0.7, "spa": 0.7}
 REPEATABLE = {"bedroom", "bathroom"}
 PUBLIC = {"living room", "kitchen", "dining room", "family room", "hallway", "entryway", "lounge", "bar",
           "rec room", "tv room"}
 SOCIAL = {"living room", "kitchen", "dining room", "entryway", "family room"}
 LEISURE = {"lounge", "tv room", "rec room", "bar", "library"}  # family rooms of other names
-WET = {"bathroom", "toilet", "spa"}
+WET = {"bathroom", "half bath", "spa"}
 
 
 def _n_small(n: int) -> int:

@@ -33,7 +33,7 @@ ROOM_SYNONYMS: dict[str, tuple[str, ...]] = {
     "lounge": ("lounge", "sitting area", "sitting room"),
     "rec room": ("game room", "recreation room", "rec room", "billiards room"),
     # "toilet" is left to the object: R2R's "toilet" is mostly the fixture
-    "toilet": ("bathroom", "half bath", "powder room", "restroom"),
+    "half bath": ("bathroom", "half bath", "powder room", "restroom"),
     "utility room": ("utility room", "storage room", "mechanical room"),
     "tv room": ("tv room", "media room", "den"),
     "gym": ("gym", "exercise room", "workout room", "fitness room"),

@@ -14,7 +14,7 @@ ROOM_COLOURS = {
     "living room": "#f4c27a", "family room": "#f2d59b", "kitchen": "#9fd4a8", "dining room": "#c7e59a",
     "bedroom": "#a9c4ec", "bathroom": "#9ee0e6", "hallway": "#dddddd", "office": "#d4b5e8",
     "laundry room": "#e8b5c8", "entryway": "#f0e68c", "closet": "#c9b79c", "stairs": "#bbbbbb",
-    "library": "#c9a37a", "lounge": "#f7b58a", "rec room": "#f29b9b", "toilet": "#b8e8ec", "utility room": "#b5b5a0",
+    "library": "#c9a37a", "lounge": "#f7b58a", "rec room": "#f29b9b", "half bath": "#b8e8ec", "utility room": "#b5b5a0",
     "tv room": "#e9c6a0", "gym": "#b0d0b0", "bar": "#d9a0c0", "spa": "#a0e0d0",
     "porch": "#e0d0b0", "patio": "#d8c8a8", "balcony": "#d0d8e0", "garage": "#a8a8a8", "yard": "#b8e0a0",
 }

@@ -41,7 +41,12 @@ def test_procedural_houses_reproduce_each_view_exactly(dreamt):
     assert len(scans) == 2
     for scan in scans:
         total, _ = errors(dreamt, scan)
-        assert total.rays > 0 and total.holes == total.see_through == total.in_front == 0, (scan, vars(total))
+        # Exact but for rounding at silhouettes: a ray that grazes an edge can fall either side of
+        # it in the two casts (on 2026-12-25: one of 147,456 rays at a sofa's edge, and 13 of
+        # 180,224 in a column along a door jamb's edge, seen edge-on from one viewpoint); a
+        # missing or misplaced piece gives thousands (test_the_check_sees_a_missing_piece).
+        assert total.rays > 0 and total.holes == 0, (scan, vars(total))
+        assert total.see_through + total.in_front <= 1e-4 * total.rays, (scan, vars(total))
 
 
 def test_the_check_sees_a_missing_piece(dreamt, tmp_path):

@@ -214,7 +214,7 @@ VOCAB_MIN = 200
 Measured 2026-12-25: 220 words; the generator before the room synonyms of the new types, the
 outdoor and wider stairs templates and the re-mined phrases (reconstructed: the earlier phrase
 table and stairs templates, rooms named by their type, no outdoor events) said 190 there."""
-NEW_ROOMS = ("library", "lounge", "rec room", "toilet", "utility room", "tv room", "gym", "bar", "spa")
+NEW_ROOMS = ("library", "lounge", "rec room", "half bath", "utility room", "tv room", "gym", "bar", "spa")
 
 
 def _vocabulary_houses(outdoor_house, two_levels):

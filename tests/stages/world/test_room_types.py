@@ -20,9 +20,9 @@ from stages.world.materials import OBJECT_SLOTS
 
 REPO = Path(__file__).resolve().parents[3]
 TSV = REPO.parent / "shared" / "data" / "knowledge" / "matterport_metadata" / "category_mapping.tsv"
-NEW_INDOOR = ("library", "lounge", "rec room", "toilet", "utility room", "tv room", "gym", "bar", "spa")
+NEW_INDOOR = ("library", "lounge", "rec room", "half bath", "utility room", "tv room", "gym", "bar", "spa")
 # the floor plans' median room sizes: the small rooms are strips cut off larger ones
-SIZE = {"toilet": (2.0, 4.6), "utility room": (2.0, 4.6), "bathroom": (2.0, 4.6), "laundry room": (2.0, 4.6),
+SIZE = {"half bath": (2.0, 4.6), "utility room": (2.0, 4.6), "bathroom": (2.0, 4.6), "laundry room": (2.0, 4.6),
         "closet": (2.0, 4.6), "entryway": (2.0, 4.6), "hallway": (1.5, 6.0)}
 
 
