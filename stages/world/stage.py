@@ -35,8 +35,8 @@ class WorldConfig(BaseModel):
     max_rooms: int = Field(12, ge=4, le=12, description="Procedural: most rooms in a house.")
     pano_width: int = Field(512, ge=16, description="Equirectangular panorama width in pixels (2:1).")
     pano_height: int = Field(256, ge=8, description="Equirectangular panorama height in pixels.")
-    max_levels: int = Field(1, ge=1, le=3, description="Procedural: most levels (storeys) a house has; 1 (the default) makes one-level "
-                                                          "houses as always. Above 1, each house draws its number of levels from level_shares, "
+    max_levels: int = Field(1, ge=1, le=3, description="Procedural: most levels (storeys) a house has; 1 makes one-level houses (the "
+                                                          "tiny profile's; the default profile has 3). Above 1, each house draws its number of levels from level_shares, "
                                                           "each level a floor plan of its own, joined by stair halls whose flights are "
                                                           "navigable edges with viewpoints on the treads (docs/design.md, stages/world/levels.py).")
     level_shares: list[float] = Field([0.34, 0.45, 0.21], min_length=3, max_length=3,
@@ -44,7 +44,7 @@ class WorldConfig(BaseModel):
                                                   "max_levels of them, renormalised; Matterport3D: 30 of its 90 houses span under 2 m of height).")
     outdoor: bool = Field(False, description="Procedural: outdoor and semi-outdoor places (porch, patio or deck, yard with a pool "
                                              "sometimes, garage; balconies upstairs) against the house's far outer walls, with the ground "
-                                             "round the house and the sky in the panoramas (stages/world/outdoor.py).")
+                                             "round the house and the sky in the panoramas (stages/world/outdoor.py; on in the default profile).")
     viewpoint_spacing: float = Field(2.0, gt=0.5, description="Procedural: grid spacing of viewpoints in a room (m).")
     max_edge_length: float = Field(4.0, gt=0.5, description="Procedural: longest navigation edge (m).")
     prune_beta: float = Field(0.6, gt=0.0, le=2.0, description="Procedural: edge pruning, drop ab if ac^2+cb^2 < beta*ab^2.")
