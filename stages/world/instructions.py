@@ -81,6 +81,8 @@ def sample_paths(graph: NavGraph, rng: np.random.Generator, count: int) -> list[
     are taken in the same random order, climbing ones until their quota is full, flat ones until
     theirs is; either quota left unfilled goes to the other kind. A house without stairs draws
     exactly what it drew before stairs existed."""
+    if count <= 0:
+        return []
     g = Graph.from_arrays(graph.ids, graph.positions, np.ones(len(graph.ids), dtype=bool), graph.adjacency)
     dist = g.distances()
     cand = []

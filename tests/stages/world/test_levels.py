@@ -135,3 +135,4 @@ def test_flat_houses_draw_paths_as_before():
             if len(old) == 30:
                 break
     assert paths == old and not any(_climbs(graph, p) for p in paths)
+    assert sample_paths(graph, np.random.default_rng(11), 0) == []
