@@ -232,10 +232,15 @@ def ground_mesh(layout: Layout) -> trimesh.Trimesh:
 # ---------------------------------------------------------------- fixtures
 
 
+def _house_side(room: Room, layout: Layout) -> int:
+    """The RoomFurnisher side index (x0, x1, y0, y1) of ``room`` against the house: x0 for a place
+    on the x = width wall, y0 for one on the y = depth wall."""
+    return 0 if room.x0 >= layout.width - EPS else 2
+
+
 def _open_sides(room: Room, layout: Layout) -> list[int]:
-    """RoomFurnisher side indices of ``room`` not against the house (x0, x1, y0, y1)."""
-    house_side = 0 if room.x0 >= layout.width - EPS else 2
-    return [k for k in range(4) if k != house_side]
+    """RoomFurnisher side indices of ``room`` not against the house."""
+    return [k for k in range(4) if k != _house_side(room, layout)]
 
 
 POST_INSET = 0.16
@@ -245,7 +250,7 @@ walkable floor (``RoomFurnisher.floor_free`` keeps ``WALL_T`` free at every edge
 
 def _far_side(room: Room, layout: Layout) -> int:
     """The side of ``room`` opposite the house wall it stands against."""
-    return 1 if room.x0 >= layout.width - EPS else 3
+    return _house_side(room, layout) + 1
 
 
 def _side_line(room: Room, k: int) -> tuple[float, float, float, float, float]:
@@ -320,7 +325,7 @@ def fixtures(rng, f, layout: Layout, height: float, new_id) -> None:
         parts = car(rng)
         lo, hi = shapes.footprint(parts)
         back = 1.15 - lo[1]
-        if room.x0 >= layout.width - EPS:
+        if _house_side(room, layout) == 0:
             x, y, yaw = room.x0 + back, (room.y0 + room.y1) / 2, -np.pi / 2
         else:
             x, y, yaw = (room.x0 + room.x1) / 2, room.y0 + back, 0.0
@@ -332,20 +337,13 @@ def fixtures(rng, f, layout: Layout, height: float, new_id) -> None:
 # ---------------------------------------------------------------- furniture
 
 
-def _wheel(x, y, r=0.33, w=0.22) -> trimesh.Trimesh:
-    m = trimesh.creation.cylinder(radius=r, height=w, sections=12)
-    m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
-    m.apply_translation((x, y, r))
-    return m
-
-
 def car(rng) -> list:
     L, W = float(rng.uniform(4.1, 4.6)), float(rng.uniform(1.7, 1.85))
     parts = [(None, shapes.box(0, 0, 0.62, W, L, 0.62), "car"), (None, shapes.box(0, -0.2, 1.15, W - 0.12, L * 0.5, 0.45), "car"),
              (None, shapes.box(0, -0.2 + L * 0.25 + 0.005, 1.12, W - 0.2, 0.01, 0.35), "glass")]
     for sx in (-1, 1):
         for sy in (-1, 1):
-            parts.append((None, _wheel(sx * (W / 2 - 0.08), sy * (L / 2 - 0.75)), "black"))
+            parts.append((None, shapes.cyl(sx * (W / 2 - 0.08), sy * (L / 2 - 0.75), 0.33, 0.33, 0.22, axis="x"), "black"))
     return parts
 
 
@@ -389,12 +387,7 @@ def tree(rng) -> list:
 
 
 def bicycle(rng) -> list:
-    wheels = []
-    for y in (-0.5, 0.5):
-        m = trimesh.creation.cylinder(radius=0.33, height=0.04, sections=16)
-        m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
-        m.apply_translation((0, y, 0.33))
-        wheels.append((None, m, "black"))
+    wheels = [(None, shapes.cyl(0, y, 0.33, 0.33, 0.04, axis="x", sections=16), "black") for y in (-0.5, 0.5)]
     return wheels + [(None, shapes.box(0, 0, 0.6, 0.04, 1.0, 0.04), "metal"), (None, shapes.box(0, -0.1, 0.8, 0.2, 0.25, 0.05), "black"),
                      (None, shapes.box(0, 0.45, 0.95, 0.5, 0.04, 0.04), "metal")]
 

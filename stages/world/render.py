@@ -246,8 +246,7 @@ def outdoor_triangles(house: House) -> np.ndarray | None:
         return None
     out = kinds[soup.room]
     tris = soup.tris.astype(np.float64)
-    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = face_normals(tris)
     probe = tris.mean(axis=1)[:, :2] + 0.02 * n[:, :2]
     inside = np.zeros(len(tris), bool)
     for r in house.rooms:
@@ -258,9 +257,15 @@ def outdoor_triangles(house: House) -> np.ndarray | None:
 
 def sun_shading(tris: np.ndarray) -> np.ndarray:
     """(T,) float32: the sky's fill and the sun's Lambert term of each triangle (no shadows)."""
+    n = face_normals(tris)
+    return (SKY_LIGHT + SUN_LIGHT * np.maximum(n @ SUN, 0.0)).astype(np.float32)
+
+
+def face_normals(tris: np.ndarray) -> np.ndarray:
+    """(T, 3) unit normals of triangles (T, 3, 3), in their dtype (right-hand winding)."""
     n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return (SKY_LIGHT + SUN_LIGHT * np.maximum(n @ SUN, 0.0)).astype(np.float32)
+    return n
 
 
 def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
@@ -269,8 +274,7 @@ def vertex_shading(tris: np.ndarray, lights: np.ndarray) -> np.ndarray:
     Normals are the triangles' own (outward for the closed primitives houses are made of), so
     the lit side is the side a camera in the room sees.
     """
-    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = face_normals(tris)
     to_l = lights[:, None, :, :3] - tris[:, :, None, :]  # (T, 3, L, 3)
     dist2 = np.einsum("tvlk,tvlk->tvl", to_l, to_l) + 1e-6
     cos = np.maximum(np.einsum("tvlk,tk->tvl", to_l, n), 0.0) / np.sqrt(dist2)

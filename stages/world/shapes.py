@@ -21,6 +21,8 @@ def cyl(cx, cy, cz, r, h, axis="z", sections=12) -> trimesh.Trimesh:
     m = trimesh.creation.cylinder(radius=r, height=h, sections=sections)
     if axis == "y":
         m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (1, 0, 0)))
+    elif axis == "x":
+        m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
     m.apply_translation((cx, cy, cz))
     return m
 
