@@ -46,7 +46,8 @@ class RoomRecord(BaseModel):
     bbox: list[float] = Field(min_length=4, max_length=4, description="xmin, ymin, xmax, ymax (m)")
     polygon: list[list[float]] = Field(min_length=3, description="floor outline, counter-clockwise (m)")
     level: int | None = Field(None, description="twin houses: the level (storey or landing) the room is on")
-    floor: float | None = Field(None, description="twin houses: the room's median floor height (m, world z)")
+    floor: float | None = Field(None, description="twin houses: the room's median floor height; procedural houses of several "
+                                "levels or with a raised room: its floor's height (m, world z)")
 
     @field_validator("bbox")
     @classmethod

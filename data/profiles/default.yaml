@@ -11,6 +11,7 @@ world:
   # 4.05, mean edge 2.25 m (Matterport3D: 60 of 90, 5.2%, 102, 4.06, 2.27 m).
   max_levels: 3
   outdoor: true
+  raised_rooms: 0.5
   min_rooms: 8
   max_rooms: 12
   viewpoint_spacing: 2.2

@@ -78,7 +78,8 @@ def rebuild_procedural(ds: Dataset, scan: str, world: dict, threads: int = 0,
         raise DataError(path, scan, "source", f"{record.source!r} houses cannot be rebuilt (only procedural ones)")
     rng = np.random.default_rng(record.seed)
     if not with_graph and int(world.get("max_levels", 1)) <= 1:
-        return generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]), outdoor=bool(world.get("outdoor", False))), None
+        return generate_house(rng, int(world["min_rooms"]), int(world["max_rooms"]), outdoor=bool(world.get("outdoor", False)),
+                              raised=float(world.get("raised_rooms", 0.0) or 0.0)), None
     house, _, graph = procedural_house(rng, world, threads=threads)
     if graph.ids != [vp.id for vp in record.viewpoints]:
         raise DataError(path, scan, "seed", "the house rebuilt from its seed and the run's world settings has other "

@@ -122,7 +122,8 @@ def _materials(rng, rooms: list[Room], bank: MaterialBank) -> dict[int, dict[str
 
 
 def _wall_pieces(room: Room, doors: list[Door], height: float):
-    """Boxes (lo, hi) of the room's wall slabs, with the door openings cut out."""
+    """Boxes (lo, hi) of the room's wall slabs, with the door openings cut out (in a raised room
+    ``DOOR_H`` above its own floor)."""
     t = WALL_T
     sides = [("x", room.x0, room.x0, room.x0 + t, room.y0, room.y1), ("x", room.x1, room.x1 - t, room.x1, room.y0, room.y1),
              ("y", room.y0, room.y0, room.y0 + t, room.x0, room.x1), ("y", room.y1, room.y1 - t, room.y1, room.x0, room.x1)]
@@ -132,7 +133,7 @@ def _wall_pieces(room: Room, doors: list[Door], height: float):
         spans, cur = [], s0
         for h0, h1 in holes:
             spans.append((cur, h0, 0.0, height))
-            spans.append((h0, h1, DOOR_H, height))
+            spans.append((h0, h1, min(DOOR_H + room.floor, height), height))
             cur = h1
         spans.append((cur, s1, 0.0, height))
         for b0, b1, z0, z1 in spans:
@@ -277,20 +278,92 @@ def _lights(rooms: list[Room], objects: list[Placed], rng) -> np.ndarray:
     return lights
 
 
-def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12, outdoor: bool = False) -> House:
+def generate_house(rng: np.random.Generator, min_rooms: int = 4, max_rooms: int = 12, outdoor: bool = False,
+                   raised: float = 0.0) -> House:
     """A furnished, textured house of ``min_rooms``..``max_rooms`` rooms drawn from ``rng``; with
-    ``outdoor``, outdoor places too (``house_from_layout``)."""
+    ``outdoor``, outdoor places too, and with chance ``raised`` a raised room (``house_from_layout``)."""
     n_rooms = int(rng.integers(min_rooms, max_rooms + 1))
-    return house_from_layout(rng, make_layout(rng, n_rooms), outdoor=outdoor)
+    return house_from_layout(rng, make_layout(rng, n_rooms), outdoor=outdoor, raised=raised)
+
+
+# ---------------------------------------------------------------- raised rooms (a few steps up)
+RAISED_TYPES = frozenset({"living room", "dining room", "family room", "tv room", "lounge", "library", "rec room", "office"})
+"""Room types that may stand a few steps up from the rooms round them (a split-level house)."""
+RAISED_STEPS = 2
+"""Steps up into a raised room, each ``STEP_RISE`` high: 0.36 m, less than a stair segment
+(``lexicon.STAIR_CLIMB_M``), so the instructions say "go up the two steps", not "go upstairs"."""
+STEP_RISE = 0.18
+"""Metres a step rises: the raised rooms' and the stairs' (``twin`` builds its flights with it)."""
+STEP_RUN = 0.3  # depth of the step in front of each doorway of a raised room
+RAISED_MIN_HEIGHT = 2.7
+"""Ceilings at least this high only: a raised room keeps the level's ceiling, 0.36 m nearer."""
+
+
+def _pick_raised(rng: np.random.Generator, layout: Layout, objects: list[Placed], height: float) -> int | None:
+    """A room of ``RAISED_TYPES`` whose every doorway leads to another indoor room, whose things
+    all fit under the ceiling once lifted, drawn evenly; None where there is none."""
+    rise = RAISED_STEPS * STEP_RISE
+    if height < RAISED_MIN_HEIGHT:
+        return None
+    ok = []
+    for r in layout.rooms:
+        doors = [d for d in layout.doors if r.id in d.rooms]
+        if r.type not in RAISED_TYPES or not doors:
+            continue
+        if any(d.kind == "front" or min(d.rooms) < 0 or layout.rooms[sum(d.rooms) - r.id].type in outdoors.OUTDOOR_TYPES
+               or layout.rooms[sum(d.rooms) - r.id].type == "stairs" for d in doors):
+            continue
+        if any(o.room == r.id and not _hung(o, height) and o.hi[2] + rise > height - 0.02 for o in objects):
+            continue
+        ok.append(r.id)
+    return ok[int(rng.integers(len(ok)))] if ok else None
+
+
+def _hung(o: Placed, height: float) -> bool:
+    """Hung from the ceiling (a lamp, a fan): it stays where it is when its room's floor is raised."""
+    return o.category == "door" or o.hi[2] >= height - 0.05
+
+
+def _raise(layout: Layout, objects: list[Placed], room_id: int, height: float) -> list[Placed]:
+    """The plan with room ``room_id`` ``RAISED_STEPS`` steps up, and the objects with its things lifted."""
+    import dataclasses
+
+    rise = round(RAISED_STEPS * STEP_RISE, 4)
+    layout.rooms[room_id] = dataclasses.replace(layout.rooms[room_id], floor=rise)
+    lift = np.array([0.0, 0.0, rise])
+    return [dataclasses.replace(o, z=o.z + rise, lo=o.lo + lift, hi=o.hi + lift) if o.room == room_id and not _hung(o, height)
+            else o for o in objects]
+
+
+def _raised_steps(builder: "SoupBuilder", layout: Layout, room: Room, floor_mat: int) -> None:
+    """A raised room's floor (a block up to its floor height, whose edges are the risers) and one
+    intermediate step in front of each doorway, on the lower side; all of the room (its floor's
+    material, so a dreamt room's floor texture covers its steps too)."""
+    t = WALL_T
+    builder.add(shapes.box(*room.center, (room.floor - 0.02) / 2, room.x1 - room.x0, room.y1 - room.y0, room.floor + 0.02),
+                floor_mat, MPCAT40_INDEX["floor"], 0, room.id, SURFACE_EDGE)
+    for k in range(1, RAISED_STEPS):
+        top = room.floor * k / RAISED_STEPS
+        for d in layout.doors:
+            if room.id not in d.rooms:
+                continue
+            other = layout.rooms[sum(d.rooms) - room.id]
+            sign = 1.0 if other.center[0 if d.axis == "x" else 1] > d.coord else -1.0  # towards the lower room
+            depth = t + STEP_RUN * (RAISED_STEPS - k)
+            n = d.coord + sign * depth / 2
+            x, y, wx, wy = (n, (d.s0 + d.s1) / 2, depth, d.width) if d.axis == "x" else ((d.s0 + d.s1) / 2, n, d.width, depth)
+            builder.add(shapes.box(x, y, (top - 0.02) / 2, wx, wy, top + 0.02), floor_mat, MPCAT40_INDEX["stairs"], 0, room.id, SURFACE_EDGE)
 
 
 def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | None = None,
-                      outdoor: bool = False, level: int = 0) -> House:
+                      outdoor: bool = False, level: int = 0, raised: float = 0.0) -> House:
     """The furnished, textured house of a floor plan (``generate_house`` less the plan's drawing);
     its ceiling height drawn from ``rng`` unless given. With ``outdoor``, the plan first gets its
     outdoor places (``outdoor.attach``: on an upper ``level`` a balcony at most) and, on level 0,
     the ground plane round the house; without, the house is the plan as drawn (no outdoor place, no
-    ground, no sun)."""
+    ground, no sun). With chance ``raised`` one room of ``RAISED_TYPES`` stands ``RAISED_STEPS``
+    steps up (``Room.floor``), its things with it; at 0 nothing is drawn for it, so such a house is
+    the one it always was."""
     if outdoor:
         outdoors.attach(rng, layout, level)
     if height is None:
@@ -303,10 +376,17 @@ def house_from_layout(rng: np.random.Generator, layout: Layout, height: float | 
         outdoors.materials(rng, layout, bank, room_mats)
         slots.update(outdoors.extra_slots(rng, bank))
     objects = furnish(rng, layout, height)
+    if raised > 0 and rng.random() < raised:
+        up = _pick_raised(rng, layout, objects, height)
+        if up is not None:
+            objects = _raise(layout, objects, up, height)
     builder = SoupBuilder(bank)
     for r in layout.rooms:
         mats = room_mats[r.id]
-        builder.add(shapes.box(*r.center, -0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["floor"], MPCAT40_INDEX["floor"], 0, r.id, SURFACE_EDGE)
+        if r.floor > 0:
+            _raised_steps(builder, layout, r, mats["floor"])
+        else:
+            builder.add(shapes.box(*r.center, -0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["floor"], MPCAT40_INDEX["floor"], 0, r.id, SURFACE_EDGE)
         if r.type in outdoors.OPEN_TYPES:
             continue  # no ceiling, no walls: the sky and the ground show
         builder.add(shapes.box(*r.center, height + 0.01, r.x1 - r.x0, r.y1 - r.y0, 0.02), mats["ceiling"], MPCAT40_INDEX["ceiling"], 0, r.id, SURFACE_EDGE)

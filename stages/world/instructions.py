@@ -19,9 +19,12 @@ of the stairs", and a goal on a landing or tread is a "stop_stairs" event ("wait
 the stairs", "stop at the top"). A climb or descent of the whole flight may be "all the way up the
 stairs" or "to the top", and a climb "to the second floor" (``lexicon.FLOOR_SYNONYMS``); the top of a
 flight is also "the landing". A path that does not take the stairs but comes within
-``LANDMARK_RADIUS`` of a stair hall's doorway passes them ("walk past the stairs") or, ending
-there, stops "at the bottom" or "the top of the stairs" (``_by_stairs``). These templates and
-their R2R counts are ``lexicon.STAIRS_PATTERNS``.
+``STAIRS_RADIUS`` of a stair hall's doorway in the room it opens from (``LANDMARK_RADIUS`` from
+elsewhere) passes them ("walk past the stairs") or, ending within ``LANDMARK_RADIUS``, stops "at
+the bottom" or "the top of the stairs" (``_by_stairs``). These templates and their R2R counts are
+``lexicon.STAIRS_PATTERNS``. A segment that climbs or descends a few steps (more than
+``lexicon.FEW_STEPS_M``, into or out of a raised room) is an "up" or "down" event said with
+``lexicon.FEW_PATTERNS`` ("walk up the two steps", "step down"), never "upstairs".
 
 Outdoors (``lexicon.OUTDOOR``: porch, patio, balcony, yard, through a door in the outer wall):
 going out to one is an "outside" event ("go outside", "walk out onto the patio"), coming back an
@@ -54,6 +57,10 @@ MIN_NODES, MAX_NODES = 4, 7
 MIN_DIST, MAX_DIST = 5.0, 20.0
 LANDMARK_RADIUS = 2.0
 """Metres: an object this close to a viewpoint is passed there, or is where the path stops."""
+STAIRS_RADIUS = 4.0
+"""Metres: a stair hall's doorway this close to a viewpoint in the room it opens from is passed
+there (a flight is seen from further off than a chair; R2R's flat paths name stairs a fifth of
+the time)."""
 GOAL_NEAR_M = 1.0
 """Metres: an object that is not a landmark names the goal only this close to it."""
 UNNAMED = frozenset({"door", "ceiling_light", "cushion", "clothes", "box", "toilet_paper", "tissue_box"})
@@ -301,7 +308,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     ends = _hallway_ends(house, pos, path, rooms)
     # A path that does not take the stairs may still pass them or stop by them ("walk past the
     # stairs", "wait at the bottom of the stairs"): a fifth of R2R's flat paths say so.
-    by_stairs = [] if hall_z else [_by_stairs(house, pos[k], float(z[k]) - CAMERA_HEIGHT) for k in path]
+    by_stairs = [] if hall_z else [_by_stairs(house, pos[k], float(z[k]) - CAMERA_HEIGHT, rooms[s]) for s, k in enumerate(path)]
     ev: list[Event] = []
 
     start = _turn_word(float(wrap(headings[0] - heading)), np.radians(30))
@@ -336,8 +343,14 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             if run >= 2 * lx.STEP_M:
                 ev.append(_straight(run, rtype(current), None))
             ev.append(_flight(house, graph, path, s, stair_seg, dz, landing))
+        if not stair_seg[s] and abs(dz[s]) > lx.FEW_STEPS_M:  # into or out of a raised room
+            if run >= 2 * lx.STEP_M:
+                ev.append(_straight(run, rtype(current), None))
+            run = 0.0
+            way = "up" if dz[s] > 0 else "down"
+            ev.append(Event(way, {("few", way): "steps"}))
         if 0 < s and by_stairs and by_stairs[s] and not any(e.kind == "stairs_pass" for e in ev):
-            ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}, optional=True))
+            ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}))
         passed = _nearest_landmark(landmarks, here, current, named)
         if passed is not None and s > 0:
             named.add(passed.id)
@@ -361,7 +374,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
                 while j + 1 < len(path) and rooms[j + 1] == nxt_room:
                     j += 1
                 if j < len(path) - 1 and not any(stair_seg[s + 1 : j + 1]):
-                    ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}, optional=True))
+                    ev.append(Event("stairs_pass", {("stairs", "pass"): "stairs"}))
                 current = nxt_room
                 continue
             if rtype(nxt_room) in lx.OUTDOOR:  # "go outside", "step out onto the patio"
@@ -391,7 +404,9 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     elif ahead:
         ev.append(Event("approach", {("obj", "approach"): thing(goal), ("room", "in"): rtype(current)}, optional=True))
     stop = Event("stop", {})
-    end = landing(path[-1]) or (by_stairs[-1] if by_stairs else None)
+    # a goal is "at the bottom of the stairs" only as near them as any landmark it stops at
+    end = landing(path[-1]) or (_by_stairs(house, pos[path[-1]], float(z[path[-1]]) - CAMERA_HEIGHT, rooms[-1], LANDMARK_RADIUS)
+                                if by_stairs else None)
     if end is not None:  # "stop at the top of the stairs", "go down the steps and wait at the bottom"
         stop = Event("stop_stairs", {("stairs", end): "stairs"})
         if end in ("top", "bottom") and ev and ev[-1].kind in ("up", "down"):
@@ -443,9 +458,10 @@ HALL_END_M = 1.5
 """Metres: a viewpoint this close to a hallway's end wall is at the end of the hallway."""
 
 
-def _by_stairs(house: House, xy: np.ndarray, floor: float) -> str | None:
-    """"bottom" or "top" where a viewpoint at ``xy`` on ``floor`` stands by the doorway of a stair
-    hall's foot or head (within ``LANDMARK_RADIUS``, as any landmark is passed), else None."""
+def _by_stairs(house: House, xy: np.ndarray, floor: float, room: int, radius: float = STAIRS_RADIUS) -> str | None:
+    """"bottom" or "top" where a viewpoint at ``xy`` on ``floor``, in ``room``, stands by the doorway
+    of a stair hall's foot or head, else None: within ``LANDMARK_RADIUS`` of it from anywhere, or
+    within ``radius`` in the room the doorway opens from (where the flight is in view)."""
     if house.room_level is None:
         return None
     for d in house.doors:
@@ -453,7 +469,8 @@ def _by_stairs(house: House, xy: np.ndarray, floor: float) -> str | None:
         if hall < 0 or house.rooms[hall].type != lx.STAIRS_ROOM:
             continue
         level = house.room_level[d.rooms[0]]
-        if abs(house.level_floor[level] - floor) > 0.5 or np.hypot(*(np.asarray(d.center) - xy)) > LANDMARK_RADIUS:
+        dist = float(np.hypot(*(np.asarray(d.center) - xy)))
+        if abs(house.level_floor[level] - floor) > 0.5 or dist > (radius if room == d.rooms[0] else min(radius, LANDMARK_RADIUS)):
             continue
         return "bottom" if level == house.room_level[hall] else "top"
     return None
@@ -563,7 +580,7 @@ OPTIONAL_SKIP = 0.3
 """Chance that an optional event (a landmark passed, a straight stretch) goes unsaid."""
 MAX_CLAUSES = 7
 PRIORITY = {"exit": 0, "along": 0, "straight": 0, "approach": 1, "pass": 1, "door": 2, "enter": 3, "turn": 4,
-            "around": 4, "stop": 5, "stairs_pass": 1, "up": 4.5, "down": 4.5, "stop_stairs": 5,
+            "around": 4, "stop": 5, "stairs_pass": 3, "up": 4.5, "down": 4.5, "stop_stairs": 5,
             "outside": 3.5, "inside": 3.5}
 """Which clauses a long instruction keeps: the highest; an exit is implied by the next doorway, and
 going up or down stairs outranks a turn ("stop at the top" needs the climb said)."""

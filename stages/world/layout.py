@@ -24,6 +24,9 @@ class Room:
     y0: float
     x1: float
     y1: float
+    floor: float = 0.0
+    """Metres the room's floor stands above its level's floor: a raised room, a few steps up
+    (``house.RAISED_STEPS``); 0 for all others."""
 
     @property
     def area(self) -> float:

@@ -73,16 +73,17 @@ def procedural_house(rng: np.random.Generator, world, threads: int = 0) -> tuple
     spacing, max_dist, beta = (float(_setting(world, k)) for k in ("viewpoint_spacing", "max_edge_length", "prune_beta"))
     max_levels = int(_setting(world, "max_levels", 1) or 1)
     outdoor = bool(_setting(world, "outdoor", False))
+    raised = float(_setting(world, "raised_rooms", 0.0) or 0.0)
     n_levels = 1
     if max_levels > 1:
         shares = np.array(list(_setting(world, "level_shares", DEFAULT_SHARES))[:max_levels], float)
         n_levels = 1 + int(rng.choice(len(shares), p=shares / shares.sum()))
     for levels in range(n_levels, 1, -1):
         for _ in range(ATTEMPTS):
-            built = _stacked(rng, levels, min_rooms, max_rooms, spacing, max_dist, beta, threads, outdoor)
+            built = _stacked(rng, levels, min_rooms, max_rooms, spacing, max_dist, beta, threads, outdoor, raised)
             if built is not None:
                 return built
-    house = generate_house(rng, min_rooms, max_rooms, outdoor=outdoor)
+    house = generate_house(rng, min_rooms, max_rooms, outdoor=outdoor, raised=raised)
     renderer = Renderer(house, nthreads=threads)
     return house, renderer, build_graph(house, renderer, rng, spacing, max_dist, beta)
 
@@ -158,7 +159,7 @@ def _add_door(layout: Layout, room: int, axis: str, s: float) -> int:
 # ---------------------------------------------------------------- the stacked house
 
 
-def _stacked(rng, n_levels, min_rooms, max_rooms, spacing, max_dist, beta, threads, outdoor=False):
+def _stacked(rng, n_levels, min_rooms, max_rooms, spacing, max_dist, beta, threads, outdoor=False, raised=0.0):
     """A house of ``n_levels`` levels (see the module docstring), or None where this draw fails."""
     layouts = [make_layout(rng, int(rng.integers(min_rooms, max_rooms + 1))) for _ in range(n_levels)]
     heights = [float(np.round(rng.uniform(2.5, 2.9), 2)) for _ in range(n_levels)]
@@ -182,7 +183,7 @@ def _stacked(rng, n_levels, min_rooms, max_rooms, spacing, max_dist, beta, threa
     houses, graphs = [], []
     for lv, (lay, h) in enumerate(zip(layouts, heights)):
         # outdoor places (stages/world/outdoor.py) on the far walls, upstairs a balcony at most
-        house = house_from_layout(rng, lay, height=h, outdoor=outdoor, level=lv)
+        house = house_from_layout(rng, lay, height=h, outdoor=outdoor, level=lv, raised=raised)
         houses.append(house)
         graphs.append(build_graph(house, Renderer(house, nthreads=threads), rng, spacing, max_dist, beta))
     house = _compose(rng, houses, floors, flights)

@@ -355,6 +355,25 @@ STAIRS_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
     "stairs_pass": (("walk past the {stairs}", 139, {"stairs": "pass"}), ("pass the {stairs}", 88, {"stairs": "pass"}),
                     ("go past the {stairs}", 40, {"stairs": "pass"})),
 }
+# A few steps (a raised room, stages/world/house.py RAISED_STEPS): a segment whose floor changes by
+# more than FEW_STEPS_M and at most STAIR_CLIMB_M goes up or down them. Slot {few} (role up or down:
+# which way), said with FEW_SYNONYMS. Counted in R2R_train.json as the stairs forms are, {few} any
+# of steps / two steps / small steps / few steps / step; forms seen fewer than 5 times are out, as
+# is "the step" (a raised room is two steps up).
+FEW_STEPS_M = 0.25
+"""Metres: a smaller change of floor is no step (the twins' ``STEPS_MIN_RISE``: camera heights vary)."""
+FEW_SYNONYMS: dict[str, tuple[tuple[str, int], ...]] = {
+    # "up the X" or "down the X" in R2R_train.json
+    "steps": (("steps", 331), ("two steps", 25), ("small steps", 6)),
+}
+FEW_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
+    "up": (("go up the {few}", 115, {"few": "up"}), ("walk up the {few}", 76, {"few": "up"}),
+           ("go up two steps", 11, {"few": "up"}), ("go up a few steps", 6, {"few": "up"})),
+    "down": (("go down the {few}", 61, {"few": "down"}), ("walk down the {few}", 58, {"few": "down"}),
+             ("head down the {few}", 5, {"few": "down"}), ("go down two steps", 12, {"few": "down"}),
+             ("step down", 10, {"few": "down"})),
+}
+
 STAIRS_ROOM = "stairs"
 """The room type of a stair hall: never named as a room ("enter the stairs"); its flight is said
 with the patterns above instead."""

@@ -43,7 +43,7 @@ class NavGraph:
 
 def _obstacles(house: House) -> np.ndarray:
     boxes = [np.r_[o.lo[:2], o.hi[:2]] for o in house.objects
-             if o.lo[2] < BLOCKING_FLOOR and o.hi[2] - o.lo[2] > 0.05 and o.category not in ("door", "rug")]
+             if o.lo[2] - house.rooms[o.room].floor < BLOCKING_FLOOR and o.hi[2] - o.lo[2] > 0.05 and o.category not in ("door", "rug")]
     return np.array(boxes).reshape(-1, 4)
 
 
@@ -90,18 +90,31 @@ def sample_viewpoints(house: House, rng: np.random.Generator, spacing: float, ma
             points.append(door.center)
             rooms.append(door.rooms[0])
             doorways.append(door.id)
-    pos = np.array([(x, y, CAMERA_HEIGHT) for x, y in points], dtype=np.float64)
+    floors = [room_floor(house, r) if d < 0 else door_floor(house, house.doors[d]) for r, d in zip(rooms, doorways)]
+    pos = np.array([(x, y, f + CAMERA_HEIGHT) for (x, y), f in zip(points, floors)], dtype=np.float64)
     return pos, rooms, doorways
 
 
+def room_floor(house: House, room: int) -> float:
+    """Height of a room's floor above its level's floor (a raised room's ``Room.floor``, else 0)."""
+    return house.rooms[room].floor if 0 <= room < len(house.rooms) else 0.0
+
+
+def door_floor(house: House, door) -> float:
+    """A doorway's camera stands on its threshold: the higher of the two floors it joins."""
+    return max(room_floor(house, r) for r in door.rooms)
+
+
 def clear_segments(renderer, a: np.ndarray, b: np.ndarray, heights=CLEAR_HEIGHTS) -> np.ndarray:
-    """(K,) bool: the floor-parallel segment a[k] -> b[k] is clear at every one of ``heights``."""
-    delta = b[:, :2] - a[:, :2]
+    """(K,) bool: the segment a[k] -> b[k] is clear at every one of ``heights`` above the floors
+    under its ends (cameras ``CAMERA_HEIGHT`` above them): floor-parallel where the floors are
+    level, sloping up or down a raised room's steps where they are not."""
+    delta = b - a
     dist = np.linalg.norm(delta, axis=1)
-    dirs = np.c_[delta / np.maximum(dist, 1e-9)[:, None], np.zeros(len(a))]
+    dirs = delta / np.maximum(dist, 1e-9)[:, None]
     clear = np.ones(len(a), dtype=bool)
     for h in heights:
-        rays = np.concatenate([np.c_[a[:, :2], np.full(len(a), h)], dirs], axis=1).astype(np.float32)
+        rays = np.concatenate([a[:, :2], a[:, 2:3] - CAMERA_HEIGHT + h, dirs], axis=1).astype(np.float32)
         t = renderer.scene.cast_rays(o3d.core.Tensor(rays), nthreads=renderer.nthreads)["t_hit"].numpy()
         clear &= t >= dist - 1e-3
     return clear
@@ -182,7 +195,7 @@ def _bridge(house: House, renderer, pos: np.ndarray, labels: np.ndarray, obstacl
                   if _free(x, y, room, obstacles, BRIDGE_MARGIN)]
     if not cands:
         return None
-    c = np.array([(x, y, CAMERA_HEIGHT) for x, y, _ in cands])
+    c = np.array([(x, y, room_floor(house, r) + CAMERA_HEIGHT) for x, y, r in cands])
     dist = np.linalg.norm(c[:, None, :2] - pos[None, :, :2], axis=-1)
     dist[dist.min(axis=1) < BRIDGE_MIN_GAP] = np.inf
     ci, vi = np.nonzero(dist <= max_dist)
@@ -219,7 +232,7 @@ def build_graph(house: House, renderer, rng: np.random.Generator, spacing: float
             if stone is None:
                 break
             extra = [stone]
-        pos = np.concatenate([pos, [(x, y, CAMERA_HEIGHT) for x, y, _ in extra]])
+        pos = np.concatenate([pos, [(x, y, room_floor(house, r) + CAMERA_HEIGHT) for x, y, r in extra]])
         rooms = rooms + [r for _, _, r in extra]
         doorways = doorways + [-1] * len(extra)
     if n_comp > 1:

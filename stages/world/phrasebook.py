@@ -39,17 +39,18 @@ class Phrasebook:
             for kind, entries in table["patterns"].items()}
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
-        # stairs, outdoors, the end of a hallway: hand-written templates with R2R counts
-        # (lexicon.STAIRS_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS), appended after the mined
+        # stairs, a few steps, outdoors, the end of a hallway: hand-written templates with R2R
+        # counts (lexicon.STAIRS_PATTERNS, FEW_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS), appended after the mined
         # ones, for what the miner cannot make true. Only the slots said in the text weigh: a
         # condition ("go outside" needs the path to go out) names nothing.
-        for table_ in (lx.STAIRS_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS):
+        for table_ in (lx.STAIRS_PATTERNS, lx.FEW_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS):
             for kind, entries in table_.items():
                 self.patterns.setdefault(kind, []).extend(
                     Pattern(text, count ** FLATTEN * SLOT_WEIGHT ** len(_SLOT.findall(text)), frozenset(roles.items()))
                     for text, count, roles in entries)
-        self.synonyms["stairs"] = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
-                                   for key, ws in lx.STAIRS_SYNONYMS.items()}
+        for slot, table_ in (("stairs", lx.STAIRS_SYNONYMS), ("few", lx.FEW_SYNONYMS)):
+            self.synonyms[slot] = {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
+                                   for key, ws in table_.items()}
         self.joins = ([j for j, _ in table["joins"]], np.array([c for _, c in table["joins"]], dtype=np.float64))
         adj = table.get("adjectives", {})
         self.adjective_rate = float(adj.get("rate", 0.0))

@@ -45,6 +45,9 @@ class WorldConfig(BaseModel):
     outdoor: bool = Field(False, description="Procedural: outdoor and semi-outdoor places (porch, patio or deck, yard with a pool "
                                              "sometimes, garage; balconies upstairs) against the house's far outer walls, with the ground "
                                              "round the house and the sky in the panoramas (stages/world/outdoor.py; on in the default profile).")
+    raised_rooms: float = Field(0.0, ge=0.0, le=1.0, description="Procedural: the chance that a level has a raised room, a living, "
+                                                                  "dining or family room (or the like) two steps up from the rooms round it "
+                                                                  "(stages/world/house.py RAISED_TYPES; 0 in the tiny profile, on in the default).")
     viewpoint_spacing: float = Field(2.0, gt=0.5, description="Procedural: grid spacing of viewpoints in a room (m).")
     max_edge_length: float = Field(4.0, gt=0.5, description="Procedural: longest navigation edge (m).")
     prune_beta: float = Field(0.6, gt=0.0, le=2.0, description="Procedural: edge pruning, drop ab if ac^2+cb^2 < beta*ab^2.")

@@ -37,7 +37,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from stages.world.catalog import MPCAT40_INDEX
-from stages.world.house import box_uvs
+from stages.world.house import STEP_RISE, box_uvs
 from stages.world.materials import MaterialBank, surface_material
 
 CELL = 0.2  # metres: the footprint grid
@@ -49,7 +49,6 @@ STOREY = 1.8  # storeys' floors are at least this far apart
 LEVEL_BAND = 1.0  # a viewpoint this close to a storey's floor is on it
 LANDING_BAND = 0.15  # landings this close in height are one level
 MIN_LEVEL_SHARE = 0.05
-STEP_RISE = 0.18
 TREAD = 0.25  # depth of a step's slab under its top
 STEPS_MIN_RISE = 0.25  # an edge climbing less crosses a riser between cells, not steps
 STAIR_W = 1.0

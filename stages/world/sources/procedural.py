@@ -40,8 +40,11 @@ def house_record(house: House, graph: NavGraph, scan: str, split: str, seed: int
     rooms = [RoomRecord(id=r.id, type=r.type, bbox=[r.x0, r.y0, r.x1, r.y1],
                         polygon=[[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]]) for r in house.rooms]
     if house.room_level is not None:  # several levels: each room's level and floor, as the twins have them
-        for rec, lv in zip(rooms, house.room_level):
-            rec.level, rec.floor = int(lv), round(float(house.level_floor[lv]), 4)
+        for rec, lv, r in zip(rooms, house.room_level, house.rooms):
+            rec.level, rec.floor = int(lv), round(float(house.level_floor[lv] + r.floor), 4)
+    elif any(r.floor > 0 for r in house.rooms):  # one level with a raised room: every room's floor
+        for rec, r in zip(rooms, house.rooms):
+            rec.floor = round(float(r.floor), 4)
     doors = [DoorRecord(id=d.id, rooms=list(d.rooms), center=[round(c, 4) for c in d.center], width=round(d.width, 4), kind=d.kind)
              for d in house.doors]
     objects = [ObjectRecord(id=o.id, category=o.category, mpcat40=CATEGORIES[o.category][0], mpcat40_index=mpcat40_index(o.category),
