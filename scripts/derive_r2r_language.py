@@ -188,8 +188,10 @@ def mine(instructions: list[str]) -> dict:
     for text, where in seen.items():
         # "{room} room" is a room word the lexicon lacks ("the exercise room"), not a pattern;
         # a bare "outside" ("wait outside") is true only outdoors (lexicon.OUTDOOR_PATTERNS say it),
-        # a bare "inside" ("stop just inside") only by a doorway
-        if len(where) < MIN_COUNT or "{room} room" in text or re.search(r"\b(inside|outside)\b(?! the \{)", text):
+        # a bare "inside" ("stop just inside") only by a doorway; "the room with the {obj}" names a
+        # room by what is in it, not an object passed
+        if (len(where) < MIN_COUNT or "{room} room" in text or "room with" in text
+                or re.search(r"\b(inside|outside)\b(?! the \{)", text)):
             continue
         toks = text.split()
         roles = roles_of(toks)

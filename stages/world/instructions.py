@@ -136,6 +136,10 @@ class Thing:
 
     category: str
     adjectives: tuple[str, ...] = ()
+    count: int = 1
+    """Landmarks of its category in its room within ``lexicon.GROUP_M`` of it, itself included."""
+    chairs: bool = False
+    """A table with two or more chairs round it ("the table and chairs")."""
 
 
 def colour_name(rgb) -> str:
@@ -184,14 +188,35 @@ NO_COLOUR_SLOTS = frozenset({"mirror", "glass"})
 """Material slots whose colour is what is seen through or in them, not the object's own."""
 
 
+TABLES = frozenset({"dining_table", "round_table", "patio_table", "reading_table", "folding_table"})
+CHAIRS = frozenset({"dining_chair", "patio_chair", "desk_chair", "office_chair"})
+CHAIRS_M = 0.9
+"""Metres from a table's footprint within which a chair is one of its chairs."""
+
+
+def _company(house: House, obj) -> tuple[int, bool]:
+    """(landmarks of ``obj``'s category in its room within ``lexicon.GROUP_M``, itself included;
+    whether it is a table with two or more chairs round it)."""
+    near = lambda o, d: np.hypot(o.x - obj.x, o.y - obj.y) <= d  # noqa: E731
+    same = [o for o in house.objects if o.room == obj.room and o.category == obj.category and near(o, lx.GROUP_M)]
+    chairs = 0
+    if obj.category in TABLES:
+        lo, hi = obj.lo[:2] - CHAIRS_M, obj.hi[:2] + CHAIRS_M
+        chairs = sum(1 for o in house.objects if o.room == obj.room and o.category in CHAIRS
+                     and lo[0] <= o.x <= hi[0] and lo[1] <= o.y <= hi[1])
+    return max(1, len(same)), chairs >= 2
+
+
 def object_thing(house: House, obj) -> Thing:
-    """``obj`` with the colour and material of the material slot covering most of its surface."""
+    """``obj`` with the colour and material of the material slot covering most of its surface,
+    and the company it keeps (``_company``)."""
+    count, chairs = _company(house, obj)
     area: dict[str, float] = {}
     for sub, mesh, slot in obj.parts:
         if sub is None:  # sub-parts (pillows) are objects of their own
             area[slot] = area.get(slot, 0.0) + float(mesh.area)
     if not area:
-        return Thing(obj.category)
+        return Thing(obj.category, (), count, chairs)
     slot = max(sorted(area), key=area.get)
     adjectives = []
     if slot not in NO_COLOUR_SLOTS:
@@ -199,7 +224,7 @@ def object_thing(house: House, obj) -> Thing:
         adjectives.append(colour_name(texture.reshape(-1, 3).mean(0) / 255.0))
     if slot in lx.MATERIAL_SYNONYMS:
         adjectives.append(slot)
-    return Thing(obj.category, tuple(adjectives))
+    return Thing(obj.category, tuple(adjectives), count, chairs)
 
 
 # ---------------------------------------------------------------- events of a path

@@ -161,6 +161,42 @@ MATERIAL_SYNONYMS: dict[str, tuple[str, ...]] = {
 }
 ADJECTIVES: frozenset[str] = frozenset(w for table in (COLOUR_SYNONYMS, MATERIAL_SYNONYMS)
                                        for ws in table.values() for w in ws)
+# Several of a kind together ("walk past the armchairs", "stop at the two beds") and a table with
+# its chairs ("the table and chairs"). Counted in R2R_train.json over "the X" for 16 furniture
+# nouns (chair, couch, sofa, stool, armchair, bed, bench, plant, lamp, table, picture, painting,
+# sink, desk, bar stool, cabinet) and their plurals: 715 of 4,642 are plural, 117 of the plural
+# ones with "two" or "three"; "table(s) and chairs" is 334 of 2,758 mentions of a table.
+GROUP_M = 2.0
+"""Metres: landmarks of one category in one room this close to the one named are a group."""
+PLURAL_RATE = 0.5
+"""How often a group is named in the plural (a choice: how big R2R's groups were is not known)."""
+NUMERAL_SHARE = 117 / 715
+"""Of the plural names of a group of two or three, the share with its number ("the two beds")."""
+TABLE_CHAIRS_RATE = 334 / 2758
+"""How often a table with two or more chairs round it is "the table and chairs"."""
+NUMERALS = {2: "two", 3: "three"}
+
+
+def plural(name: str) -> str:
+    """English plural of an object's name: its head noun's (the word before "of", else the last)."""
+    words = name.split()
+    k = words.index("of") - 1 if "of" in words[1:] else len(words) - 1
+    w = words[k]
+    irregular = {"shelf": "shelves", "shelves": "shelves", "bookshelf": "bookshelves", "drums": "drums", "stairs": "stairs",
+                 "person": "people", "mouse": "mice", "foot": "feet", "glass": "glasses"}
+    if w in irregular:
+        w = irregular[w]
+    elif w.endswith("s") and not w.endswith(("ss", "us")):  # "theater seats": plural already
+        pass
+    elif w.endswith(("s", "sh", "ch", "x", "z")):
+        w += "es"
+    elif w.endswith("y") and w[-2:-1] not in "aeiou":
+        w = w[:-1] + "ies"
+    else:
+        w += "s"
+    return " ".join(words[:k] + [w] + words[k + 1:])
+
+
 # Size words R2R puts before a room's name ("the large bedroom", "a small bathroom"), said of a
 # room whose floor area is at least ROOM_LARGE_M2 or at most ROOM_SMALL_M2.
 SIZE_SYNONYMS: dict[str, tuple[str, ...]] = {"large": ("large", "big"), "small": ("small", "little")}
@@ -242,7 +278,7 @@ ROLE_CUES: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
              ("enter", ("into", "enter", "in to", "entering")),
              ("along", ("down", "along", "through", "across")),
              ("in", ("in", "inside"))),
-    "obj": (("pass", ("past", "passing", "passed", "pass", "by", "around")),
+    "obj": (("pass", ("past", "passing", "passed", "pass", "by", "around", "with")),
             ("approach", ("towards", "toward", "to", "reach", "reached", "up to")),
             ("at", ("at", "next to", "in front of", "beside", "near"))),
     "door": (("through", ("through", "out", "into", "pass", "exit", "enter", "out of")),

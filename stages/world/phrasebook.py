@@ -74,6 +74,13 @@ class Phrasebook:
         """
         if slot == "obj" and hasattr(value, "category"):
             name = self.word(rng, slot, value.category)
+            if value.chairs and name.endswith("table") and rng.random() < lx.TABLE_CHAIRS_RATE:
+                name += " and chairs"  # "the table and chairs"
+            elif value.count > 1 and rng.random() < lx.PLURAL_RATE:  # "the armchairs", "the two beds"
+                name = lx.plural(name)
+                if value.count in lx.NUMERALS and rng.random() < lx.NUMERAL_SHARE:
+                    name = f"{lx.NUMERALS[value.count]} {name}"
+                    return name  # "the two white beds" is rare: the number alone
             said = [k for k in value.adjectives if k in self.adjectives]
             if not said or rng.random() >= self.adjective_rate:
                 return name

@@ -96,6 +96,33 @@ def test_phrasebook_says_only_true_adjectives_at_r2rs_rate():
     assert all(w in ("couch", "sofa") for w in (book.word(rng, "obj", Thing("sofa")) for _ in range(50)))
 
 
+def test_groups_are_plural_and_tables_have_their_chairs():
+    from stages.world.house import generate_house
+    from stages.world.instructions import Thing, object_thing
+
+    assert [lx.plural(w) for w in ("chair", "couch", "bookshelf", "chest of drawers", "theater seats", "dress")] == \
+        ["chairs", "couches", "bookshelves", "chests of drawers", "theater seats", "dresses"]
+    book = default()
+    rng = np.random.default_rng(0)
+    pair = [book.word(rng, "obj", Thing("bed", (), 2)) for _ in range(2000)]
+    plural = [w for w in pair if w.split()[-1] == "beds"]
+    assert abs(len(plural) / len(pair) - lx.PLURAL_RATE) < 0.04
+    assert abs(sum(w.startswith("two ") for w in plural) / len(plural) - lx.NUMERAL_SHARE) < 0.05
+    assert not any(w.endswith("beds") for w in (book.word(rng, "obj", Thing("bed")) for _ in range(200)))
+    tables = [book.word(rng, "obj", Thing("dining_table", (), 1, True)) for _ in range(3000)]
+    with_chairs = sum(w.endswith("table and chairs") for w in tables) / len(tables)
+    assert abs(with_chairs - lx.TABLE_CHAIRS_RATE) < 0.02  # every dining table word ends in "table"
+    # a furnished dining room: its table has its chairs; a lone bed has no company
+    for seed in range(30):
+        house = generate_house(np.random.default_rng(seed), 6, 9)
+        table = next((o for o in house.objects if o.category == "dining_table"), None)
+        if table is not None:
+            break
+    assert table is not None and object_thing(house, table).chairs
+    chairs = [o for o in house.objects if o.category == "dining_chair" and o.room == table.room]
+    assert len(chairs) >= 2
+
+
 def test_slot_roles_follow_their_prepositions():
     assert lx.slot_role("room", ["walk", "into"]) == "enter"
     assert lx.slot_role("room", ["exit", "the"]) == "exit"

@@ -139,12 +139,19 @@ def _allowed(house, graph, path, events, book) -> set[str]:
                 allowed |= _words(book.synonyms["room"].get(v, (lx.room_words(v),))[0])
                 allowed |= _words(book.sizes[v.size][0]) if v.size else set()
             elif slot == "obj":
-                allowed |= _words(book.synonyms["obj"].get(v.category, (lx.object_words(v.category),))[0])
+                names = book.synonyms["obj"].get(v.category, (lx.object_words(v.category),))[0]
+                allowed |= _words(names)
                 allowed |= _words(w for a in v.adjectives for w in book.adjectives.get(a, ((),))[0])
+                if v.count > 1:  # a group: "the armchairs", "the two beds"
+                    allowed |= _words(lx.plural(w) for w in names) | {lx.NUMERALS.get(v.count, "")}
+                if v.chairs:  # "the table and chairs"
+                    allowed |= {"and", "chairs"}
             elif slot == "door":
                 allowed |= _words(book.synonyms["door"][v][0])
             elif slot == "stairs":
                 allowed |= _words(w for w, _ in lx.STAIRS_SYNONYMS["stairs"])
+            elif slot == "few":
+                allowed |= _words(w for w, _ in lx.FEW_SYNONYMS["steps"])
             elif slot == "floor":
                 allowed |= _words(w for k in v for w, _ in lx.FLOOR_SYNONYMS[k])
     return allowed
