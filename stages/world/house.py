@@ -7,7 +7,7 @@ room id; the renderer and the GLB export both read it.
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
@@ -326,12 +326,10 @@ def _hung(o: Placed, height: float) -> bool:
 
 def _raise(layout: Layout, objects: list[Placed], room_id: int, height: float) -> list[Placed]:
     """The plan with room ``room_id`` ``RAISED_STEPS`` steps up, and the objects with its things lifted."""
-    import dataclasses
-
     rise = round(RAISED_STEPS * STEP_RISE, 4)
-    layout.rooms[room_id] = dataclasses.replace(layout.rooms[room_id], floor=rise)
+    layout.rooms[room_id] = replace(layout.rooms[room_id], floor=rise)
     lift = np.array([0.0, 0.0, rise])
-    return [dataclasses.replace(o, z=o.z + rise, lo=o.lo + lift, hi=o.hi + lift) if o.room == room_id and not _hung(o, height)
+    return [replace(o, z=o.z + rise, lo=o.lo + lift, hi=o.hi + lift) if o.room == room_id and not _hung(o, height)
             else o for o in objects]
 
 

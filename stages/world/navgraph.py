@@ -43,7 +43,7 @@ class NavGraph:
 
 def _obstacles(house: House) -> np.ndarray:
     boxes = [np.r_[o.lo[:2], o.hi[:2]] for o in house.objects
-             if o.lo[2] - house.rooms[o.room].floor < BLOCKING_FLOOR and o.hi[2] - o.lo[2] > 0.05 and o.category not in ("door", "rug")]
+             if o.lo[2] - room_floor(house, o.room) < BLOCKING_FLOOR and o.hi[2] - o.lo[2] > 0.05 and o.category not in ("door", "rug")]
     return np.array(boxes).reshape(-1, 4)
 
 
