@@ -46,6 +46,7 @@ from stages.nav.agents.envdrop import InstructionEncoder, PanoramicDecoder
 from stages.nav.env import STOP, EnvInfo, Observation, Supervision
 from stages.nav.viewstats import OBJECT_GEOM
 from stages.world.catalog import CATEGORIES, MPCAT40, MPCAT40_INDEX, ROOM_TYPES
+from stages.world.lexicon import plural
 
 MAX_ENTITIES = 8
 N_CLASSES = len(MPCAT40)
@@ -68,6 +69,9 @@ def entity_vocabulary() -> dict[tuple[str, ...], int]:
             out.setdefault(tuple(split_words(name.replace("_", " "))), MPCAT40_INDEX[name])
     for i, room in enumerate(ROOM_TYPES):
         out[tuple(split_words(room))] = N_CLASSES + i
+    # "the armchairs", "the two beds": a group is its class too
+    for phrase, cat in list(out.items()):
+        out.setdefault(tuple(split_words(plural(" ".join(phrase)))), cat)
     return out
 
 

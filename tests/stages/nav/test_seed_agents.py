@@ -79,8 +79,10 @@ def _policy(agent, cfg, env, tok, seed=0):
     return make_policy(agent, cfg, len(tok), env.data.features.shape[-1], 4 * env.tile, text_encoder=env.text_encoder)
 
 
-# The tiny profile's counts (KIM-Net with its tiny pre-training), with a margin.
-UPDATES = {"cnngru": 60, "kimnet": 80, "khvr": 50}
+# The tiny profile's counts (KIM-Net with its tiny pre-training), with a margin. KHVR at 50 updates
+# ended between SR 0.08 and 0.39 over four seeds on the tiny dataset of 2026-12-25 (seed 0 under the
+# bar); at 80 between 0.22 and 0.36.
+UPDATES = {"cnngru": 60, "kimnet": 80, "khvr": 80}
 AUX_LOSS = {"cnngru", "kimnet"}
 """The agents with an auxiliary loss (CNN+GRU's progress monitor, KIM-Net's matching modules)."""
 
@@ -209,7 +211,9 @@ def test_ssr_learns_object_goals_above_random_and_its_switch_matters(tiny):
     # The warm start (300 behaviour-cloning updates, the agent's default) must find goals well
     # above chance. SR after A2C is not asserted: 60 updates on these tiny houses move it either
     # way with the dataset's last bits (1% to 13% on builds of the same profile with other thread
-    # counts); A2C's own signal, its return rising, is checked from a weaker start (150 updates).
+    # counts); A2C's own signal, its return rising, is checked from a weaker start (150 updates),
+    # over 120 updates: over 60 the return rose for two of three seeds on the tiny dataset of
+    # 2026-12-25 (seed 0: 0.045 -> -0.041), over 120 for seed 0 too (0.045 -> 0.257).
     cfg = agent_config("ssr")
     torch.manual_seed(0)
     policy = make_policy("ssr", cfg, 1, data.features.shape[-1], 4 * env.tile, text_encoder=text)
@@ -222,7 +226,7 @@ def test_ssr_learns_object_goals_above_random_and_its_switch_matters(tiny):
     short = dataclasses.replace(cfg, pretrain_updates=150)
     torch.manual_seed(0)
     a2c = make_policy("ssr", short, 1, data.features.shape[-1], 4 * env.tile, text_encoder=text)
-    curves = train(a2c, short, env, nav_episodes(episodes), None, 60, 32, seed=0)
+    curves = train(a2c, short, env, nav_episodes(episodes), None, 120, 32, seed=0)
     assert np.mean(curves.reward[-10:]) > np.mean(curves.reward[:10])  # A2C's return rises
 
     # gcn=false: the same weights, without the semantic-scene module, score a batch differently.
