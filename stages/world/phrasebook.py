@@ -40,9 +40,9 @@ class Phrasebook:
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
         # stairs, a few steps, outdoors, the end of a hallway: hand-written templates with R2R
-        # counts (lexicon.STAIRS_PATTERNS, FEW_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS), appended after the mined
-        # ones, for what the miner cannot make true. Only the slots said in the text weigh: a
-        # condition ("go outside" needs the path to go out) names nothing.
+        # counts (lexicon.STAIRS_PATTERNS, FEW_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS),
+        # appended after the mined ones, for what the miner cannot make true. Only the slots said
+        # in the text weigh: a condition ("go outside" needs the path to go out) names nothing.
         for table_ in (lx.STAIRS_PATTERNS, lx.FEW_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS):
             for kind, entries in table_.items():
                 self.patterns.setdefault(kind, []).extend(
@@ -79,8 +79,7 @@ class Phrasebook:
             elif value.count > 1 and rng.random() < lx.PLURAL_RATE:  # "the armchairs", "the two beds"
                 name = lx.plural(name)
                 if value.count in lx.NUMERALS and rng.random() < lx.NUMERAL_SHARE:
-                    name = f"{lx.NUMERALS[value.count]} {name}"
-                    return name  # "the two white beds" is rare: the number alone
+                    return f"{lx.NUMERALS[value.count]} {name}"  # the number alone: "the two white beds" is rare
             said = [k for k in value.adjectives if k in self.adjectives]
             if not said or rng.random() >= self.adjective_rate:
                 return name

@@ -73,7 +73,9 @@ def _plan(ax, house: HouseFile, conn, pos, floor, lv, room_of, level_of_room, Po
     for r in rooms:
         ax.add_patch(Polygon(r.polygon, closed=True, facecolor=ROOM_COLOURS.get(r.type, "#eeeeee"), edgecolor="#333333", lw=1.5))
         cx, cy = np.mean(np.array(r.polygon), axis=0)
-        ax.text(cx, cy, f"{r.id}: {r.type}", ha="center", va="center", fontsize=7, weight="bold")
+        up = (r.floor or 0.0) - (_level_floor(house, lv) if lv is not None else 0.0)
+        raised = f" (+{up:.2f} m)" if r.type != "stairs" and up > 0.2 else ""  # a raised room, a few steps up
+        ax.text(cx, cy, f"{r.id}: {r.type}{raised}", ha="center", va="center", fontsize=7, weight="bold")
     for d in house.doors:
         if lv is None or set(d.rooms) & ids:
             ax.plot(*d.center, marker="s", color="#8b4513" if d.kind == "front" else "white", mec="#333333", ms=4)
