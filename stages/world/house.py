@@ -310,13 +310,18 @@ def _pick_raised(rng: np.random.Generator, layout: Layout, objects: list[Placed]
         doors = [d for d in layout.doors if r.id in d.rooms]
         if r.type not in RAISED_TYPES or not doors:
             continue
-        if any(d.kind == "front" or min(d.rooms) < 0 or layout.rooms[sum(d.rooms) - r.id].type in outdoors.OUTDOOR_TYPES
-               or layout.rooms[sum(d.rooms) - r.id].type == "stairs" for d in doors):
+        # a door to outside (-1: the front door, a stair hall's) or to an outdoor place
+        if any(min(d.rooms) < 0 or _beyond(layout, d, r).type in outdoors.OUTDOOR_TYPES for d in doors):
             continue
         if any(o.room == r.id and not _hung(o, height) and o.hi[2] + rise > height - 0.02 for o in objects):
             continue
         ok.append(r.id)
     return ok[int(rng.integers(len(ok)))] if ok else None
+
+
+def _beyond(layout: Layout, door: Door, room: Room) -> Room:
+    """The room on the other side of an inner ``door`` of ``room``."""
+    return layout.rooms[door.rooms[0] + door.rooms[1] - room.id]
 
 
 def _hung(o: Placed, height: float) -> bool:
@@ -345,7 +350,7 @@ def _raised_steps(builder: "SoupBuilder", layout: Layout, room: Room, floor_mat:
         for d in layout.doors:
             if room.id not in d.rooms:
                 continue
-            other = layout.rooms[sum(d.rooms) - room.id]
+            other = _beyond(layout, d, room)
             sign = 1.0 if other.center[0 if d.axis == "x" else 1] > d.coord else -1.0  # towards the lower room
             depth = t + STEP_RUN * (RAISED_STEPS - k)
             n = d.coord + sign * depth / 2

@@ -177,15 +177,16 @@ TABLE_CHAIRS_RATE = 334 / 2758
 NUMERALS = {2: "two", 3: "three"}
 
 
+IRREGULAR_PLURALS = {"shelf": "shelves", "bookshelf": "bookshelves", "person": "people", "mouse": "mice", "foot": "feet"}
+
+
 def plural(name: str) -> str:
     """English plural of an object's name: its head noun's (the word before "of", else the last)."""
     words = name.split()
     k = words.index("of") - 1 if "of" in words[1:] else len(words) - 1
     w = words[k]
-    irregular = {"shelf": "shelves", "shelves": "shelves", "bookshelf": "bookshelves", "drums": "drums", "stairs": "stairs",
-                 "person": "people", "mouse": "mice", "foot": "feet", "glass": "glasses"}
-    if w in irregular:
-        w = irregular[w]
+    if w in IRREGULAR_PLURALS:
+        w = IRREGULAR_PLURALS[w]
     elif w.endswith("s") and not w.endswith(("ss", "us")):  # "theater seats": plural already
         pass
     elif w.endswith(("s", "sh", "ch", "x", "z")):

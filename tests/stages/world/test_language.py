@@ -97,8 +97,9 @@ def test_phrasebook_says_only_true_adjectives_at_r2rs_rate():
 
 
 def test_groups_are_plural_and_tables_have_their_chairs():
-    from stages.world.house import generate_house
+    from stages.world.house import house_from_layout
     from stages.world.instructions import Thing, object_thing
+    from stages.world.layout import Layout, Room
 
     assert [lx.plural(w) for w in ("chair", "couch", "bookshelf", "chest of drawers", "theater seats", "dress")] == \
         ["chairs", "couches", "bookshelves", "chests of drawers", "theater seats", "dresses"]
@@ -112,13 +113,10 @@ def test_groups_are_plural_and_tables_have_their_chairs():
     tables = [book.word(rng, "obj", Thing("dining_table", (), 1, True)) for _ in range(3000)]
     with_chairs = sum(w.endswith("table and chairs") for w in tables) / len(tables)
     assert abs(with_chairs - lx.TABLE_CHAIRS_RATE) < 0.02  # every dining table word ends in "table"
-    # a furnished dining room: its table has its chairs; a lone bed has no company
-    for seed in range(30):
-        house = generate_house(np.random.default_rng(seed), 6, 9)
-        table = next((o for o in house.objects if o.category == "dining_table"), None)
-        if table is not None:
-            break
-    assert table is not None and object_thing(house, table).chairs
+    # a furnished dining room: its table has its chairs round it
+    house = house_from_layout(np.random.default_rng(0), Layout(5.0, 4.2, [Room(0, "dining room", 0.0, 0.0, 5.0, 4.2)], []))
+    table = next(o for o in house.objects if o.category == "dining_table")
+    assert object_thing(house, table).chairs
     chairs = [o for o in house.objects if o.category == "dining_chair" and o.room == table.room]
     assert len(chairs) >= 2
 

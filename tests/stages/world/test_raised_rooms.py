@@ -71,8 +71,9 @@ def test_a_path_across_the_steps_goes_up_and_down_them(raised):
     g = Graph.from_arrays(graph.ids, graph.positions, np.ones(len(graph.ids), dtype=bool), graph.adjacency)
     inside = next(k for k, r in enumerate(graph.rooms) if r == room.id and graph.doorways[k] < 0)
     z = graph.positions[:, 2]
-    below = max((k for k in range(len(z)) if z[k] < CAMERA_HEIGHT + 0.01 and graph.doorways[k] < 0),
-                key=lambda k: -np.linalg.norm(graph.positions[k, :2] - graph.positions[inside, :2]))
+    # the viewpoint on the lower floor nearest the room: its path into the room climbs the steps
+    below = min((k for k in range(len(z)) if z[k] < CAMERA_HEIGHT + 0.01 and graph.doorways[k] < 0),
+                key=lambda k: np.linalg.norm(graph.positions[k, :2] - graph.positions[inside, :2]))
     up = [g.index[v] for v in g.shortest_path(graph.ids[below], graph.ids[inside])]
     rng = np.random.default_rng(0)
     for path, way in ((up, "up"), (up[::-1], "down")):
