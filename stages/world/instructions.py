@@ -350,8 +350,14 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
             if word in ("left", "right"):
                 if run >= 2 * lx.STEP_M:
                     ev.append(_straight(run, rtype(current), None))
-                run = 0.0
                 turn = Event("turn", {("dir", "turn"): word, ("room", "in"): rtype(current)})
+                if doors[s + 1] >= 0:  # "take the second door on the left"
+                    u = _unit(moves[s - 1])  # the walk before the turn began ``run`` metres back
+                    nth = _nth_door(house, current, doors[s + 1], here - run * u, u, word)
+                    if nth is not None:
+                        turn.fill[("nth", "door")] = nth
+                        turn.fill[("dir", "side")] = word
+                run = 0.0
                 if s in ends:  # "at the end of the hallway turn left"
                     turn.fill[("room", "end")] = rtype(current)
                 at = _nearest_landmark(landmarks, here, current, named, radius=1.5)
@@ -476,7 +482,71 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         if e.kind == "door" and nxt.kind == "enter":
             e.fill[("room", "enter")] = nxt.fill[("room", "enter")]
             e.joins[("room", "enter")] = i + 1
+    # A turn into the nth door of a room says the doorway too (an exit before it goes unsaid with it).
+    for i, e in enumerate(ev):
+        if ("nth", "door") not in e.fill:
+            continue
+        j = i + 2 if i + 2 < len(ev) and ev[i + 1].kind == "exit" else i + 1
+        if j < len(ev) and ev[j].kind == "door":
+            e.fill[("door", "through")] = ev[j].fill[("door", "through")]
+            e.joins[("door", "through")] = j
+            if j == i + 2:
+                e.joins[("nth", "door")] = i + 1
+        else:
+            del e.fill[("nth", "door")], e.fill[("dir", "side")]
+    # A straight stretch or a walk down a hallway may end "until you get to" what comes next: the
+    # doorway it reaches (an exit before it goes unsaid with it), the room it enters, or the
+    # landmark it walks towards (its own).
+    for i, e in enumerate(ev):
+        if e.kind not in ("straight", "along"):
+            continue
+        if ("obj", "approach") in e.fill:
+            e.fill[("until", "approach")] = e.fill[("obj", "approach")]
+            continue
+        j = i + 2 if i + 2 < len(ev) and ev[i + 1].kind == "exit" else i + 1
+        if j < len(ev) and ev[j].kind in ("door", "enter"):
+            e.fill[("until", ev[j].kind)] = ev[j].fill[("door", "through") if ev[j].kind == "door" else ("room", "enter")]
+            e.joins[("until", ev[j].kind)] = j
+            if j == i + 2:
+                e.joins[("until", "exit")] = i + 1
     return ev
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else v
+
+
+NTH_SIDE_M = 0.4
+"""A doorway counts as on one side of a walk when its centre is this far (metres) off the line."""
+NTH_GAP_M = 0.3
+"""Doorways closer than this along the walk are side by side: which is first cannot be told."""
+
+
+def _nth_door(house: House, room: int, taken: int, start: np.ndarray, u: np.ndarray, side: str) -> str | None:
+    """The ordinal of doorway ``taken`` (an index of ``house.doors``) among ``room``'s doorways on
+    the ``side`` of a walk from ``start`` along ``u``: "first", "second", "third", "last" (of
+    three or more), or None where it cannot be told (the doorway is not off that side, or another
+    is beside it)."""
+    def place(d):
+        v = np.asarray(house.doors[d].center, dtype=np.float64) - start
+        return float(u @ v), float(u[0] * v[1] - u[1] * v[0])  # > 0: left, as _side
+
+    along, lat = place(taken)
+    if abs(lat) < NTH_SIDE_M or (lat > 0) != (side == "left"):
+        return None
+    others = [place(k) for k, d in enumerate(house.doors) if room in d.rooms and k != taken]  # ids are per level
+    same = [a for a, b in others if abs(b) >= NTH_SIDE_M and (b > 0) == (lat > 0) and a > -NTH_GAP_M]
+    if any(abs(a - along) <= NTH_GAP_M for a in same):
+        return None
+    before, after = sum(a < along for a in same), sum(a > along for a in same)
+    if before < 3 and (before < 2 or after):
+        return lx.ORDINALS[before]
+    return "last" if not after else None
+
+
+UNTIL_SLOTS = {"approach": ("obj", "approach"), "enter": ("room", "enter"), "door": ("door", "at")}
+"""The slot of lexicon.UNTIL_PATTERNS that an "until" of each kind fills (a door is reached, "at")."""
 
 
 HALL_END_M = 1.5
@@ -586,19 +656,45 @@ def realise(rng: np.random.Generator, events: list[Event], book: "phrasebook.Phr
     for i, e in enumerate(events):
         if i in skip or (e.optional and rng.random() < OPTIONAL_SKIP):
             continue
-        said = book.say(rng, e.kind, e.fill)
+        kind, said = e.kind, _until(rng, book, e, skip)
+        if said is not None:
+            kind = said[0]
+            said = said[1:]
+        else:  # an ordinal doorway is said at R2R's rate, not whenever one can be told
+            fill = e.fill if ("nth", "door") not in e.fill or rng.random() < lx.ORDINAL_RATE else \
+                {k: v for k, v in e.fill.items() if k != ("nth", "door")}
+            said = book.say(rng, e.kind, fill)
         if said is None:
             continue
         text, used = said
         skip.update(e.joins[k] for k in used if k in e.joins)
         if not clauses or text != clauses[-1][1]:
-            clauses.append((e.kind, text))
+            clauses.append((kind, text))
     # Long paths: leave out what a follower can best do without (the turns and the stop stay).
     while len(clauses) > MAX_CLAUSES:
         least = min(PRIORITY[k] for k, _ in clauses)
         drop = [i for i, (k, _) in enumerate(clauses) if PRIORITY[k] == least]
         del clauses[int(drop[rng.integers(len(drop))])]
     return book.join(rng, [c for _, c in clauses])
+
+
+def _until(rng: np.random.Generator, book: "phrasebook.Phrasebook", e: Event, skip: set[int]):
+    """(kind, clause, used) for "walk down the hallway until you get to the kitchen", drawn for an
+    event that can say it with chance lexicon.UNTIL_RATE, else None. The first half is the event's
+    own clause without its landmark, from the patterns that do not already say where the stretch
+    ends; the events the second half says are added to ``skip``."""
+    keys = [k for k in e.fill if k[0] == "until" and k[1] in UNTIL_SLOTS]
+    if not keys or rng.random() >= lx.UNTIL_RATE:
+        return None
+    key = keys[0]
+    own = {k: v for k, v in e.fill.items() if k[0] != "until" and k != ("obj", "approach")}
+    first = book.say(rng, e.kind, own,
+                     where=lambda p: not lx.UNTIL_FIRST.search(p.text) and ("steps", "count") not in p.needs)
+    second = book.say(rng, "until", {UNTIL_SLOTS[key[1]]: e.fill[key]})
+    if first is None or second is None:
+        return None
+    skip.update(j for k, j in e.joins.items() if k[0] == "until")
+    return (key[1] if key in e.joins else e.kind), f"{first[0]} until {second[0]}", first[1]
 
 
 OPTIONAL_SKIP = 0.3

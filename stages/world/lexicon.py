@@ -450,3 +450,45 @@ HALLWAY_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
              ("at the end of the {room}, turn {dir}", 6, {"dir": "turn", "room": "end"})),
     "stop": (("stop at the end of the {room}", 17, {"room": "end"}), ("wait at the end of the {room}", 8, {"room": "end"})),
 }
+
+# ---------------------------------------------------------------- "until you get to the kitchen"
+# A straight stretch or a walk along a hallway that ends where the next event enters a room or
+# reaches the object ahead may be said as one clause: "walk down the hallway until you get to the
+# kitchen". The second half, after "until", is drawn from these (kind "until"), counted in
+# R2R_train.json as the forms "until|till you <form> the|a|an [one colour, material or size word]
+# X", X the lexicon's words for a room, an object or a doorway; "until you see the X" (19) is left out, since
+# seeing a thing is not reaching it. 999 of R2R's 14,039 training instructions (7.1%) say "until"
+# or "till"; UNTIL_RATE, the chance that a stretch which can be said this way is, brings the seed
+# pool of the default houses to that share (the "until" row of scripts/world_probe.py and of QA's realism section).
+UNTIL_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
+    "until": (("you get to the {room}", 46, {"room": "enter"}), ("you reach the {room}", 33, {"room": "enter"}),
+              ("you enter the {room}", 19, {"room": "enter"}),
+              ("you get to the {obj}", 52, {"obj": "approach"}), ("you reach the {obj}", 31, {"obj": "approach"}),
+              ("you reach the {door}", 33, {"door": "at"}), ("you get to the {door}", 25, {"door": "at"})),
+}
+UNTIL_RATE = 0.65
+UNTIL_FIRST = re.compile(r"\b(into|enter|end of|all the way)\b|(?<!\{)\broom\b(?!\})")
+"""A first half that already says where the stretch ends ("walk into the room") takes no "until"."""
+
+# ---------------------------------------------------------------- "the second door on the left"
+# A turn into a doorway the walk before it passed others on the same side of: {nth} (role door:
+# the doorway's ordinal among the room's doorways on that side ahead of where the walk began,
+# instructions._nth_door), {dir} (role side: that side), {door} (role through). Counted in
+# R2R_train.json as "<form> the first|second|third|fourth|last|next X on|to the|your left|right",
+# X door / doorway / open door / archway / opening: 356 instructions (2.5%); first 224, second 76,
+# last 40, next 15, third 8. Forms seen fewer than 5 times are out. ORDINAL_RATE, the chance that
+# a turn which can be said this way is, brings the seed pool of the default houses to R2R's share.
+ORDINALS = ("first", "second", "third")
+_NTH = {"nth": "door", "dir": "side", "door": "through"}
+ORDINAL_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
+    "turn": (("enter the {nth} {door} on the {dir}", 42, _NTH), ("enter the {nth} {door} on your {dir}", 11, _NTH),
+             ("enter the {nth} {door} to the {dir}", 6, _NTH),
+             ("turn into the {nth} {door} on the {dir}", 21, _NTH), ("turn into the {nth} {door} on your {dir}", 6, _NTH),
+             ("go through the {nth} {door} on the {dir}", 17, _NTH), ("go into the {nth} {door} on the {dir}", 15, _NTH),
+             ("walk through the {nth} {door} on the {dir}", 13, _NTH),
+             ("walk through the {nth} {door} on your {dir}", 7, _NTH),
+             ("take the {nth} {door} on the {dir}", 11, _NTH), ("take the {nth} {door} on your {dir}", 5, _NTH),
+             ("walk into the {nth} {door} on the {dir}", 10, _NTH)),
+}
+ORDINAL_RATE = 0.2
+

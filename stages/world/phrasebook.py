@@ -39,11 +39,13 @@ class Phrasebook:
             for kind, entries in table["patterns"].items()}
         self.synonyms = {kind: {key: ([w for w, _ in ws], np.array([c for _, c in ws], dtype=np.float64))
                                 for key, ws in table["synonyms"][kind].items()} for kind in ("room", "obj", "door")}
-        # stairs, a few steps, outdoors, the end of a hallway: hand-written templates with R2R
-        # counts (lexicon.STAIRS_PATTERNS, FEW_PATTERNS, OUTDOOR_PATTERNS, HALLWAY_PATTERNS),
-        # appended after the mined ones, for what the miner cannot make true. Only the slots said
-        # in the text weigh: a condition ("go outside" needs the path to go out) names nothing.
-        for table_ in (lx.STAIRS_PATTERNS, lx.FEW_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS):
+        # stairs, a few steps, outdoors, the end of a hallway, "until", ordinal doorways:
+        # hand-written templates with R2R counts (lexicon.STAIRS_PATTERNS, FEW_PATTERNS,
+        # OUTDOOR_PATTERNS, HALLWAY_PATTERNS, UNTIL_PATTERNS, ORDINAL_PATTERNS), appended after the
+        # mined ones, for what the miner cannot make true. Only the slots said in the text weigh:
+        # a condition ("go outside" needs the path to go out) names nothing.
+        for table_ in (lx.STAIRS_PATTERNS, lx.FEW_PATTERNS, lx.OUTDOOR_PATTERNS, lx.HALLWAY_PATTERNS,
+                       lx.UNTIL_PATTERNS, lx.ORDINAL_PATTERNS):
             for kind, entries in table_.items():
                 self.patterns.setdefault(kind, []).extend(
                     Pattern(text, count ** FLATTEN * SLOT_WEIGHT ** len(_SLOT.findall(text)), frozenset(roles.items()))
@@ -104,10 +106,11 @@ class Phrasebook:
             return words[int(rng.integers(len(words)))]
         return str(value)
 
-    def say(self, rng: np.random.Generator, kind: str, fill: dict[tuple[str, str], object]):
-        """(clause, the (slot, role) pairs it used) for an event, or None when no pattern fits."""
+    def say(self, rng: np.random.Generator, kind: str, fill: dict[tuple[str, str], object], where=None):
+        """(clause, the (slot, role) pairs it used) for an event, or None when no pattern fits
+        (among the patterns ``where`` keeps, when given)."""
         have = set(fill)
-        options = [p for p in self.patterns.get(kind, ()) if p.needs <= have]
+        options = [p for p in self.patterns.get(kind, ()) if p.needs <= have and (where is None or where(p))]
         if not options:
             return None
         pat = self._draw(rng, options, np.array([p.weight for p in options]))

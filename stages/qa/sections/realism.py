@@ -50,7 +50,10 @@ MENTIONS: dict[str, tuple[str, ...]] = {
     "pool": ("pool", "pools"),
     "porch": ("porch", "porches"),
     "garage": ("garage", "garages"),
+    # not a place: R2R's "walk down the hallway until you get to the kitchen" (lexicon.UNTIL_PATTERNS)
+    "until": ("until", "till"),
 }
+MENTION_LABELS = {"stairs": "mentioning stairs or steps", "until": "saying \"until\" or \"till\""}
 VOCAB_SIZES = (10, 30, 100, 300, 1000, 2000, 5000, 10000)
 """Corpus sizes at which the reference lists R2R train's vocabulary (and at all of R2R train)."""
 VOCAB_SUBSETS = 5
@@ -239,7 +242,7 @@ def build(r: Report) -> dict:
         [f"paths with an edge climbing more than {CLIMB_M:g} m (in houses spanning more than {SPAN_M:g} m)",
          f"{_share(run['paths_climbing'], run['paths'])} ({_share(run['paths_climbing_in_spanning'], run['paths_in_spanning'])})",
          f"{_share(r2['paths_climbing'], r2['paths'])} ({_share(r2['paths_climbing_in_spanning'], r2['paths_in_spanning'])})"],
-        *[[f"instructions mentioning {'stairs or steps' if k == 'stairs' else k}", _share(run["mentions"][k], ins),
+        *[[f"instructions {MENTION_LABELS.get(k, 'mentioning ' + k)}", _share(run["mentions"][k], ins),
            _share(r2["mentions"][k], ref_ins)] for k in MENTIONS],
         ["room types", f"{run['room_types']} ({', '.join(run['room_type_names'])})",
          f"{mp['region_codes']} Matterport region codes ({mp['region_types_labelled']} less 'no label' and 'junk')"],

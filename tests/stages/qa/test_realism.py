@@ -62,9 +62,11 @@ def test_stairs_and_places_are_whole_words():
         "Go outside onto the patio by the pools.",  # outside, patio, pool (plural)
         "Wait in the garage-side hall on the porch.",  # split on the hyphen: garage; porch
         "Walk past the balconies.",                # balcony (plural)
+        "Walk on until you reach the sink.",       # until
+        "Go on till the end; untill is a typo.",   # till; not "untill"
     ]
     c = rs.mentions(texts)
-    assert c == {"stairs": 4, "outside": 1, "patio": 1, "balcony": 1, "pool": 1, "porch": 1, "garage": 1}
+    assert c == {"stairs": 4, "outside": 1, "patio": 1, "balcony": 1, "pool": 1, "porch": 1, "garage": 1, "until": 2}
     assert "step" not in rs.STAIR_WORDS and {"stairs", "steps", "staircase", "stairway"} <= set(rs.STAIR_WORDS)
 
 

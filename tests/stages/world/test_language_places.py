@@ -12,7 +12,7 @@ import pytest
 from stages.lib import textmetrics as tm
 from stages.world import lexicon as lx
 from stages.world.catalog import CATEGORIES, LANDMARKS
-from stages.world.instructions import Thing, make_episodes, object_thing, path_events, realise, sample_paths
+from stages.world.instructions import UNTIL_SLOTS, Thing, make_episodes, object_thing, path_events, realise, sample_paths
 from stages.world.phrasebook import default
 
 OUT_WORDS = {"outside", "outdoors"}
@@ -134,8 +134,12 @@ def _allowed(house, graph, path, events, book) -> set[str]:
             allowed |= {w for w in tm.tokens(_SLOTS.sub(" ", p.text))}
     allowed |= _words(book.joins[0])
     for e in events:
-        for (slot, _), v in e.fill.items():
-            if slot == "room":
+        for (slot, role), v in e.fill.items():
+            if slot == "until":  # "until you get to the {room}": the room, object or doorway it ends at
+                slot = UNTIL_SLOTS[role][0]
+            if slot == "nth":  # "the second door on the left": the ordinal that is true of it
+                allowed.add(v)
+            elif slot == "room":
                 allowed |= _words(book.synonyms["room"].get(v, (lx.room_words(v),))[0])
                 allowed |= _words(book.sizes[v.size][0]) if v.size else set()
             elif slot == "obj":
