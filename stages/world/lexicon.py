@@ -452,14 +452,15 @@ HALLWAY_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
 }
 
 # ---------------------------------------------------------------- "until you get to the kitchen"
-# A straight stretch or a walk along a hallway that ends where the next event enters a room or
-# reaches the object ahead may be said as one clause: "walk down the hallway until you get to the
-# kitchen". The second half, after "until", is drawn from these (kind "until"), counted in
-# R2R_train.json as the forms "until|till you <form> the|a|an [one colour, material or size word]
-# X", X the lexicon's words for a room, an object or a doorway; "until you see the X" (19) is left out, since
-# seeing a thing is not reaching it. 999 of R2R's 14,039 training instructions (7.1%) say "until"
-# or "till"; UNTIL_RATE, the chance that a stretch which can be said this way is, brings the seed
-# pool of the default houses to that share (the "until" row of scripts/world_probe.py and of QA's realism section).
+# A straight stretch or a walk along a hallway that ends where the next event reaches a doorway
+# or enters a room, or that walks towards a landmark, may be said as one clause: "walk down the
+# hallway until you get to the kitchen". The second half, after "until", is drawn from these (kind
+# "until"), counted in R2R_train.json as the forms "until|till you <form> the|a|an [one colour,
+# material or size word] X", X the lexicon's words for a room, an object or a doorway; "until you
+# see the X" (19) is left out, since seeing a thing is not reaching it. 999 of R2R's 14,039
+# training instructions (7.1%) say "until" or "till"; UNTIL_RATE, the chance that a stretch which
+# can be said this way is, brings the seed pool of the default houses to that share (the "until"
+# row of scripts/world_probe.py and of QA's realism section).
 UNTIL_PATTERNS: dict[str, tuple[tuple[str, int, dict[str, str]], ...]] = {
     "until": (("you get to the {room}", 46, {"room": "enter"}), ("you reach the {room}", 33, {"room": "enter"}),
               ("you enter the {room}", 19, {"room": "enter"}),
@@ -471,7 +472,7 @@ UNTIL_FIRST = re.compile(r"\b(into|enter|end of|all the way)\b|(?<!\{)\broom\b(?
 """A first half that already says where the stretch ends ("walk into the room") takes no "until"."""
 
 # ---------------------------------------------------------------- "the second door on the left"
-# A turn into a doorway the walk before it passed others on the same side of: {nth} (role door:
+# A turn into a doorway after the walk before it passed others on the same side: {nth} (role door:
 # the doorway's ordinal among the room's doorways on that side ahead of where the walk began,
 # instructions._nth_door), {dir} (role side: that side), {door} (role through). Counted in
 # R2R_train.json as "<form> the first|second|third|fourth|last|next X on|to the|your left|right",
