@@ -486,7 +486,7 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
     for i, e in enumerate(ev):
         if ("nth", "door") not in e.fill:
             continue
-        j = i + 2 if i + 2 < len(ev) and ev[i + 1].kind == "exit" else i + 1
+        j = _past_exit(ev, i)
         if j < len(ev) and ev[j].kind == "door":
             e.fill[("door", "through")] = ev[j].fill[("door", "through")]
             e.joins[("door", "through")] = j
@@ -503,13 +503,19 @@ def path_events(house: House, graph: NavGraph, path: list[int], heading: float) 
         if ("obj", "approach") in e.fill:
             e.fill[("until", "approach")] = e.fill[("obj", "approach")]
             continue
-        j = i + 2 if i + 2 < len(ev) and ev[i + 1].kind == "exit" else i + 1
+        j = _past_exit(ev, i)
         if j < len(ev) and ev[j].kind in ("door", "enter"):
             e.fill[("until", ev[j].kind)] = ev[j].fill[("door", "through") if ev[j].kind == "door" else ("room", "enter")]
             e.joins[("until", ev[j].kind)] = j
             if j == i + 2:
                 e.joins[("until", "exit")] = i + 1
     return ev
+
+
+def _past_exit(ev: list[Event], i: int) -> int:
+    """The index of the event after ``ev[i]``, past one exit (said with the doorway after it: a
+    clause that joins that doorway skips the exit at ``i + 1`` too)."""
+    return i + 2 if i + 2 < len(ev) and ev[i + 1].kind == "exit" else i + 1
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -656,10 +662,9 @@ def realise(rng: np.random.Generator, events: list[Event], book: "phrasebook.Phr
     for i, e in enumerate(events):
         if i in skip or (e.optional and rng.random() < OPTIONAL_SKIP):
             continue
-        kind, said = e.kind, _until(rng, book, e, skip)
-        if said is not None:
-            kind = said[0]
-            said = said[1:]
+        kind, until = e.kind, _until(rng, book, e, skip)
+        if until is not None:
+            kind, said = until[0], until[1:]
         else:  # an ordinal doorway is said at R2R's rate, not whenever one can be told
             fill = e.fill if ("nth", "door") not in e.fill or rng.random() < lx.ORDINAL_RATE else \
                 {k: v for k, v in e.fill.items() if k != ("nth", "door")}
