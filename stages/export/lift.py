@@ -293,7 +293,10 @@ def _fringes(parts: _Parts, tris: np.ndarray, depth: np.ndarray, owned: np.ndarr
     t = np.take_along_axis(tris, order, axis=1)
     ds = np.take_along_axis(key, order, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        one_near = ds[:, 1] / ds[:, 0] >= ds[:, 2] / ds[:, 1]  # the biggest jump is after the nearest corner
+        # The biggest jump is after the nearest corner, or only the nearest corner was hit (inf /
+        # inf is nan, which compares false: such a triangle would be taken for two near corners,
+        # one of them a no-hit vertex at the camera itself).
+        one_near = ~np.isfinite(ds[:, 1]) | (ds[:, 1] / ds[:, 0] >= ds[:, 2] / ds[:, 1])
     valid = np.isfinite(ds[:, 0])
     # one near corner f, far corners b1, b2
     m = valid & one_near
