@@ -1,7 +1,8 @@
 """Stage ``caption``: the speaker describes every sampled trajectory.
 
 Per house: the CLIP-like features of all 36 views of every viewpoint the trajectories visit
-(computed once per house), then batched decoding with the frozen speaker. The first
+(the features stage's, read from its shard of the house), then batched decoding with the
+frozen speaker. The first
 instruction of a path is decoded with ``first``, further ones with ``more``; both sample from
 the nucleus (top-p) and block repeated n-grams. ``first`` samples at temperature 0.5, close to
 greedy but not one answer per path: greedy gave the same instruction to similar paths (15-23%
@@ -20,13 +21,11 @@ from pipeline.stage import Stage, TaskContext
 from schemas.errors import DataError
 from schemas.layout import LAYOUT, Dataset
 from schemas.r2r import load_r2r
-from stages.clip.model import load_clip
 from stages.speaker.data import house_trajectory_features
 from stages.speaker.decoding import Decoding
 from stages.speaker.model import load_speaker
 
 MERGED = LAYOUT.generated_r2r_path
-CLIP_CHECKPOINT = LAYOUT.checkpoint_path("clip")
 SPEAKER_CHECKPOINT = LAYOUT.checkpoint_path("speaker")
 
 
@@ -42,12 +41,12 @@ class CaptionConfig(BaseModel):
 
 
 @torch.inference_mode()
-def caption_records(speaker, clip, root: Path, scan: str, records: list[dict], p: CaptionConfig,
+def caption_records(speaker, root: Path, scan: str, records: list[dict], p: CaptionConfig,
                     seed: int, device="cpu") -> list[dict]:
     """``records`` (R2R, no instructions) of one house with ``instructions_per_path`` each."""
     if not records:
         return []
-    traj = house_trajectory_features(clip, root, scan, [(r["path"], r["heading"]) for r in records], device).to(device)
+    traj = house_trajectory_features(None, root, scan, [(r["path"], r["heading"]) for r in records]).to(device)
     gen = torch.Generator(device=device).manual_seed(seed)
     texts: list[list[str]] = [[] for _ in records]
     for k in range(p.instructions_per_path):
@@ -70,10 +69,10 @@ def caption_batch(speaker, traj, rows: slice, gen: torch.Generator, decoding: di
 
 class CaptionStage(Stage):
     name = "caption"
-    needs = ("sample", "train-clip", "train-speaker")
+    needs = ("sample", "features", "train-speaker")
     config_key = "caption"
     uses_gpu = True
-    reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, {CLIP_CHECKPOINT}, panos/"
+    reads = f"trajectories/<scan>.json, {SPEAKER_CHECKPOINT}, features/clip/<scan>.npy|.json"
     writes = f"{LAYOUT.generated_dir}/<scan>.json, {MERGED}"
     reads_config = ("sample.splits",)
 
@@ -82,10 +81,9 @@ class CaptionStage(Stage):
 
     def inputs(self, root: Path, task: str) -> list[Path]:
         ds = Dataset(root)
-        panos = [ds.pano_path(task, v.id) for v in ds.house(task).viewpoints]
         # Connectivity decides each step's view towards the next viewpoint.
-        return [ds.trajectories_path(task), ds.checkpoint_path("speaker"), ds.checkpoint_path("clip"),
-                ds.connectivity_path(task), *panos]
+        return [ds.trajectories_path(task), ds.checkpoint_path("speaker"), ds.connectivity_path(task),
+                *ds.feature_shard_paths("clip", task)]
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
         root, ds = Path(ctx.root), ctx.data
@@ -95,8 +93,7 @@ class CaptionStage(Stage):
             if r["scan"] != ctx.task:
                 raise DataError(path, i, "scan", f"{r['scan']!r} in the trajectories of {ctx.task!r}")
         speaker = load_speaker(ds.checkpoint_path("speaker"), ctx.device)
-        clip = load_clip(ds.checkpoint_path("clip"), ctx.device)
-        out = caption_records(speaker, clip, root, ctx.task, records, self.params, ctx.seed, ctx.device)
+        out = caption_records(speaker, root, ctx.task, records, self.params, ctx.seed, ctx.device)
         ctx.write_json(ctx.out.generated_episodes_path(ctx.task), out)
         return {"paths": len(out), "instructions": sum(len(r["instructions"]) for r in out)}
 

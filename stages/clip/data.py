@@ -166,11 +166,7 @@ def view_images(root: Path, scan: str, vps: Sequence[str], size: tuple[int, int]
 @torch.inference_mode()
 def encode_views(clip, root: Path, scan: str, wanted: dict[str, set[int]], device="cpu",
                  batch: int = 256) -> dict[tuple[str, int], np.ndarray]:
-    """Frozen CLIP features of the views ``wanted`` ({vp: view indices}) of one house.
-
-    Only the views a trajectory looks along are encoded, not all 36 per viewpoint: captioning
-    reads about one view per step.
-    """
+    """Frozen CLIP features of the views ``wanted`` ({vp: view indices}) of one house."""
     keys: list[tuple[str, int]] = []
     images: list[torch.Tensor] = []
     vps = sorted(wanted)

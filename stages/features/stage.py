@@ -146,6 +146,19 @@ def read_shard(root: Path, encoder: str, scan: str) -> tuple[dict, np.ndarray]:
     return meta, feats
 
 
+def stored_views(root: Path, scan: str, vps: list[str], encoder: str = "clip") -> np.ndarray:
+    """[len(vps), 36, D] float32: the stored features of viewpoints ``vps`` of one house."""
+    npy, _ = Dataset(root).feature_shard_paths(encoder, scan)
+    if not npy.is_file():
+        raise DataError(npy, scan, None, "the house's view features are missing (run the features stage first)")
+    meta, feats = read_shard(root, encoder, scan)
+    row = {vp: i for i, vp in enumerate(meta["viewpoints"])}
+    missing = [vp for vp in vps if vp not in row]
+    if missing:
+        raise DataError(npy, missing[0], "viewpoints", f"viewpoint {missing[0]!r} has no stored features")
+    return np.ascontiguousarray(feats[[row[vp] for vp in vps]], dtype=np.float32)
+
+
 def tsv_line(scan: str, vp: str, image_w: int, image_h: int, vfov: int, feats: np.ndarray) -> str:
     blob = base64.b64encode(np.ascontiguousarray(feats, dtype=np.float32).tobytes()).decode("ascii")
     return f"{scan}\t{vp}\t{image_w}\t{image_h}\t{vfov}\t{blob}\n"

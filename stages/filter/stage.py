@@ -90,20 +90,18 @@ def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FilterConfig, seed:
                      resume_path: Path | None = None):
     """The dataset's speaker, fine-tuned on ``kept`` by teacher forcing through the trainers'
     loop (``stages.lib.training.fit``: AdamW, cosine decay, resumable from ``resume_path``)."""
-    from stages.clip.model import load_clip
     from stages.lib.text import pad_batch
     from stages.lib.training import TrainerConfig, fit
     from stages.speaker.data import TrajectoryFeatures, house_trajectory_features
     from stages.speaker.model import load_speaker
 
     speaker = load_speaker(ds.checkpoint_path("speaker"), device)
-    clip = load_clip(ds.checkpoint_path("clip"), device)
     by_scan: dict[str, list[R2REpisode]] = {}
     for e in kept:
         by_scan.setdefault(e.scan, []).append(e)
     parts, texts = [], []
     for scan, eps in by_scan.items():
-        parts.append(house_trajectory_features(clip, ds.root, scan, [(e.path, e.heading) for e in eps], device))
+        parts.append(house_trajectory_features(None, ds.root, scan, [(e.path, e.heading) for e in eps]))
         texts += [list(e.instructions) for e in eps]
     traj = TrajectoryFeatures.concat(parts)
     tok = speaker.tokenizer
@@ -123,7 +121,7 @@ def finetune_speaker(ds: Dataset, kept: list[R2REpisode], p: FilterConfig, seed:
 
     with torch.enable_grad():
         fit(speaker, trainer, step_loss, seed, "filter: speaker", resume_path)
-    return speaker, clip
+    return speaker
 
 
 class FilterStage(Stage):
@@ -143,7 +141,7 @@ class FilterStage(Stage):
     def inputs(self, root: Path, task: str) -> list[Path]:
         ds = Dataset(root)
         return [ds.r2r_path("generated"), ds.r2r_path("source"), ds.features_path("clip"),
-                ds.checkpoint_path("speaker"), ds.checkpoint_path("clip"),
+                ds.checkpoint_path("speaker"),
                 *[ds.connectivity_path(s) for s in ds.scans()]]  # not the export's probe graph
 
     def run(self, ctx: TaskContext) -> dict[str, float]:
@@ -192,7 +190,7 @@ class FilterStage(Stage):
             if r + 1 < p.rounds and kept_records:
                 # The next round's captions: the speaker fine-tuned on what this round kept.
                 resume = ctx.scratch / f"speaker_round{r + 1}.pt" if ctx.scratch is not None else None
-                speaker, clip = finetune_speaker(ds, kept_records, p, ctx.seed + r, ctx.device, resume)
+                speaker = finetune_speaker(ds, kept_records, p, ctx.seed + r, ctx.device, resume)
                 n = self.setting("caption.instructions_per_path")
                 from stages.caption.stage import CaptionConfig
                 cap = CaptionConfig(instructions_per_path=n)
@@ -202,7 +200,7 @@ class FilterStage(Stage):
                     by_scan.setdefault(rec["scan"], []).append(rec)
                 recaptioned = []
                 for scan, recs in by_scan.items():
-                    recaptioned += caption_records(speaker, clip, ds.root, scan, recs, cap, ctx.seed + r, ctx.device)
+                    recaptioned += caption_records(speaker, ds.root, scan, recs, cap, ctx.seed + r, ctx.device)
                 current = [R2REpisode.model_validate(x) for x in sorted(recaptioned, key=lambda x: x["path_id"])]
             # Seconds go to the stats (the marker and manifest), not the scores file: outputs
             # must not depend on how fast the machine was.

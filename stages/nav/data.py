@@ -59,7 +59,7 @@ def run_inputs(ds: Dataset, condition: str) -> dict[Path, str]:
     elif condition == "S+Go":
         need.update({ds.generated_r2r_path: "caption", ds.manifest_path: "world"})
     elif condition == "S+B":
-        need.update({ds.checkpoint_path("speaker"): "train-speaker", ds.checkpoint_path("clip"): "train-clip"})
+        need[ds.checkpoint_path("speaker")] = "train-speaker"  # the views: the features stage's shards
     elif condition == "S+Gf":
         need[ds.r2r_path("generated_filtered")] = "filter"
     return need
@@ -177,20 +177,18 @@ def backtranslate(ds: Dataset, records: list[dict], chunk: int, drop: float, see
     """The speaker's instructions for ``records``, one environmental-dropout mask per chunk of
     ``chunk`` paths: [(NavEpisodes, mask (1, D) or None)]."""
     from stages.caption.stage import caption_batch
-    from stages.clip.model import load_clip
     from stages.nav.agents.common import feature_mask
     from stages.speaker.data import house_trajectory_features
     from stages.speaker.model import load_speaker
 
     speaker = load_speaker(ds.checkpoint_path("speaker"), device)
-    clip = load_clip(ds.checkpoint_path("clip"), device)
     gen = torch.Generator().manual_seed(seed)
     by_house: dict[str, list[dict]] = {}
     for r in records:
         by_house.setdefault(r["scan"], []).append(r)
     chunks = []
     for scan, recs in by_house.items():
-        traj = house_trajectory_features(clip, ds.root, scan, [(r["path"], r["heading"]) for r in recs], device)
+        traj = house_trajectory_features(None, ds.root, scan, [(r["path"], r["heading"]) for r in recs])
         for lo in range(0, len(recs), chunk):
             # The mask is drawn before the words, from the same generator.
             mask = feature_mask("environment", drop, 1, traj.views.shape[-1], gen)

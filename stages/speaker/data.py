@@ -125,12 +125,13 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
                               device="cpu") -> TrajectoryFeatures:
     """Speaker inputs of trajectories (path, heading) in one house, padded to the longest.
 
-    Every view of every viewpoint the trajectories visit is encoded once: the speaker attends
-    over the whole panorama at each step.
+    The speaker attends over the whole panorama at each step, so it reads all 36 views of every
+    viewpoint the trajectories visit, once each. ``clip`` encodes them; None reads them from the
+    features stage's shard of the house (``features/clip/<scan>.npy``, the same encoder's
+    vectors): the stages after ``features`` (caption, filter, validate) never encode a view again.
     """
     from schemas.errors import DataError
     from schemas.layout import Dataset
-    from stages.clip.data import encode_views
 
     pos = positions_of(root, scan)
     for n, (path, _) in enumerate(episodes):
@@ -141,11 +142,12 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
     inputs = [trajectory_inputs(pos, path, heading) for path, heading in episodes]
     visited = sorted({vp for path, _ in episodes for vp in path})
     index = {vp: i for i, vp in enumerate(visited)}
-    feats = encode_views(clip, root, scan, {vp: set(range(N_VIEWS)) for vp in visited}, device)
-    dim = next(iter(feats.values())).shape[0] if feats else 0
-    views = np.zeros((len(visited), N_VIEWS, dim), dtype=np.float32)
-    for (vp, k), f in feats.items():
-        views[index[vp], k] = f
+    if clip is None:
+        from stages.features.stage import stored_views
+
+        views = stored_views(root, scan, visited)
+    else:
+        views = _encoded_views(clip, root, scan, visited, device)
     steps = max((len(p) for p, _ in episodes), default=0)
     vp_ix = np.zeros((len(episodes), steps), dtype=np.int64)
     view_ix = np.zeros((len(episodes), steps), dtype=np.int64)
@@ -157,3 +159,16 @@ def house_trajectory_features(clip, root, scan: str, episodes: Sequence[tuple[Se
         view_ix[n, : len(path)] = ix
         angles[n, : len(path)] = ang
     return TrajectoryFeatures(*(torch.from_numpy(x) for x in (views, vp_ix, view_ix, angles, lengths)))
+
+
+def _encoded_views(clip, root, scan: str, vps: list[str], device) -> np.ndarray:
+    """[len(vps), 36, D] float32 CLIP features of every view of ``vps``."""
+    from stages.clip.data import encode_views
+
+    feats = encode_views(clip, root, scan, {vp: set(range(N_VIEWS)) for vp in vps}, device)
+    dim = next(iter(feats.values())).shape[0] if feats else 0
+    views = np.zeros((len(vps), N_VIEWS, dim), dtype=np.float32)
+    index = {vp: i for i, vp in enumerate(vps)}
+    for (vp, k), f in feats.items():
+        views[index[vp], k] = f
+    return views

@@ -17,7 +17,7 @@ SPLITS = ['sample.splits=["train","heldout"]', "sample.target_pairs=120", "capti
 
 @pytest.fixture(scope="module")
 def captioned(models_root):
-    return run_stages(models_root, ["sample", "caption"], SPLITS)
+    return run_stages(models_root, ["sample", "features", "caption"], SPLITS)
 
 
 def _graph(root, scan):

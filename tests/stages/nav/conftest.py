@@ -61,8 +61,8 @@ def tee_dataset(tmp_path) -> Path:
 # short trainings keep the fixture to about a minute.
 SHORT = ["clip.steps=30", "speaker.steps=40", "dreamer.steps=10", "dreamer.image_every=10",
          "dreamer.checkpoint_every=10", "dreamer.ablation_steps=0", "sample.target_pairs=60"]
-STAGES = ["world", "partition", "train-clip", "train-speaker", "train-dreamer", "dream", "sample", "caption",
-          "features", "export"]
+STAGES = ["world", "partition", "train-clip", "train-speaker", "train-dreamer", "dream", "sample", "features",
+          "caption", "export"]
 
 
 @pytest.fixture(scope="session")
