@@ -13,6 +13,10 @@ background) is replaced by its *fringes*: each side's surface carried half way a
 every ray of the panorama still meets the surface it saw and nothing hangs in empty space.
 Flat runs of whole cells are merged into fans of up to ``MAX_BLOCK_DEG`` (the texture stays the
 panorama, mapped per vertex), which keeps a 512 x 256 panorama's piece to thousands of triangles.
+
+``stride`` k > 1 lifts every k-th pixel of every k-th row (the grid is the panorama's own pixels,
+subsampled, so every vertex keeps its pixel's exact ray and depth): the geometry is k times
+coarser, the texture is still the whole panorama.
 """
 from __future__ import annotations
 
@@ -69,11 +73,30 @@ class Piece:
 # past 1 (the seam), while per-pixel arrays have W columns and wrap.
 
 
-def _grid_dirs(h: int, w: int) -> np.ndarray:
+def lift_stride(shape: tuple[int, int], width: int) -> int:
+    """The largest stride that divides a (H, W) panorama and lifts at least ``width`` pixels
+    around (1 when ``width`` is 0 or the panorama is no wider)."""
+    h, w = shape
+    stride = max(1, w // width) if width > 0 else 1
+    while h % stride or w % stride:
+        stride -= 1
+    return stride
+
+
+def _phase(stride: int) -> tuple[int, float]:
+    """The first pixel lifted in each row and column, and where its centre lies in a grid cell
+    (a fraction of the cell from its start: 0.5 when every pixel is lifted)."""
+    first = (stride - 1) // 2
+    return first, (first + 0.5) / stride
+
+
+def _grid_dirs(h: int, w: int, stride: int) -> np.ndarray:
+    """(H + 2, W, 3) ray directions of the grid of lifted pixels, with the poles above and below."""
     from stages.world.render import equirect_directions
 
+    first, _ = _phase(stride)
     dirs = np.empty((h + 2, w, 3))
-    dirs[1:-1] = equirect_directions(w, h)
+    dirs[1:-1] = equirect_directions(w * stride, h * stride)[first::stride, first::stride]
     dirs[0], dirs[-1] = (0, 0, 1), (0, 0, -1)
     return dirs
 
@@ -104,34 +127,39 @@ def _grid_triangles(h: int, w: int) -> np.ndarray:
     return np.stack([np.stack([a, a + w + 1, a + 1], -1), np.stack([a + 1, a + w + 1, a + w + 2], -1)], 2)
 
 
-def _grid_uv(h: int, w: int) -> np.ndarray:
-    u = (np.arange(w + 1) + 0.5) / w
-    v = np.concatenate([[1.0], 1 - (np.arange(h) + 0.5) / h, [0.0]])
+def _grid_uv(h: int, w: int, phase: float) -> np.ndarray:
+    u = (np.arange(w + 1) + phase) / w
+    v = np.concatenate([[1.0], 1 - (np.arange(h) + phase) / h, [0.0]])
     return np.stack(np.broadcast_arrays(u[None, :], v[:, None]), axis=-1).reshape(-1, 2)
 
 
 # ---------------------------------------------------------------- lifting
 
 
-def lift(views: list[View]) -> list[Piece]:
-    """Every view's owned piece of the house's surface (views that own nothing are left out)."""
+def lift(views: list[View], stride: int = 1) -> list[Piece]:
+    """Every view's owned piece of the house's surface (views that own nothing are left out),
+    lifted from every ``stride``-th pixel."""
     if not views:
         return []
     shapes = {v.depth.shape for v in views}
     if len(shapes) != 1:
         raise ValueError(f"depth panoramas of one house differ in size: {sorted(shapes)}")
-    h, w = views[0].depth.shape
-    dirs = _grid_dirs(h, w)
+    full_h, full_w = views[0].depth.shape
+    if stride < 1 or full_h % stride or full_w % stride:
+        raise ValueError(f"stride {stride} does not divide the depth panoramas' size {full_w} x {full_h}")
+    h, w = full_h // stride, full_w // stride
+    first, phase = _phase(stride)
+    dirs = _grid_dirs(h, w, stride)
     centres = np.stack([np.asarray(v.centre, dtype=np.float64) for v in views])
-    depths = np.stack([_grid_depth(v.depth, dirs) for v in views])
+    depths = np.stack([_grid_depth(v.depth[first::stride, first::stride], dirs) for v in views])
     good = np.stack([_good_triangles(c, d, dirs, SKIN_RATIO, SKIN_COS) for c, d in zip(centres, depths)])
     cell_good = good.all(axis=-1)
-    tris, uv = _grid_triangles(h, w), _grid_uv(h, w)
+    tris, uv = _grid_triangles(h, w), _grid_uv(h, w, phase)
     max_block = 2 ** max(0, int(math.log2(max(1.0, MAX_BLOCK_DEG / (360.0 / w)))))
     pieces = []
     for i, view in enumerate(views):
         points = centres[i] + dirs * depths[i][..., None]
-        owner = _owners(i, points, depths[i], centres, depths, cell_good, SEE_ABS, SEE_REL, SEE_SLOPE)
+        owner = _owners(i, points, depths[i], centres, depths, cell_good, phase, SEE_ABS, SEE_REL, SEE_SLOPE)
         owned = _seam(owner == i).reshape(-1)
         piece = _piece(view.name, _seam(points), _seam(dirs), _seam(depths[i]), centres[i], tris, uv,
                        good[i], owned, max_block)
@@ -141,7 +169,7 @@ def lift(views: list[View]) -> list[Piece]:
 
 
 def _piece(name, points, dirs, depth, centre, tris, uv, good, owned, max_block) -> Piece | None:
-    keep = good & owned[tris].any(axis=-1)
+    keep = good & _any_corner(owned.reshape(points.shape[:2]))
     blocks = _flat_blocks(points, depth, keep.all(axis=-1), max_block)
     merged = np.zeros(keep.shape[:2], bool)
     for b in blocks:
@@ -163,9 +191,18 @@ def _piece(name, points, dirs, depth, centre, tris, uv, good, owned, max_block) 
         return None
     all_points = np.concatenate([flat_points, *parts.points])
     all_uv = np.concatenate([uv, *parts.uv])
-    used, inverse = np.unique(faces.reshape(-1), return_inverse=True)
-    return Piece(name, all_points[used].astype(np.float32), inverse.reshape(-1, 3).astype(np.int32),
-                 all_uv[used].astype(np.float32))
+    # The vertices the faces use, renumbered in order (np.unique's answer without its sort).
+    used = np.zeros(len(all_points), bool)
+    used[faces.reshape(-1)] = True
+    number = np.cumsum(used, dtype=np.int32) - 1
+    return Piece(name, all_points[used].astype(np.float32), number[faces], all_uv[used].astype(np.float32))
+
+
+def _any_corner(grid: np.ndarray) -> np.ndarray:
+    """(H + 1, W, 2): whether any corner of each grid triangle is set in ``grid`` (H + 2, W + 1),
+    the corners as ``_grid_triangles`` orders them."""
+    a, b, c, d = grid[:-1, :-1], grid[1:, :-1], grid[:-1, 1:], grid[1:, 1:]  # (r, c), (r+1, c), (r, c+1), (r+1, c+1)
+    return np.stack([a | b | c, c | b | d], axis=-1)
 
 
 @dataclass
@@ -384,7 +421,22 @@ def _plane_offsets(points, rows, cols, s):
 
 
 @numba.njit(cache=True)
-def _owners(i, points, depth, centres, depths, cell_good, see_abs, see_rel, see_slope):
+def _grid_coords(vx, vy, vz, length, h, w, phase):
+    """Where the ray (vx, vy, vz) of ``length`` meets the grid: (row, column), fractional, with
+    vertex row r and column c at (r, c)."""
+    x = ((math.atan2(vx, vy) / (2 * math.pi) + 0.5) * w - phase) % w
+    y = (0.5 - math.asin(min(1.0, max(-1.0, vz / length))) / math.pi) * h - phase  # lifted rows
+    # on the grid: pole row 0, lifted rows 1..H, pole row H+1 (the caps span from the pole to
+    # the first or last row's centre: phase and 1 - phase of a cell)
+    if y < 0:
+        return 1 + y / phase, x
+    if y > h - 1:
+        return h + (y - (h - 1)) / (1 - phase), x
+    return y + 1, x
+
+
+@numba.njit(cache=True)
+def _owners(i, points, depth, centres, depths, cell_good, phase, see_abs, see_rel, see_slope):
     """(H + 2, W) index of the view owning each of view i's grid points (-1: no depth).
 
     The owner is the nearest view whose own surface passes through the point: the point projects
@@ -412,15 +464,7 @@ def _owners(i, points, depth, centres, depths, cell_good, see_abs, see_rel, see_
                 dj = math.sqrt(vx * vx + vy * vy + vz * vz)
                 if dj >= best_d or dj <= 0:
                     continue
-                x = ((math.atan2(vx, vy) / (2 * math.pi) + 0.5) * w - 0.5) % w
-                y = (0.5 - math.asin(min(1.0, max(-1.0, vz / dj))) / math.pi) * h - 0.5  # panorama rows
-                # on the grid: pole row 0, panorama rows 1..H, pole row H+1 (the caps are half a pixel)
-                if y < 0:
-                    gy = 1 + 2 * y
-                elif y > h - 1:
-                    gy = h + 2 * (y - (h - 1))
-                else:
-                    gy = y + 1
+                gy, x = _grid_coords(vx, vy, vz, dj, h, w, phase)
                 r0 = min(int(gy), rows - 2)
                 c0 = int(x) % w
                 c1 = (c0 + 1) % w

@@ -57,6 +57,8 @@ class SceneInputs:
     """Panorama directory relative to the scene file."""
     panos_dir: Path | None = None
     """Where the panoramas are on disk, for the back-projected mesh."""
+    lift_width: int = 0
+    """The back-projected mesh's grid is at most this many pixels around (0: the panorama's)."""
 
 
 def prim_name(prefix: str, ident: str) -> str:
@@ -212,7 +214,7 @@ def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
     """The included viewpoints' panoramas lifted into one surface, a piece per owning viewpoint."""
     from pxr import Sdf
 
-    from stages.export.lift import View, lift
+    from stages.export.lift import View, lift, lift_stride
 
     views = []
     for i, vp in enumerate(graph.ids):
@@ -220,7 +222,8 @@ def _pano_geometry(stage, graph, inp: SceneInputs) -> dict:
         if depth_path.is_file() and (inp.panos_dir / f"{vp}.rgb.jpg").is_file():
             views.append(View(vp, graph.positions[i], read_depth(depth_path)))
     meshes = tris = 0
-    for piece in lift(views):
+    stride = lift_stride(views[0].depth.shape, inp.lift_width) if views else 1
+    for piece in lift(views, stride):
         name = prim_name("pano_", piece.name)
         mat = _material(stage, name, f"{inp.panos_rel}/{inp.scan}/{piece.name}.rgb.jpg", wrap="repeat")
         # seen from both sides: a piece is one sheet, and viewers that cull back faces would open holes
