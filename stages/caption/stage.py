@@ -2,14 +2,14 @@
 
 Per house: the CLIP-like features of all 36 views of every viewpoint the trajectories visit
 (the features stage's, read from its shard of the house), then batched decoding with the
-frozen speaker. The first
-instruction of a path is decoded with ``first``, further ones with ``more``; both sample from
-the nucleus (top-p) and block repeated n-grams. ``first`` samples at temperature 0.5, close to
-greedy but not one answer per path: greedy gave the same instruction to similar paths (15-23%
-duplicates on the tiny profile, 10.8% of the default run's 166,772 first instructions), while
-on the default profile's 825 held-out paths sampling at 0.5 scored as well as greedy (CIDEr
-0.796 against 0.776, BLEU-4 0.346 against 0.358) with no duplicates. ``more`` samples at temperature 1, for variety among a path's instructions.
-``finish`` gathers the houses into one R2R file.
+frozen speaker. The first instruction of a path is decoded with ``first``, further ones with
+``more``; both sample from the nucleus (top-p) and block repeated n-grams. ``first`` samples at
+temperature 0.5, close to greedy but not one answer per path: greedy gave the same instruction
+to similar paths (15-23% duplicates on the tiny profile, 10.8% of the default run's 166,772
+first instructions), while on the default profile's 825 held-out paths sampling at 0.5 scored
+as well as greedy (CIDEr 0.796 against 0.776, BLEU-4 0.346 against 0.358) with no duplicates.
+``more`` samples at temperature 1, for variety among a path's instructions. ``finish`` gathers
+the houses into one R2R file.
 """
 from __future__ import annotations
 

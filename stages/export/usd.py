@@ -58,7 +58,8 @@ class SceneInputs:
     panos_dir: Path | None = None
     """Where the panoramas are on disk, for the back-projected mesh."""
     lift_width: int = 0
-    """The back-projected mesh's grid is at most this many pixels around (0: the panorama's)."""
+    """The back-projected mesh takes every k-th pixel, k = the panorama's width // this (0: every
+    pixel; ``stages.export.lift.lift_stride``)."""
 
 
 def prim_name(prefix: str, ident: str) -> str:
