@@ -308,26 +308,42 @@ def _block_repeats(logits: torch.Tensor, history: torch.Tensor, n: int) -> None:
     logits[rows, followers[rows, cols]] = float("-inf")
 
 
+NUCLEUS_K = 64
+"""Nucleus sampling sorts only the top this many words of a row when they hold ``top_p``."""
+
+
 def _sample(logits: torch.Tensor, generator: torch.Generator | None, top_p: float = 1.0) -> torch.Tensor:
     """One draw per row from softmax(logits), by inverting the CDF; nucleus when ``top_p`` < 1.
 
     Same distribution as ``torch.multinomial`` at a fraction of its cost on CPU, since it
     needs one uniform number per row instead of one per word. With ``top_p`` the words are
     sorted by probability and only the smallest prefix holding ``top_p`` of it is kept
-    (Holtzman et al. 2020): the long tail of odd words is never drawn.
+    (Holtzman et al. 2020): the long tail of odd words is never drawn. The prefix is found
+    among the top ``NUCLEUS_K`` words (``topk``), and the whole row is sorted only where they
+    hold less: a third of captioning's time went to sorting whole vocabularies.
     """
     probs = logits.softmax(-1)
-    order = None
-    if top_p < 1.0:
-        probs, order = probs.sort(-1, descending=True)
-        before = probs.cumsum(-1) - probs
-        probs = probs.masked_fill(before >= top_p, 0.0)
+    u = torch.rand(len(probs), 1, generator=generator, device=probs.device)
+    if top_p >= 1.0:
+        return _invert_cdf(probs, u)
+    top, order = probs.topk(min(NUCLEUS_K, probs.shape[-1]), dim=-1)
+    wide = top.sum(-1) < top_p
+    pick = _nucleus(top, order, u, top_p)
+    if wide.any():
+        pick[wide] = _nucleus(*probs[wide].sort(-1, descending=True), u[wide], top_p)
+    return pick
+
+
+def _nucleus(ranked: torch.Tensor, order: torch.Tensor, u: torch.Tensor, top_p: float) -> torch.Tensor:
+    """Draws ``u`` [B,1] in [0, 1) from the smallest prefix of ``ranked`` (probabilities sorted
+    descending, word ids ``order``) that holds ``top_p``."""
+    before = ranked.cumsum(-1) - ranked
+    return order.gather(1, _invert_cdf(ranked.masked_fill(before >= top_p, 0.0), u)[:, None]).squeeze(1)
+
+
+def _invert_cdf(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     cdf = probs.cumsum(-1)
-    u = torch.rand(len(cdf), 1, generator=generator, device=cdf.device) * cdf[:, -1:]
-    pick = torch.searchsorted(cdf, u).clamp(max=cdf.shape[1] - 1)
-    if order is not None:
-        pick = order.gather(1, pick)
-    return pick.squeeze(1)
+    return torch.searchsorted(cdf, u * cdf[:, -1:]).clamp(max=cdf.shape[1] - 1).squeeze(1)
 
 
 def _ban_specials(logits: torch.Tensor, first: bool) -> torch.Tensor:

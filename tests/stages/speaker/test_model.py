@@ -123,6 +123,27 @@ def test_nucleus_sampling_never_draws_outside_the_nucleus():
     assert (draws == 0).float().mean() == pytest.approx(float(p[0]), abs=0.02)
 
 
+def test_nucleus_sampling_draws_as_sorting_the_whole_vocabulary_does():
+    """The top-k shortcut draws the same words as the nucleus of a fully sorted row, for peaked
+    rows (the nucleus within the top k) and flat ones (sorted whole) mixed in one batch."""
+    from stages.speaker.model import NUCLEUS_K
+
+    def reference(logits, gen, top_p):
+        probs, order = logits.softmax(-1).sort(-1, descending=True)
+        probs = probs.masked_fill(probs.cumsum(-1) - probs >= top_p, 0.0)
+        cdf = probs.cumsum(-1)
+        u = torch.rand(len(cdf), 1, generator=gen) * cdf[:, -1:]
+        return order.gather(1, torch.searchsorted(cdf, u).clamp(max=cdf.shape[1] - 1)).squeeze(1)
+
+    g = torch.Generator().manual_seed(3)
+    logits = torch.randn(3000, 6 * NUCLEUS_K, generator=g) * torch.tensor([0.2, 1.0, 6.0]).repeat(1000)[:, None]
+    flat = logits.softmax(-1).topk(NUCLEUS_K, -1).values.sum(-1) < 0.9
+    assert 0 < flat.sum() < len(flat)  # both ways are taken
+    for top_p in (0.5, 0.9):
+        got = _sample(logits, torch.Generator().manual_seed(7), top_p=top_p)
+        assert torch.equal(got, reference(logits, torch.Generator().manual_seed(7), top_p))
+
+
 def test_block_repeats_bans_the_word_that_would_repeat_an_ngram():
     logits = torch.zeros(2, 10)
     history = torch.tensor([[5, 6, 7, 5, 6], [5, 6, 7, 8, 9]])
