@@ -1,4 +1,5 @@
-"""Export throughput: per-view features (viewpoints/s) and MCAP shards (episodes/s).
+"""Export throughput: per-view features (viewpoints/s), MCAP shards (episodes/s) and a dreamt
+house's lifted surface (viewpoints/s).
 
 Run with ``python -m bench.run export``. Inputs are synthetic (random panoramas and views), so
 the numbers measure the code, not a dataset.
@@ -76,6 +77,55 @@ def _mcap() -> list[dict]:
     ]
 
 
+def _synthetic_house() -> list:
+    """Depth panoramas (512 x 256) of viewpoints on a grid in a 12 x 8 m box with an inner wall, a
+    doorway and furniture blocks: occlusion edges and flat runs like a house's."""
+    import open3d as o3d
+    import trimesh
+
+    from stages.export.lift import View
+    from stages.world.render import equirect_directions
+
+    room = trimesh.creation.box((12.2, 8.2, 2.8), trimesh.transformations.translation_matrix((0, 0, 1.4)))
+    room.invert()  # seen from inside; the floor at z = 0
+    parts = [room]
+    for size, centre in [((0.1, 3.0, 2.8), (1.0, -2.5, 1.4)), ((0.1, 3.0, 2.8), (1.0, 2.5, 1.4)),  # wall, doorway
+                         ((2.0, 0.9, 0.45), (-3.5, 2.0, 0.22)), ((0.8, 0.8, 0.75), (3.5, -1.0, 0.38)),
+                         ((0.5, 0.5, 1.8), (-5.2, -3.0, 0.9)), ((1.6, 2.0, 0.6), (4.0, 2.5, 0.3))]:
+        parts.append(trimesh.creation.box(size, trimesh.transformations.translation_matrix(centre)))
+    mesh = trimesh.util.concatenate(parts)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    dirs = equirect_directions(512, 256).reshape(-1, 3)
+    views = []
+    for x in (-5.0, -3.0, -1.0, 2.0, 3.5, 5.0):
+        for y in (-3.0, -1.2, 0.4, 2.6):
+            centre = np.array([x, y, 1.5])
+            rays = np.concatenate([np.broadcast_to(centre, dirs.shape), dirs], 1).astype(np.float32)
+            t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+            if np.isfinite(t).all() and t.min() > 0.3:  # not inside or against a block
+                views.append(View(f"v{len(views)}", centre, t.reshape(256, 512).astype(np.float64)))
+    return views
+
+
+def _lift() -> list[dict]:
+    from stages.export.lift import lift, lift_stride
+
+    views = _synthetic_house()
+    lift(views[:2])  # the kernels compile
+    rows = []
+    for width in (256, 0):
+        stride = lift_stride(views[0].depth.shape, width)
+        start = time.perf_counter()
+        pieces = lift(views, stride)
+        seconds = time.perf_counter() - start
+        rows.append({"name": f"lift: a house's depth panoramas as one surface, lift_width {width}",
+                     "value": len(views) / seconds, "unit": "viewpoints/s", "target": None,
+                     "note": f"{len(views)} synthetic 512x256 depth panoramas in a furnished box house, every "
+                             f"{stride} pixel(s); {sum(len(p.faces) for p in pieces):,} triangles"})
+    return rows
+
+
 def run() -> list[dict]:
     device = "cuda" if torch.cuda.is_available() else "cpu"
-    return _features(device) + _mcap()
+    return _features(device) + _mcap() + _lift()
