@@ -25,7 +25,7 @@ realism (Frechet distance of CLIP-like features of dreamt and source views).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 from pathlib import Path
 
@@ -112,6 +112,20 @@ class PairToMeasure:
     method: str | None = None
     """What dreamt the exported panoramas."""
     scan: str | None = None
+
+
+def capped(pair: PairToMeasure, panoramas: int | None) -> PairToMeasure:
+    """The pair measured on at most ``panoramas`` of A's viewpoints: its key nodes, then others
+    evenly spread over the plan's order (room by room), so that a large house costs what a small one does."""
+    vps = list(pair.plan.texture_source)
+    if panoramas is None or len(vps) <= panoramas:
+        return pair
+    keep = [vp for vp in pair.a.key_nodes if vp in pair.plan.texture_source][:panoramas]
+    rest = [vp for vp in vps if vp not in keep]
+    room = panoramas - len(keep)
+    keep += [rest[int(i * len(rest) / room)] for i in range(room)] if room > 0 else []
+    plan = replace(pair.plan, texture_source={vp: pair.plan.texture_source[vp] for vp in vps if vp in set(keep)})
+    return replace(pair, plan=plan, exported={vp: p for vp, p in pair.exported.items() if vp in plan.texture_source})
 
 
 def exported_pairs(root: Path, n: int) -> list[PairToMeasure]:
@@ -320,18 +334,21 @@ def missing_classes(ds: Dataset, pairs: list[PairToMeasure]) -> str | None:
 
 
 @torch.no_grad()
-def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu", examples: int = 3) -> DreamerEvaluation:
+def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "cpu", examples: int = 3,
+                     panoramas: int | None = None) -> DreamerEvaluation:
     """Swap fidelity of the exported dreamt houses and of held-out pairs, with baselines, and the
-    ablation's table; {} when there is nothing dreamt and no dreamer."""
+    ablation's table, on at most ``panoramas`` of each house (``capped``); {} when there is
+    nothing dreamt and no dreamer."""
     root = Path(root)
     ds = Dataset(root)
     m = Measurer(root, device, seed)
-    exported = exported_pairs(root, houses)
+    exported = [capped(p, panoramas) for p in exported_pairs(root, houses)]
     if not exported and not m.models:
         return DreamerEvaluation({})
     metrics: dict = {"resolution": list(m.size) if m.size else None}
     shown: list[Example] = []
-    for key, pairs in (("exported", exported), ("heldout", heldout_pairs(root, houses, seed) if m.models else [])):
+    heldout = [capped(p, panoramas) for p in heldout_pairs(root, houses, seed)] if m.models else []
+    for key, pairs in (("exported", exported), ("heldout", heldout)):
         if not pairs:
             metrics[key] = {"absent": "no generated houses" if key == "exported" else
                             f"needs 2 or more held-out houses with rooms, found {len(ds.houses(['heldout']))}"}
@@ -354,7 +371,7 @@ def evaluate_dreamer(root: Path, houses: int = 4, seed: int = 0, device: str = "
             from stages.clip.model import load_clip
 
             frozen.clip = load_clip(clip_path, device)
-        pairs = exported or heldout_pairs(root, houses, seed)
+        pairs = exported or heldout
         classes = missing_classes(ds, pairs) is None
         why = m.truth.available(sorted({s for p in pairs for s in (p.a.scan, p.b.scan)})) if classes else "no class maps"
         metrics["models"] = m.model_rows(pairs, why, frozen, classes) if pairs else {}

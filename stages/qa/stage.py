@@ -32,6 +32,7 @@ class QAConfig(BaseModel):
     grid_width: int = Field(960, ge=64, description="Width of the dreamer's image grids in the report, pixels.")
     bleu_hypotheses: int = Field(2000, ge=1, description="Generated instructions scored by BLEU against the source pool (a seeded sample).")
     dreamer_houses: int = Field(4, ge=1, description="House pairs each dreamer checkpoint dreams afresh for its metrics.")
+    dreamer_panoramas: int = Field(48, ge=1, description="Panoramas measured per house pair (its key nodes, then others evenly spread): the default houses with levels have about 130 viewpoints, and measuring all of them took most of QA's 12 minutes.")
     usd_validate: int = Field(0, ge=0, description="Scenes run through pxr's validators (0 = every scene).")
     mcap_full_reads: int = Field(1, ge=0, description="Shards read back message by message (every shard's summary is checked).")
 

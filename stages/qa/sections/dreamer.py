@@ -36,7 +36,8 @@ SHOWN_LABELS = {"A": "A (semantics; identity)", "B": "B's source view (texture)"
 def build(r: Report) -> dict:
     images = _figures(r)
     root = r.data.ds.root
-    evaluation = evaluate_dreamer(root, r.params.dreamer_houses, r.seed, r.device, examples=r.params.panorama_houses)
+    evaluation = evaluate_dreamer(root, r.params.dreamer_houses, r.seed, r.device, examples=r.params.panorama_houses,
+                                  panoramas=r.params.dreamer_panoramas)
     values = evaluation.metrics
     if not values:
         r.metrics["dreamer"] = None

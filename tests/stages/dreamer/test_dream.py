@@ -173,3 +173,22 @@ def test_dream_by_shading_writes_the_baseline_and_qa_scores_it_beside_the_others
     vp = next(iter(pair.exported))
     assert np.array_equal(named["shading"][vp], read_pano(pair.exported[vp]))  # the exported dream, as written
     assert not np.array_equal(named["transfer"][vp], named["shading"][vp])
+
+
+def test_a_measured_pair_keeps_its_key_nodes_and_spreads_the_rest():
+    from pathlib import Path
+
+    from stages.dreamer.dream import DreamPlan
+    from stages.dreamer.metrics import PairToMeasure, capped
+
+    vps = [f"v{i:02d}" for i in range(40)]
+    a, b = House("a", [], key_nodes=["v07", "v31"]), House("b", [])
+    pair = PairToMeasure(a, b, DreamPlan(texture_source={vp: "s" + vp for vp in vps}),
+                         exported={vp: Path(vp) for vp in vps}, method="ked", scan="dream0000")
+    small = capped(pair, 10)
+    kept = list(small.plan.texture_source)
+    assert len(kept) == 10 and {"v07", "v31"} <= set(kept) and kept == sorted(kept)  # the plan's order
+    assert set(small.exported) == set(kept) and all(small.plan.texture_source[vp] == "s" + vp for vp in kept)
+    gaps = np.diff([int(vp[1:]) for vp in kept if vp not in ("v07", "v31")])
+    assert gaps.max() <= 6  # spread over the house, not its first ten
+    assert capped(pair, 40) is pair and capped(pair, None) is pair and len(pair.plan.texture_source) == 40
