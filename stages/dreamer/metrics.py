@@ -123,8 +123,8 @@ def capped(pair: PairToMeasure, panoramas: int | None) -> PairToMeasure:
     keep = [vp for vp in pair.a.key_nodes if vp in pair.plan.texture_source][:panoramas]
     rest = [vp for vp in vps if vp not in keep]
     room = panoramas - len(keep)
-    keep += [rest[int(i * len(rest) / room)] for i in range(room)] if room > 0 else []
-    plan = replace(pair.plan, texture_source={vp: pair.plan.texture_source[vp] for vp in vps if vp in set(keep)})
+    keep = set(keep + [rest[int(i * len(rest) / room)] for i in range(room)])
+    plan = replace(pair.plan, texture_source={vp: pair.plan.texture_source[vp] for vp in vps if vp in keep})
     return replace(pair, plan=plan, exported={vp: p for vp, p in pair.exported.items() if vp in plan.texture_source})
 
 

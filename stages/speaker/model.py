@@ -342,6 +342,7 @@ def _nucleus(ranked: torch.Tensor, order: torch.Tensor, u: torch.Tensor, top_p: 
 
 
 def _invert_cdf(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Per row, the index where ``u`` (a fraction of the row's total) falls in its cumulative sum."""
     cdf = probs.cumsum(-1)
     return torch.searchsorted(cdf, u * cdf[:, -1:]).clamp(max=cdf.shape[1] - 1).squeeze(1)
 
