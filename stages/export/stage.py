@@ -167,7 +167,7 @@ def shard_ranges(root: Path, shard_episodes: int) -> list[tuple[int, int]]:
     return [(k * shard_episodes, min(total, (k + 1) * shard_episodes)) for k in range(n)]
 
 
-def read_depth(path: Path) -> np.ndarray:
+def read_depth_mm(path: Path) -> np.ndarray:
     """A 16-bit depth panorama (mm); DataError when it is unreadable or not 16-bit."""
     import cv2
 
@@ -349,7 +349,7 @@ class ExportStage(Stage):
             depth = None
             depth_path = ctx.data.pano_path(scan, e.image_id, "depth")
             if depth_path.is_file():
-                depth = skybox.pano_to_faces(skybox.depth_mm_to_skybox(read_depth(depth_path)), rot, size, nearest=True)
+                depth = skybox.pano_to_faces(skybox.depth_mm_to_skybox(read_depth_mm(depth_path)), rot, size, nearest=True)
             skybox.write_skybox(folder, e.image_id, faces, depth, self.params.skybox_jpeg_quality)
             written += 1
         return {"skyboxes": written}
